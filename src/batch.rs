@@ -1,0 +1,198 @@
+//! Batch Gauss-Newton adjustment of every observation (DESIGN.md section 4).
+//!
+//! `x = -(A1' P1 A1 + P2)^-1 (A1' P1 L1 + P2 L2)`, iterated to convergence,
+//! with `Q = (A1' P1 A1 + P2)^-1` and v'Pv summed over every residual at the
+//! converged estimate. It is the reference the sequential engine must equal
+//! and the re-solve that re-linearizes a network.
+
+use crate::error::{AdjustmentError, Result};
+use crate::model::{ControlPoint, ModelConfig, Traverse};
+use crate::observation::{ObservationRow, constraint_rows, system_prior_rows, traverse_rows};
+use crate::params::ParameterSet;
+use crate::solution::Solution;
+use faer::linalg::solvers::{DenseSolveCore, Solve};
+use faer::{Mat, Side};
+
+/// Largest correction (internal units: arcseconds or ppm) at which the
+/// iteration has converged. 1e-9" is 3e-5 mm, far below any tolerance of use.
+pub const CONVERGENCE: f64 = 1e-9;
+/// Iterations after which the adjustment gives up.
+pub const MAX_ITERATIONS: usize = 50;
+
+/// Something the batch adjustment observes, in order of entry.
+#[derive(Debug, Clone, Copy)]
+pub enum Observed<'a> {
+    /// A constrained control point.
+    Constraint(&'a ControlPoint),
+    /// A traverse.
+    Traverse(&'a Traverse),
+}
+
+/// How the iteration went.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BatchReport {
+    /// Gauss-Newton iterations run.
+    pub iterations: usize,
+    /// Largest correction of the last iteration, internal units.
+    pub last_step: f64,
+}
+
+/// Parameters in order of entry, exactly as the sequential engine enters them:
+/// a constraint brings its station at the published value, a traverse its
+/// system parameters and then its new stations at their first observation.
+pub fn initial_parameters(items: &[Observed<'_>]) -> ParameterSet {
+    let mut params = ParameterSet::default();
+    for item in items {
+        match item {
+            Observed::Constraint(c) => {
+                if params.station(&c.station).is_none() {
+                    params.push_station(&c.station, c.lat, c.lon);
+                }
+            }
+            Observed::Traverse(t) => {
+                params.push_traverse(&t.id);
+                for p in &t.points {
+                    if params.station(&p.station).is_none() {
+                        params.push_station(&p.station, p.lat, p.lon);
+                    }
+                }
+            }
+        }
+    }
+    params
+}
+
+/// Every observation row (traverses, system priors, constraints) at `value`,
+/// with the number of traverse rows n1 and of prior rows n2.
+pub fn all_rows(
+    model: &ModelConfig,
+    items: &[Observed<'_>],
+    params: &ParameterSet,
+    value: impl Fn(usize) -> f64 + Copy,
+) -> (Vec<ObservationRow>, usize, usize) {
+    let mut rows = Vec::new();
+    let (mut n1, mut n2) = (0, 0);
+    for item in items {
+        match item {
+            Observed::Constraint(c) => {
+                let i = params.station(&c.station).expect("constrained station");
+                rows.extend(constraint_rows(c, i, value));
+                n2 += 2;
+            }
+            Observed::Traverse(t) => {
+                let r = traverse_rows(model, t, params, value);
+                n1 += r.len();
+                rows.extend(r);
+                rows.extend(system_prior_rows(
+                    model,
+                    params.traverse(&t.id).expect("traverse"),
+                    value,
+                ));
+                n2 += 5;
+            }
+        }
+    }
+    (rows, n1, n2)
+}
+
+/// Adjusts `items` from `start` (its parameters and estimate; the initial
+/// parameters of `items` when `None`), iterating to convergence.
+///
+/// ```
+/// use isnet::batch::{adjust, Observed};
+/// use isnet::model::{ModelConfig, Traverse, TraverseInput};
+/// let input: TraverseInput = serde_json::from_str(r#"{"id": "T1", "points": [
+///   {"station": "A", "time": "1980-06-10T14:00:00Z", "lat": 49.0, "lon": -98.0},
+///   {"station": "B", "time": "1980-06-10T14:30:00Z", "lat": 49.2, "lon": -98.0}]}"#).unwrap();
+/// let t = Traverse::from_input(&input, |_| false).unwrap();
+/// let (s, report) = adjust(&ModelConfig::default(), &[Observed::Traverse(&t)], None).unwrap();
+/// assert_eq!(s.dof(), 0);
+/// assert!(s.vtpv() < 1e-20);
+/// assert!(report.iterations <= 3);
+/// ```
+pub fn adjust(
+    model: &ModelConfig,
+    items: &[Observed<'_>],
+    start: Option<&Solution>,
+) -> Result<(Solution, BatchReport)> {
+    let (params, mut x) = match start {
+        Some(s) => (s.params.clone(), s.x.clone()),
+        None => {
+            let p = initial_parameters(items);
+            let n = p.len();
+            (p, vec![0.0; n])
+        }
+    };
+    let u = params.len();
+    let mut last_step = f64::INFINITY;
+    for iteration in 1..=MAX_ITERATIONS {
+        let value = |i: usize| params.x0(i) + x[i];
+        let (rows, n1, n2) = all_rows(model, items, &params, value);
+        let (n, rhs) = normal_equations(&rows, u)?;
+        let llt = n
+            .llt(Side::Lower)
+            .map_err(|_| AdjustmentError::NotPositiveDefinite {
+                context: "batch normal matrix".into(),
+            })?;
+        let dx = llt.solve(&rhs);
+        last_step = 0.0;
+        for i in 0..u {
+            let d = -dx[(i, 0)];
+            if !d.is_finite() {
+                return Err(AdjustmentError::NotFinite("batch correction".into()));
+            }
+            x[i] += d;
+            last_step = last_step.max(d.abs());
+        }
+        if last_step < CONVERGENCE {
+            // Residuals and v'Pv at the converged estimate; Q from the last
+            // normal matrix, whose linearization point differs by < CONVERGENCE.
+            let value = |i: usize| params.x0(i) + x[i];
+            let (rows, _, _) = all_rows(model, items, &params, value);
+            let vtpv = rows.iter().map(|r| (r.misclosure / r.sigma).powi(2)).sum();
+            let q = llt.inverse();
+            let solution = Solution {
+                params,
+                x,
+                capacity: q.nrows(),
+                q,
+                vtpv,
+                n1,
+                n2,
+            };
+            return Ok((
+                solution,
+                BatchReport {
+                    iterations: iteration,
+                    last_step,
+                },
+            ));
+        }
+    }
+    Err(AdjustmentError::NotConverged {
+        iterations: MAX_ITERATIONS,
+        last_step,
+    })
+}
+
+/// Normal matrix A'PA + P2 and right-hand side A'P L of whitened rows.
+fn normal_equations(rows: &[ObservationRow], u: usize) -> Result<(Mat<f64>, Mat<f64>)> {
+    let mut n = Mat::<f64>::zeros(u, u);
+    let mut rhs = Mat::<f64>::zeros(u, 1);
+    for row in rows {
+        if !(row.sigma.is_finite() && row.sigma > 0.0) {
+            return Err(AdjustmentError::NotFinite(format!(
+                "observation sigma {}",
+                row.sigma
+            )));
+        }
+        let w = 1.0 / (row.sigma * row.sigma);
+        for &(i, a) in &row.coefficients {
+            rhs[(i, 0)] += a * w * row.misclosure;
+            for &(j, b) in &row.coefficients {
+                n[(i, j)] += a * b * w;
+            }
+        }
+    }
+    Ok((n, rhs))
+}

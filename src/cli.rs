@@ -1,0 +1,249 @@
+//! The `isnet` command line: argument shapes and what each subcommand runs.
+//!
+//! `main` parses [`Cli`] and calls [`run`]; every subcommand is a thin layer
+//! over the library. Long work shows a progress bar on standard error.
+
+use crate::dataset::{self, Dataset, DatasetError};
+use crate::params::Component;
+use crate::simulate::{Blunder, ControlError, ControlErrorRule, SurveyPlan, simulate};
+use clap::{Parser, Subcommand, ValueEnum};
+use indicatif::{ProgressBar, ProgressStyle};
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+/// Rigorous, self-calibrating network adjustment of inertial surveys.
+#[derive(Debug, Parser)]
+#[command(name = "isnet", version, about)]
+pub struct Cli {
+    /// What to do.
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// Subcommands.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Adjust a whole data set offline and print the solution as JSON.
+    Adjust {
+        /// The data set (JSON, API.md "Offline").
+        dataset: PathBuf,
+        /// Print the sequential solution instead of the converged batch re-solve.
+        #[arg(long)]
+        sequential: bool,
+        /// Suppress the progress bar.
+        #[arg(long, short)]
+        quiet: bool,
+    },
+    /// Simulate an area survey with known truth.
+    Simulate(Box<SimulateArgs>),
+}
+
+/// A simulation preset.
+#[derive(Debug, Clone, Copy, ValueEnum)]
+pub enum Preset {
+    /// The paper's Manitoba test, modelled: 12 routes, 24 runs, 49-50 N, 97-100 W.
+    ManitobaLike,
+}
+
+/// Options of `isnet simulate`; each overrides the preset (or the defaults).
+#[derive(Debug, clap::Args)]
+pub struct SimulateArgs {
+    /// Start from a preset plan.
+    #[arg(long, value_enum)]
+    pub preset: Option<Preset>,
+    /// Where to write the data set.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Where to write the truth.
+    #[arg(long)]
+    pub truth: PathBuf,
+    /// Network name.
+    #[arg(long)]
+    pub network: Option<String>,
+    /// Number of north-south routes.
+    #[arg(long)]
+    pub ns_routes: Option<usize>,
+    /// Number of east-west routes.
+    #[arg(long)]
+    pub ew_routes: Option<usize>,
+    /// Stations between crossings.
+    #[arg(long)]
+    pub between: Option<usize>,
+    /// Run every route direct only (no reverse runs).
+    #[arg(long)]
+    pub direct_only: bool,
+    /// Random seed.
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Travel speed, km/h.
+    #[arg(long)]
+    pub speed_kmh: Option<f64>,
+    /// Minutes between ZUPT stops.
+    #[arg(long)]
+    pub zupt_interval_min: Option<f64>,
+    /// Seconds per ZUPT stop.
+    #[arg(long)]
+    pub zupt_stop_s: Option<f64>,
+    /// Every k-th peripheral end point is a constraint.
+    #[arg(long)]
+    pub constraint_every: Option<usize>,
+    /// Every k-th crossing is a check point (0: none).
+    #[arg(long)]
+    pub check_every: Option<usize>,
+    /// A blunder, `TRAVERSE:POINT:lat|lon:METRES` (repeatable).
+    #[arg(long, value_parser = parse_blunder)]
+    pub blunder: Vec<Blunder>,
+    /// A control error of a check point, `STATION:NORTH_M:EAST_M` (repeatable).
+    #[arg(long, value_parser = parse_control_error)]
+    pub control_error: Vec<ControlError>,
+}
+
+fn parse_blunder(s: &str) -> Result<Blunder, String> {
+    let parts: Vec<&str> = s.rsplitn(3, ':').collect();
+    let [metres, component, head] = parts[..] else {
+        return Err("expected TRAVERSE:POINT:lat|lon:METRES".into());
+    };
+    let (traverse, point) = head
+        .rsplit_once(':')
+        .ok_or("expected TRAVERSE:POINT:lat|lon:METRES")?;
+    Ok(Blunder {
+        traverse: traverse.into(),
+        point: point.parse().map_err(|e| format!("point index: {e}"))?,
+        component: match component {
+            "lat" => Component::Lat,
+            "lon" => Component::Lon,
+            other => return Err(format!("component `{other}` is neither lat nor lon")),
+        },
+        metres: metres.parse().map_err(|e| format!("metres: {e}"))?,
+    })
+}
+
+fn parse_control_error(s: &str) -> Result<ControlError, String> {
+    let parts: Vec<&str> = s.rsplitn(3, ':').collect();
+    let [east, north, station] = parts[..] else {
+        return Err("expected STATION:NORTH_M:EAST_M".into());
+    };
+    Ok(ControlError {
+        station: station.into(),
+        d_north_m: north.parse().map_err(|e| format!("north metres: {e}"))?,
+        d_east_m: east.parse().map_err(|e| format!("east metres: {e}"))?,
+    })
+}
+
+impl SimulateArgs {
+    /// The plan these options describe.
+    pub fn plan(&self) -> SurveyPlan {
+        let mut plan = match self.preset {
+            Some(Preset::ManitobaLike) => SurveyPlan::manitoba_like(),
+            None => SurveyPlan::default(),
+        };
+        if let Some(v) = &self.network {
+            plan.network = v.clone();
+        }
+        macro_rules! set {
+            ($($f:ident),*) => { $(if let Some(v) = self.$f { plan.$f = v; })* };
+        }
+        set!(
+            ns_routes,
+            ew_routes,
+            between,
+            seed,
+            speed_kmh,
+            zupt_interval_min,
+            zupt_stop_s,
+            constraint_every,
+            check_every
+        );
+        if self.direct_only {
+            plan.reverse = false;
+        }
+        plan.blunders.extend(self.blunder.iter().cloned());
+        plan.control_errors.extend(
+            self.control_error
+                .iter()
+                .cloned()
+                .map(ControlErrorRule::Station),
+        );
+        plan
+    }
+}
+
+fn progress_bar(total: u64, quiet: bool) -> ProgressBar {
+    if quiet {
+        return ProgressBar::hidden();
+    }
+    let bar = ProgressBar::new(total);
+    bar.set_style(
+        ProgressStyle::with_template("{msg:>10} [{bar:40}] {pos}/{len} traverses ({elapsed})")
+            .expect("static template")
+            .progress_chars("=> "),
+    );
+    bar
+}
+
+fn write_json(path: &PathBuf, value: &impl serde::Serialize) -> Result<(), String> {
+    let text = serde_json::to_string_pretty(value).map_err(|e| e.to_string())?;
+    std::fs::write(path, text + "\n").map_err(|e| format!("cannot write {}: {e}", path.display()))
+}
+
+/// Runs a parsed command line; the exit code is 2 for bad input.
+pub fn run(cli: Cli) -> ExitCode {
+    match cli.command {
+        Command::Adjust {
+            dataset,
+            sequential,
+            quiet,
+        } => {
+            let text = match std::fs::read_to_string(&dataset) {
+                Ok(t) => t,
+                Err(e) => {
+                    eprintln!("isnet: cannot read {}: {e}", dataset.display());
+                    return ExitCode::from(2);
+                }
+            };
+            let result = Dataset::from_json(&text).and_then(|ds| {
+                let bar = progress_bar(ds.traverses.len() as u64, quiet);
+                bar.set_message("ingesting");
+                let mut net = ds.to_network(|done, _| bar.set_position(done as u64))?;
+                bar.finish_and_clear();
+                if !sequential {
+                    net.solve().map_err(DatasetError::from)?;
+                }
+                Ok(net)
+            });
+            match result {
+                Ok(net) => {
+                    let out = dataset::adjusted(&net);
+                    println!(
+                        "{}",
+                        serde_json::to_string_pretty(&out).expect("views serialize")
+                    );
+                    ExitCode::SUCCESS
+                }
+                Err(e) => {
+                    eprintln!("isnet: {}: {e}", dataset.display());
+                    ExitCode::from(2)
+                }
+            }
+        }
+        Command::Simulate(args) => {
+            let (data, truth) = simulate(&args.plan());
+            match write_json(&args.out, &data).and_then(|_| write_json(&args.truth, &truth)) {
+                Ok(()) => {
+                    eprintln!(
+                        "isnet: wrote {} traverses, {} control points to {} and the truth to {}",
+                        data.traverses.len(),
+                        data.control.len(),
+                        args.out.display(),
+                        args.truth.display()
+                    );
+                    ExitCode::SUCCESS
+                }
+                Err(e) => {
+                    eprintln!("isnet: {e}");
+                    ExitCode::FAILURE
+                }
+            }
+        }
+    }
+}

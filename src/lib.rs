@@ -1,0 +1,50 @@
+//! # isnet
+//!
+//! Rigorous, self-calibrating network adjustment of inertial surveys, after
+//! Hannah & Mueller (1981). Inertial traverses criss-cross an area; stations
+//! shared by several traverses (crossovers) and a few control points let one
+//! least-squares adjustment estimate every station's coordinates *and* each
+//! traverse's systematic errors (two scale factors, two misalignments and a
+//! Schuler-period sine amplitude), with full covariance.
+//!
+//! Traverses arrive one at a time and update the solution with Uotila's
+//! sequential observation equations; a batch Gauss-Newton adjustment of every
+//! stored observation is both the independent check and the re-solve.
+//!
+//! # Layout
+//! - [`error`]: the typed failures of the numerical core.
+//! - [`model`]: model configuration, traverses and control points, their wire
+//!   shapes and validation; the weights of DESIGN.md section 3.
+//! - [`params`]: the unknowns, their names and internal units.
+//! - [`geodesy`]: GRS80 radii, metres per arcsecond, error ellipses.
+//! - [`observation`]: the paper's observation equations, linearized into rows.
+//! - [`solution`]: estimate, cofactor matrix and v'Pv bookkeeping.
+//! - [`sequential`]: the sequential (Uotila) update of a [`solution::Solution`].
+//! - [`batch`]: the batch Gauss-Newton adjustment.
+//! - [`network`]: one network's control, traverses and solution, with
+//!   re-solves and rebuilds; the interface the service and the CLI use.
+//! - [`views`]: stations, traverses, residuals, quality and check points as
+//!   the wire contract shows them.
+//! - [`stats`]: chi-square tests.
+//! - [`dataset`]: the offline data set format and `isnet adjust`.
+//! - [`simulate`]: area surveys with known truth.
+//! - [`cli`]: the `isnet` command line.
+//!
+//! The numerical core (everything but [`cli`]) has no async runtime and no
+//! HTTP in it; it fails with [`error::AdjustmentError`] and does not panic on
+//! client input.
+
+pub mod batch;
+pub mod cli;
+pub mod dataset;
+pub mod error;
+pub mod geodesy;
+pub mod model;
+pub mod network;
+pub mod observation;
+pub mod params;
+pub mod sequential;
+pub mod simulate;
+pub mod solution;
+pub mod stats;
+pub mod views;

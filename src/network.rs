@@ -1,0 +1,370 @@
+//! One network: its model, control, traverses and current solution.
+//!
+//! [`Network`] is the interface the service and the CLI use. It keeps the
+//! ordered list of what entered the solution (constraints, traverses and
+//! re-solves), so that any change the sequential update cannot express
+//! (removing a traverse or a constraint, changing a constraint) rebuilds the
+//! solution by replaying exactly that list without the removed item: the
+//! result equals a network that never had it. Every method either succeeds
+//! or leaves the network unchanged.
+
+use crate::batch::{self, Observed};
+use crate::error::{AdjustmentError, Result};
+use crate::model::{ControlInput, ControlPoint, ControlRole, ModelConfig, Traverse, TraverseInput};
+use crate::solution::Solution;
+use crate::stats::Innovation;
+use chrono::{DateTime, Utc};
+use std::collections::{BTreeMap, HashMap};
+
+/// One entry of the replay list.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Entry {
+    /// The constraint of the control record of this station.
+    Constraint(String),
+    /// The traverse with this id.
+    Traverse(String),
+    /// A batch re-solve of everything before it.
+    Solve,
+}
+
+/// What the network remembers of a traverse's arrival.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TraverseRecord {
+    /// Network revision at which the traverse was accepted.
+    pub revision: u64,
+    /// Stations that entered the solution with it.
+    pub new_stations: Vec<String>,
+    /// Its observation count (2 per point).
+    pub observations: usize,
+    /// Its innovation test on arrival (recomputed by a rebuild).
+    pub innovation: Innovation,
+}
+
+/// Outcome of a re-solve.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SolveReport {
+    /// Gauss-Newton iterations.
+    pub iterations: usize,
+    /// Largest change of a station position, metres.
+    pub max_change_m: f64,
+}
+
+/// Whether a write changed the network.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Change {
+    /// The network already was in the requested state.
+    Unchanged,
+    /// The change was applied and the revision advanced.
+    Applied,
+}
+
+/// A network of inertial traverses and control, with its solution.
+#[derive(Debug, Clone)]
+pub struct Network {
+    name: String,
+    model: ModelConfig,
+    controls: BTreeMap<String, ControlPoint>,
+    traverses: HashMap<String, Traverse>,
+    records: HashMap<String, TraverseRecord>,
+    entries: Vec<Entry>,
+    solution: Solution,
+    revision: u64,
+    updated_at: DateTime<Utc>,
+}
+
+impl Network {
+    /// An empty network with a validated model.
+    pub fn new(name: &str, model: ModelConfig) -> Result<Self> {
+        model.validate()?;
+        Ok(Self {
+            name: name.into(),
+            model,
+            controls: BTreeMap::new(),
+            traverses: HashMap::new(),
+            records: HashMap::new(),
+            entries: Vec::new(),
+            solution: Solution::default(),
+            revision: 0,
+            updated_at: Utc::now(),
+        })
+    }
+
+    /// Network name.
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+
+    /// Model configuration.
+    pub fn model(&self) -> &ModelConfig {
+        &self.model
+    }
+
+    /// Revision: advanced by every applied change.
+    pub fn revision(&self) -> u64 {
+        self.revision
+    }
+
+    /// When the network last changed.
+    pub fn updated_at(&self) -> DateTime<Utc> {
+        self.updated_at
+    }
+
+    /// Sets the time of the last change (a store replaying its journal).
+    pub fn set_updated_at(&mut self, at: DateTime<Utc>) {
+        self.updated_at = at;
+    }
+
+    fn bump(&mut self) {
+        self.revision += 1;
+        self.updated_at = Utc::now();
+    }
+
+    /// The current solution.
+    pub fn solution(&self) -> &Solution {
+        &self.solution
+    }
+
+    /// Control records by station.
+    pub fn controls(&self) -> &BTreeMap<String, ControlPoint> {
+        &self.controls
+    }
+
+    /// A traverse by id.
+    pub fn traverse(&self, id: &str) -> Option<&Traverse> {
+        self.traverses.get(id)
+    }
+
+    /// What the network remembers of a traverse's arrival.
+    pub fn record(&self, id: &str) -> Option<&TraverseRecord> {
+        self.records.get(id)
+    }
+
+    /// Traverses in order of arrival.
+    pub fn traverses(&self) -> impl Iterator<Item = &Traverse> {
+        self.entries.iter().filter_map(|e| match e {
+            Entry::Traverse(id) => self.traverses.get(id),
+            _ => None,
+        })
+    }
+
+    /// Number of traverses.
+    pub fn traverse_count(&self) -> usize {
+        self.traverses.len()
+    }
+
+    /// The replay list.
+    pub fn entries(&self) -> &[Entry] {
+        &self.entries
+    }
+
+    /// Puts a control record. A constraint enters the solution at once; a
+    /// change or removal of an existing constraint rebuilds it.
+    pub fn put_control(&mut self, station: &str, input: &ControlInput) -> Result<Change> {
+        let control = ControlPoint::from_input(station, input, &self.model)?;
+        let old = self.controls.get(station);
+        if old == Some(&control) {
+            return Ok(Change::Unchanged);
+        }
+        let was_constraint = old.is_some_and(|c| c.role == ControlRole::Constraint);
+        let is_constraint = control.role == ControlRole::Constraint;
+        if was_constraint {
+            let mut entries: Vec<Entry> = self
+                .entries
+                .iter()
+                .filter(|e| **e != Entry::Constraint(station.into()))
+                .cloned()
+                .collect();
+            if is_constraint {
+                entries.push(Entry::Constraint(station.into()));
+            }
+            let mut controls = self.controls.clone();
+            controls.insert(station.into(), control);
+            self.rebuild_with(entries, controls, self.traverses.clone())?;
+        } else {
+            if is_constraint {
+                self.solution.add_constraint(&control)?;
+                self.entries.push(Entry::Constraint(station.into()));
+            }
+            self.controls.insert(station.into(), control);
+        }
+        self.bump();
+        Ok(Change::Applied)
+    }
+
+    /// Removes a control record; removing a constraint rebuilds the solution.
+    pub fn delete_control(&mut self, station: &str) -> Result<()> {
+        let control = self
+            .controls
+            .get(station)
+            .ok_or_else(|| AdjustmentError::UnknownControl(station.into()))?;
+        if control.role == ControlRole::Constraint {
+            let entries = self
+                .entries
+                .iter()
+                .filter(|e| **e != Entry::Constraint(station.into()))
+                .cloned()
+                .collect();
+            let mut controls = self.controls.clone();
+            controls.remove(station);
+            self.rebuild_with(entries, controls, self.traverses.clone())?;
+        } else {
+            self.controls.remove(station);
+        }
+        self.bump();
+        Ok(())
+    }
+
+    /// Validates and adds a traverse with the sequential update. An absent
+    /// origin is resolved against the control records now, once and for all.
+    pub fn add_traverse(&mut self, input: &TraverseInput) -> Result<&TraverseRecord> {
+        let traverse = Traverse::from_input(input, |s| self.controls.contains_key(s))?;
+        self.add_validated_traverse(traverse)
+    }
+
+    /// Adds a traverse that is already validated (as replayed from a store).
+    pub fn add_validated_traverse(&mut self, traverse: Traverse) -> Result<&TraverseRecord> {
+        if self.traverses.contains_key(&traverse.id) {
+            return Err(AdjustmentError::DuplicateTraverse(traverse.id.clone()));
+        }
+        let update = self.solution.add_traverse(&self.model, &traverse)?;
+        self.bump();
+        let id = traverse.id.clone();
+        self.records.insert(
+            id.clone(),
+            TraverseRecord {
+                revision: self.revision,
+                new_stations: update.new_stations,
+                observations: update.observations,
+                innovation: Innovation::new(update.innovation.vtpv, update.innovation.dof),
+            },
+        );
+        self.entries.push(Entry::Traverse(id.clone()));
+        self.traverses.insert(id.clone(), traverse);
+        Ok(&self.records[&id])
+    }
+
+    /// Removes a traverse and rebuilds the solution without it.
+    pub fn delete_traverse(&mut self, id: &str) -> Result<()> {
+        if !self.traverses.contains_key(id) {
+            return Err(AdjustmentError::UnknownTraverse(id.into()));
+        }
+        let entries = self
+            .entries
+            .iter()
+            .filter(|e| **e != Entry::Traverse(id.into()))
+            .cloned()
+            .collect();
+        let mut traverses = self.traverses.clone();
+        traverses.remove(id);
+        self.rebuild_with(entries, self.controls.clone(), traverses)?;
+        self.records.remove(id);
+        self.bump();
+        Ok(())
+    }
+
+    /// Re-linearizes: replaces the sequential solution by the converged batch
+    /// adjustment of every stored observation.
+    pub fn solve(&mut self) -> Result<SolveReport> {
+        let (solution, report) = {
+            let items = self.observed(&self.entries);
+            batch::adjust(&self.model, &items, Some(&self.solution))?
+        };
+        let max_change_m = max_station_change_m(&self.solution, &solution);
+        self.solution = solution;
+        self.entries.push(Entry::Solve);
+        self.bump();
+        Ok(SolveReport {
+            iterations: report.iterations,
+            max_change_m,
+        })
+    }
+
+    /// The batch adjustment of everything in the network from the data alone,
+    /// independent of the sequential solution (the reference it must equal).
+    pub fn batch_reference(&self) -> Result<Solution> {
+        let items = self.observed(&self.entries);
+        batch::adjust(&self.model, &items, None).map(|(s, _)| s)
+    }
+
+    fn observed<'a>(&'a self, entries: &'a [Entry]) -> Vec<Observed<'a>> {
+        observed_items(entries, &self.controls, &self.traverses)
+    }
+
+    /// Replays `entries` over the given control and traverses into a fresh
+    /// solution and adopts all of it only on success.
+    fn rebuild_with(
+        &mut self,
+        entries: Vec<Entry>,
+        controls: BTreeMap<String, ControlPoint>,
+        traverses: HashMap<String, Traverse>,
+    ) -> Result<()> {
+        let mut solution = Solution::default();
+        let mut records = HashMap::new();
+        for (k, entry) in entries.iter().enumerate() {
+            match entry {
+                Entry::Constraint(station) => {
+                    solution.add_constraint(&controls[station])?;
+                }
+                Entry::Traverse(id) => {
+                    let update = solution.add_traverse(&self.model, &traverses[id])?;
+                    let revision = self
+                        .records
+                        .get(id)
+                        .map_or(self.revision + 1, |r| r.revision);
+                    records.insert(
+                        id.clone(),
+                        TraverseRecord {
+                            revision,
+                            new_stations: update.new_stations,
+                            observations: update.observations,
+                            innovation: Innovation::new(
+                                update.innovation.vtpv,
+                                update.innovation.dof,
+                            ),
+                        },
+                    );
+                }
+                Entry::Solve => {
+                    let items = observed_items(&entries[..k], &controls, &traverses);
+                    solution = batch::adjust(&self.model, &items, Some(&solution))?.0;
+                }
+            }
+        }
+        self.solution = solution;
+        self.records = records;
+        self.entries = entries;
+        self.controls = controls;
+        self.traverses = traverses;
+        Ok(())
+    }
+}
+
+fn observed_items<'a>(
+    entries: &[Entry],
+    controls: &'a BTreeMap<String, ControlPoint>,
+    traverses: &'a HashMap<String, Traverse>,
+) -> Vec<Observed<'a>> {
+    entries
+        .iter()
+        .filter_map(|e| match e {
+            Entry::Constraint(s) => Some(Observed::Constraint(&controls[s])),
+            Entry::Traverse(id) => Some(Observed::Traverse(&traverses[id])),
+            Entry::Solve => None,
+        })
+        .collect()
+}
+
+/// Largest horizontal change of a station between two solutions, metres.
+pub fn max_station_change_m(a: &Solution, b: &Solution) -> f64 {
+    let mut max: f64 = 0.0;
+    for id in b.params().stations() {
+        let (Some(i), Some(j)) = (a.params().station(id), b.params().station(id)) else {
+            continue;
+        };
+        let (north, east) = crate::geodesy::metres_per_arcsec(b.value(j) / 3600.0);
+        let dn = (a.value(i) - b.value(j)) * north;
+        let de = (a.value(i + 1) - b.value(j + 1)) * east;
+        max = max.max(dn.hypot(de));
+    }
+    max
+}

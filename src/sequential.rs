@@ -1,0 +1,543 @@
+//! Uotila's sequential observation equations (DESIGN.md section 5), dense.
+//!
+//! A new block of observation rows touches old parameters `x_o` and new ones
+//! `x_n` (stations seen for the first time). After whitening, a Householder QR
+//! of the new columns splits the block into a top part `R_n d_n + B d_o + l_t`,
+//! which only fixes `d_n`, and a bottom part `C d_o + l_b` with unit weight,
+//! which carries all the block says about the old parameters. The old ones
+//! are updated in gain form,
+//!
+//! ```text
+//! M = I + C Q C',  K = Q C' M^-1,  d_o = -K l_b,  Q_oo <- Q - K C Q,
+//! v'Pv += l_b' M^-1 l_b,
+//! ```
+//!
+//! computed as `W = L^-1 C Q` with `M = L L'`, so that `Q -= W'W` is one
+//! in-place lower-triangle rank-k update. The new parameters are appended from
+//! the top part: `d_n = -R_n^-1 (B d_o + l_t)`, `Q_no = -R_n^-1 B Q_oo`,
+//! `Q_nn = R_n^-1 (I + B Q_oo B') R_n^-T`. No parameter ever gets an invented
+//! large prior, so the result equals the batch solution up to linearization.
+//!
+//! Every fallible step (rank of `R_n`, Cholesky of `M`, finiteness) runs before
+//! anything is written, and a failed update rolls back what it appended.
+
+use crate::error::{AdjustmentError, Result};
+use crate::model::{ControlPoint, ModelConfig, Traverse};
+use crate::observation::{ObservationRow, constraint_rows, system_prior_sigma, traverse_rows};
+use crate::params::SystemParameter;
+use crate::solution::Solution;
+use faer::linalg::matmul::matmul;
+use faer::linalg::matmul::triangular::{BlockStructure, matmul as tri_matmul};
+use faer::linalg::solvers::Solve;
+use faer::linalg::triangular_solve::{
+    solve_lower_triangular_in_place, solve_upper_triangular_in_place,
+};
+use faer::{Accum, Mat, Par, Side};
+use std::collections::HashMap;
+
+/// What one absorbed block of observations did to the solution.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Absorbed {
+    /// Increment of v'Pv: the innovation quadratic form l_b' M^-1 l_b.
+    pub vtpv: f64,
+    /// Its degrees of freedom: rows minus new parameters.
+    pub dof: usize,
+}
+
+/// Result of adding a traverse sequentially.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TraverseUpdate {
+    /// Stations that entered the solution with this traverse, in order.
+    pub new_stations: Vec<String>,
+    /// Number of observation rows (2 per point).
+    pub observations: usize,
+    /// The innovation of the traverse on arrival.
+    pub innovation: Absorbed,
+}
+
+/// Most re-linearizations of an arriving traverse.
+pub const MAX_RELINEARIZATIONS: usize = 5;
+/// Change of the linearization point (arcseconds or ppm) below which it is final.
+pub const RELINEARIZATION_TOLERANCE: f64 = 1e-7;
+
+/// Parallelism for a kernel of about `flops` floating point operations.
+fn par_for(flops: f64) -> Par {
+    if flops > 2e7 {
+        faer::get_global_parallelism()
+    } else {
+        Par::Seq
+    }
+}
+
+impl Solution {
+    /// Adds a traverse (DESIGN.md section 5, steps 1 to 6). On error the
+    /// solution is unchanged.
+    ///
+    /// ```
+    /// use isnet::model::{ModelConfig, Traverse, TraverseInput};
+    /// use isnet::solution::Solution;
+    /// let input: TraverseInput = serde_json::from_str(r#"{"id": "T1", "points": [
+    ///   {"station": "A", "time": "1980-06-10T14:00:00Z", "lat": 49.0, "lon": -98.0},
+    ///   {"station": "B", "time": "1980-06-10T14:30:00Z", "lat": 49.2, "lon": -98.0}]}"#).unwrap();
+    /// let t = Traverse::from_input(&input, |_| false).unwrap();
+    /// let mut s = Solution::default();
+    /// let up = s.add_traverse(&ModelConfig::default(), &t).unwrap();
+    /// assert_eq!(up.new_stations, ["A", "B"]);
+    /// // 4 observations + 5 priors - (4 coordinates + 5 system parameters) = 0.
+    /// assert_eq!(s.dof(), 0);
+    /// assert_eq!(up.innovation.dof, 0);
+    /// ```
+    pub fn add_traverse(
+        &mut self,
+        model: &ModelConfig,
+        traverse: &Traverse,
+    ) -> Result<TraverseUpdate> {
+        if self.params.traverse(&traverse.id).is_some() {
+            return Err(AdjustmentError::DuplicateTraverse(traverse.id.clone()));
+        }
+        let u_old = self.params.len();
+        // Step 1: the system parameters join the old parameters with their prior.
+        let sys = self.params.push_traverse(&traverse.id);
+        self.grow(u_old + 5);
+        for p in SystemParameter::ALL {
+            let i = sys + p.offset();
+            self.q[(i, i)] = system_prior_sigma(model, p).powi(2);
+        }
+        let first_new = self.params.len();
+        // New stations get provisional values from their first observation.
+        let mut new_stations = Vec::new();
+        for p in &traverse.points {
+            if self.params.station(&p.station).is_none() {
+                self.params.push_station(&p.station, p.lat, p.lon);
+                new_stations.push(p.station.clone());
+            }
+        }
+        // Step 2: linearize at the current estimate (new stations at X0), then
+        // move the linearization point of the rows to the traverse's own local
+        // solution (Gauss-Newton on this traverse with the old parameters'
+        // marginal cofactors as their prior) and linearize again there. The
+        // misclosures stay referred to the current estimate of the old
+        // parameters, so the update below is the same gain-form update; only
+        // the second-order error of a single linearization goes away.
+        let mut offset: HashMap<usize, f64> = HashMap::new();
+        let mut rows = self.rows_at(model, traverse, first_new, &offset);
+        for _ in 0..MAX_RELINEARIZATIONS {
+            let block = match self.eliminate(&rows, first_new, &traverse.id) {
+                Ok(b) => b,
+                Err(e) => {
+                    self.truncate(u_old);
+                    return Err(e);
+                }
+            };
+            let (d_t, d_n) = match self.local_corrections(&block, &traverse.id) {
+                Ok(d) => d,
+                Err(e) => {
+                    self.truncate(u_old);
+                    return Err(e);
+                }
+            };
+            let mut change: f64 = 0.0;
+            for (&i, &d) in block.touched.iter().zip(&d_t) {
+                let previous = offset.insert(i, d).unwrap_or(0.0);
+                change = change.max((d - previous).abs());
+            }
+            for (k, &d) in d_n.iter().enumerate() {
+                let i = first_new + k;
+                self.params.set_x0(i, self.params.x0(i) + d);
+                change = change.max(d.abs());
+            }
+            rows = self.rows_at(model, traverse, first_new, &offset);
+            if change < RELINEARIZATION_TOLERANCE {
+                break;
+            }
+        }
+        match self.absorb(&rows, first_new, &traverse.id) {
+            Ok(innovation) => {
+                self.n1 += rows.len();
+                self.n2 += 5;
+                Ok(TraverseUpdate {
+                    new_stations,
+                    observations: rows.len(),
+                    innovation,
+                })
+            }
+            Err(e) => {
+                self.truncate(u_old);
+                Err(e)
+            }
+        }
+    }
+
+    /// Adds a constraint (a priori observation of a control point). A station
+    /// already in the solution gets the identity-row update; one that no
+    /// traverse has reached yet enters as a parameter carrying the constraint
+    /// as its prior. On error the solution is unchanged.
+    pub fn add_constraint(&mut self, control: &ControlPoint) -> Result<Absorbed> {
+        match self.params.station(&control.station) {
+            Some(i) => {
+                let rows = constraint_rows(control, i, |k| self.value(k));
+                let absorbed = self.absorb(&rows, self.params.len(), &control.station)?;
+                self.n2 += 2;
+                Ok(absorbed)
+            }
+            None => {
+                let i = self
+                    .params
+                    .push_station(&control.station, control.lat, control.lon);
+                self.grow(i + 2);
+                self.q[(i, i)] = control.sigma_lat_arcsec.powi(2);
+                self.q[(i + 1, i + 1)] = control.sigma_lon_arcsec.powi(2);
+                self.n2 += 2;
+                Ok(Absorbed { vtpv: 0.0, dof: 0 })
+            }
+        }
+    }
+
+    /// Absorbs observation rows into the solution. Parameters with index
+    /// `>= first_new` are new: they are in `params` but not yet in `x` or `q`.
+    /// Updates x, Q and v'Pv; the caller keeps n1 and n2.
+    pub(crate) fn absorb(
+        &mut self,
+        rows: &[ObservationRow],
+        first_new: usize,
+        context: &str,
+    ) -> Result<Absorbed> {
+        let block = self.eliminate(rows, first_new, context)?;
+        self.commit(block, context)
+    }
+
+    /// Rows of `traverse` linearized at the current estimate moved by `offset`
+    /// (old parameters) and at X0 (new ones), with the misclosures referred
+    /// back to the current estimate of the old parameters.
+    fn rows_at(
+        &self,
+        model: &ModelConfig,
+        traverse: &Traverse,
+        first_new: usize,
+        offset: &HashMap<usize, f64>,
+    ) -> Vec<ObservationRow> {
+        let mut rows = traverse_rows(model, traverse, &self.params, |i| {
+            if i < first_new {
+                self.value(i) + offset.get(&i).copied().unwrap_or(0.0)
+            } else {
+                self.params.x0(i)
+            }
+        });
+        for row in &mut rows {
+            for &(i, a) in &row.coefficients {
+                if let Some(d) = offset.get(&i) {
+                    row.misclosure -= a * d;
+                }
+            }
+        }
+        rows
+    }
+
+    /// Steps 3 of DESIGN.md section 5: whitening and the exact elimination of
+    /// the new parameters. Reads the solution only.
+    fn eliminate(&self, rows: &[ObservationRow], first_new: usize, context: &str) -> Result<Block> {
+        let u_old = first_new;
+        let p = self.params.len() - u_old;
+        let m = rows.len();
+        debug_assert!(self.x.len() == u_old && self.q.nrows() == u_old);
+
+        // Old parameters the rows touch, in index order.
+        let mut touched: Vec<usize> = rows
+            .iter()
+            .flat_map(|r| r.coefficients.iter().map(|&(i, _)| i))
+            .filter(|&i| i < u_old)
+            .collect();
+        touched.sort_unstable();
+        touched.dedup();
+        let t = touched.len();
+        let column = |i: usize| touched.binary_search(&i).expect("touched index");
+
+        // Whitened design: new columns in `an`, touched old columns and the
+        // misclosure (last column) in `ao`.
+        let mut an = Mat::<f64>::zeros(m, p);
+        let mut ao = Mat::<f64>::zeros(m, t + 1);
+        for (k, row) in rows.iter().enumerate() {
+            if !(row.sigma.is_finite() && row.sigma > 0.0) {
+                return Err(AdjustmentError::InvalidTraverse {
+                    traverse: context.into(),
+                    reason: format!("observation sigma {} is not positive", row.sigma),
+                });
+            }
+            let w = 1.0 / row.sigma;
+            for &(i, a) in &row.coefficients {
+                if i >= u_old {
+                    an[(k, i - u_old)] += a * w;
+                } else {
+                    ao[(k, column(i))] += a * w;
+                }
+            }
+            ao[(k, t)] = row.misclosure * w;
+        }
+        if !all_finite(ao.as_ref()) || !all_finite(an.as_ref()) {
+            return Err(AdjustmentError::NotFinite(format!(
+                "observations of `{context}`"
+            )));
+        }
+        if p == 0 {
+            return Ok(Block {
+                touched,
+                new: None,
+                bottom: ao,
+            });
+        }
+        if m < p {
+            return Err(AdjustmentError::Undetermined {
+                traverse: context.into(),
+                parameter: self.params.key(u_old + m).name(),
+            });
+        }
+        let qr = an.qr();
+        let r_n = qr.thin_R().to_owned();
+        let scale = (0..p).map(|k| an.col(k).norm_l2()).fold(0.0, f64::max);
+        for k in 0..p {
+            let pivot = r_n[(k, k)].abs();
+            if pivot.is_nan() || pivot <= 1e-10 * scale {
+                return Err(AdjustmentError::Undetermined {
+                    traverse: context.into(),
+                    parameter: self.params.key(u_old + k).name(),
+                });
+            }
+        }
+        let rotated = qr.compute_Q().transpose() * &ao;
+        let top = rotated.subrows(0, p).to_owned();
+        let bottom = rotated.subrows(p, m - p).to_owned();
+        Ok(Block {
+            touched,
+            new: Some((r_n, top)),
+            bottom,
+        })
+    }
+
+    /// The corrections of the touched old parameters and of the new ones that
+    /// a block implies, from the marginal cofactors of the touched parameters
+    /// alone (no update of Q). Used to iterate the linearization point.
+    fn local_corrections(&self, block: &Block, context: &str) -> Result<(Vec<f64>, Vec<f64>)> {
+        let t = block.touched.len();
+        let r = block.bottom.nrows();
+        let mut d_t = Mat::<f64>::zeros(t, 1);
+        if r > 0 && t > 0 {
+            let c = block.bottom.subcols(0, t);
+            let l_b = block.bottom.subcols(t, 1);
+            let q_tt = Mat::from_fn(t, t, |a, b| {
+                self.cofactor(block.touched[a], block.touched[b])
+            });
+            let g = c * &q_tt; // r x t
+            let mut mm = Mat::<f64>::identity(r, r);
+            matmul(
+                mm.as_mut(),
+                Accum::Add,
+                g.as_ref(),
+                c.transpose(),
+                1.0,
+                Par::Seq,
+            );
+            let llt = mm
+                .llt(Side::Lower)
+                .map_err(|_| AdjustmentError::NotPositiveDefinite {
+                    context: format!("innovation matrix of `{context}`"),
+                })?;
+            let y = llt.solve(l_b);
+            matmul(
+                d_t.as_mut(),
+                Accum::Replace,
+                g.transpose(),
+                y.as_ref(),
+                -1.0,
+                Par::Seq,
+            );
+        }
+        let d_n = match &block.new {
+            Some((r_n, top)) => new_corrections(
+                r_n,
+                top,
+                d_t.col(0).iter().copied().collect::<Vec<_>>().as_slice(),
+            ),
+            None => Vec::new(),
+        };
+        Ok((d_t.col(0).iter().copied().collect(), d_n))
+    }
+
+    /// Steps 4 to 6 of DESIGN.md section 5 on an eliminated block.
+    fn commit(&mut self, block: Block, context: &str) -> Result<Absorbed> {
+        let u_old = self.x.len();
+        let Block {
+            touched,
+            new,
+            bottom,
+        } = block;
+        let t = touched.len();
+        let r = bottom.nrows();
+
+        // Step 4: gain-form update of the old parameters with the bottom block.
+        let mut increment = 0.0;
+        let mut d_o = vec![0.0; u_old];
+        if r > 0 {
+            let c = bottom.subcols(0, t);
+            let l_b = bottom.col(t);
+            if t == 0 {
+                increment = l_b.squared_norm_l2();
+            } else {
+                let q_t = self.gather_rows(&touched); // t x u_old
+                let flops = 2.0 * (r * t * u_old) as f64;
+                let mut g = Mat::<f64>::zeros(r, u_old); // C Q
+                matmul(
+                    g.as_mut(),
+                    Accum::Replace,
+                    c,
+                    q_t.as_ref(),
+                    1.0,
+                    par_for(flops),
+                );
+                let mut g_t = Mat::<f64>::zeros(r, t); // C Q_TT
+                for (k, &i) in touched.iter().enumerate() {
+                    g_t.col_mut(k).copy_from(g.col(i));
+                }
+                let mut mm = Mat::<f64>::identity(r, r);
+                matmul(
+                    mm.as_mut(),
+                    Accum::Add,
+                    g_t.as_ref(),
+                    c.transpose(),
+                    1.0,
+                    Par::Seq,
+                );
+                let llt =
+                    mm.llt(Side::Lower)
+                        .map_err(|_| AdjustmentError::NotPositiveDefinite {
+                            context: format!("innovation matrix of `{context}`"),
+                        })?;
+                let l = llt.L();
+                let mut z = l_b.to_owned().as_mat().to_owned();
+                solve_lower_triangular_in_place(l, z.as_mut(), Par::Seq);
+                solve_lower_triangular_in_place(l, g.as_mut(), par_for(flops));
+                // g now holds W = L^-1 C Q.
+                if !all_finite(g.as_ref()) || !all_finite(z.as_ref()) {
+                    return Err(AdjustmentError::NotFinite(format!(
+                        "update with `{context}`"
+                    )));
+                }
+                increment = z.col(0).squared_norm_l2();
+                let mut d = Mat::<f64>::zeros(u_old, 1);
+                matmul(
+                    d.as_mut(),
+                    Accum::Replace,
+                    g.transpose(),
+                    z.as_ref(),
+                    -1.0,
+                    Par::Seq,
+                );
+                tri_matmul(
+                    self.q.as_mut(),
+                    BlockStructure::TriangularLower,
+                    Accum::Add,
+                    g.transpose(),
+                    BlockStructure::Rectangular,
+                    g.as_ref(),
+                    BlockStructure::Rectangular,
+                    -1.0,
+                    par_for(flops * u_old as f64 / t as f64 / 2.0),
+                );
+                for ((xi, di), &dk) in self.x.iter_mut().zip(d_o.iter_mut()).zip(d.col(0).iter()) {
+                    *xi += dk;
+                    *di = dk;
+                }
+            }
+        }
+
+        // Step 5: append the new parameters from the top block.
+        if let Some((r_n, top)) = new {
+            let p = r_n.nrows();
+            let b = top.subcols(0, t);
+            let d_t: Vec<f64> = touched.iter().map(|&i| d_o[i]).collect();
+            let d_n = new_corrections(&r_n, &top, &d_t);
+            let q_t = self.gather_rows(&touched); // updated Q_oo rows, t x u_old
+            // Q_no = -R^-1 B Q_oo(T, :)
+            let mut q_no = Mat::<f64>::zeros(p, u_old);
+            matmul(
+                q_no.as_mut(),
+                Accum::Replace,
+                b,
+                q_t.as_ref(),
+                -1.0,
+                par_for((2 * p * t * u_old) as f64),
+            );
+            solve_upper_triangular_in_place(
+                r_n.as_ref(),
+                q_no.as_mut(),
+                par_for((p * p * u_old) as f64),
+            );
+            // Q_nn = R^-1 (I + B Q_TT B') R^-T
+            let mut q_tt = Mat::<f64>::zeros(t, t);
+            for (k, &i) in touched.iter().enumerate() {
+                q_tt.col_mut(k).copy_from(q_t.col(i));
+            }
+            let bq = b * &q_tt;
+            let mut s = Mat::<f64>::identity(p, p);
+            matmul(
+                s.as_mut(),
+                Accum::Add,
+                bq.as_ref(),
+                b.transpose(),
+                1.0,
+                Par::Seq,
+            );
+            solve_upper_triangular_in_place(r_n.as_ref(), s.as_mut(), Par::Seq);
+            let mut q_nn = s.transpose().to_owned();
+            solve_upper_triangular_in_place(r_n.as_ref(), q_nn.as_mut(), Par::Seq);
+            self.grow(u_old + p);
+            for col in 0..u_old {
+                for row in 0..p {
+                    self.q[(u_old + row, col)] = q_no[(row, col)];
+                }
+            }
+            for col in 0..p {
+                for row in col..p {
+                    self.q[(u_old + row, u_old + col)] =
+                        0.5 * (q_nn[(row, col)] + q_nn[(col, row)]);
+                }
+            }
+            self.x[u_old..u_old + p].copy_from_slice(&d_n);
+        }
+        self.vtpv += increment;
+        Ok(Absorbed {
+            vtpv: increment,
+            dof: r,
+        })
+    }
+
+    /// Rows `idx` of the full symmetric Q, gathered from its lower triangle.
+    fn gather_rows(&self, idx: &[usize]) -> Mat<f64> {
+        let u = self.q.nrows();
+        Mat::from_fn(idx.len(), u, |k, c| self.cofactor(idx[k], c))
+    }
+}
+
+/// A block of whitened rows after the elimination of its new parameters.
+struct Block {
+    /// Old parameters the rows touch, ascending.
+    touched: Vec<usize>,
+    /// `R_n` and the top rows `[B | l_t]`, when there are new parameters.
+    new: Option<(Mat<f64>, Mat<f64>)>,
+    /// The bottom rows `[C | l_b]`, unit weight.
+    bottom: Mat<f64>,
+}
+
+/// `d_n = -R_n^-1 (B d_T + l_t)` from the top rows `[B | l_t]`.
+fn new_corrections(r_n: &Mat<f64>, top: &Mat<f64>, d_t: &[f64]) -> Vec<f64> {
+    let p = r_n.nrows();
+    let t = d_t.len();
+    let mut rhs = Mat::from_fn(p, 1, |row, _| {
+        top[(row, t)] + (0..t).map(|k| top[(row, k)] * d_t[k]).sum::<f64>()
+    });
+    solve_upper_triangular_in_place(r_n.as_ref(), rhs.as_mut(), Par::Seq);
+    rhs.col(0).iter().map(|v| -v).collect()
+}
+
+fn all_finite(m: faer::MatRef<'_, f64>) -> bool {
+    (0..m.ncols()).all(|j| m.col(j).iter().all(|v| v.is_finite()))
+}

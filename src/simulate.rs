@@ -1,0 +1,484 @@
+//! Area surveys with known truth, following the paper's model.
+//!
+//! A grid of north-south and east-west routes crosses inside an area; every
+//! route runs on past its outermost crossing to a peripheral end point, so the
+//! ends are joined to the mesh by single lines (as the paper's constrained
+//! control is). Each route is run direct and, optionally, reverse. True
+//! system parameters are drawn from their priors and the observation noise
+//! from the weight model of DESIGN.md section 3, so an adjustment of the data
+//! is a fair test of the estimator. Blunders and control errors can be
+//! injected; the truth is written separately from the data set.
+
+use crate::dataset::{ControlRecord, Dataset, DatasetConfig};
+use crate::geodesy::metres_per_arcsec;
+use crate::model::{ControlRole, Direction, ModelConfig, Origin, PointInput, TraverseInput};
+use crate::params::Component;
+use chrono::{DateTime, Duration, Utc};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::StandardNormal;
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+
+/// A blunder added to one observation.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Blunder {
+    /// Traverse id.
+    pub traverse: String,
+    /// Point index in the traverse.
+    pub point: usize,
+    /// Which coordinate.
+    pub component: Component,
+    /// Size, metres (north or east).
+    pub metres: f64,
+}
+
+/// An error of the published coordinates of a control point (published minus true).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ControlError {
+    /// Station id.
+    pub station: String,
+    /// Published minus true, metres north.
+    pub d_north_m: f64,
+    /// Published minus true, metres east.
+    pub d_east_m: f64,
+}
+
+/// Where control errors go.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ControlErrorRule {
+    /// One check point, chosen by its station id.
+    Station(ControlError),
+    /// Every check point south of the middle latitude of the area.
+    SouthernChecks {
+        /// Published minus true, metres north.
+        d_north_m: f64,
+        /// Published minus true, metres east.
+        d_east_m: f64,
+    },
+}
+
+/// What to simulate.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SurveyPlan {
+    /// Network name.
+    pub network: String,
+    /// Number of north-south routes.
+    pub ns_routes: usize,
+    /// Number of east-west routes.
+    pub ew_routes: usize,
+    /// Stations between consecutive crossings (and on each lead-in line).
+    pub between: usize,
+    /// Run each route in reverse too.
+    pub reverse: bool,
+    /// Southern and northern edge of the area, degrees.
+    pub lat_range: (f64, f64),
+    /// Western and eastern edge of the area, degrees.
+    pub lon_range: (f64, f64),
+    /// Travel speed between stations, km/h.
+    pub speed_kmh: f64,
+    /// Time between zero-velocity updates while moving, minutes.
+    pub zupt_interval_min: f64,
+    /// Duration of one ZUPT stop, seconds.
+    pub zupt_stop_s: f64,
+    /// Time spent at each station, seconds.
+    pub station_stop_s: f64,
+    /// Every k-th peripheral end point is a constraint (0: none; the first
+    /// route end is always one so that the network has a datum to check).
+    pub constraint_every: usize,
+    /// Every k-th interior crossing is a check point (0: none).
+    pub check_every: usize,
+    /// Sigma of the noise of published check coordinates, metres.
+    pub check_noise_m: f64,
+    /// Blunders to inject.
+    pub blunders: Vec<Blunder>,
+    /// Control errors to inject into check points.
+    pub control_errors: Vec<ControlErrorRule>,
+    /// Random seed.
+    pub seed: u64,
+    /// Model whose priors and weights generate the data.
+    pub model: ModelConfig,
+}
+
+impl Default for SurveyPlan {
+    fn default() -> Self {
+        Self {
+            network: "simulated".into(),
+            ns_routes: 3,
+            ew_routes: 3,
+            between: 1,
+            reverse: true,
+            lat_range: (49.0, 49.6),
+            lon_range: (-98.6, -97.4),
+            speed_kmh: 150.0,
+            zupt_interval_min: 4.0,
+            zupt_stop_s: 20.0,
+            station_stop_s: 60.0,
+            constraint_every: 2,
+            check_every: 2,
+            check_noise_m: 0.05,
+            blunders: Vec::new(),
+            control_errors: Vec::new(),
+            seed: 1,
+            model: ModelConfig::default(),
+        }
+    }
+}
+
+impl SurveyPlan {
+    /// The paper's test, modelled: 12 routes (7 north-south, 5 east-west) run
+    /// direct and reverse across 49-50 N, 97-100 W, constraints only on
+    /// peripheral end points, interior check points whose published
+    /// coordinates carry the control errors the paper found: the southern
+    /// series about 1.2 m south, and one point 2 m east.
+    pub fn manitoba_like() -> Self {
+        Self {
+            network: "manitoba-like".into(),
+            ns_routes: 7,
+            ew_routes: 5,
+            between: 1,
+            reverse: true,
+            lat_range: (49.0, 50.0),
+            lon_range: (-100.0, -97.0),
+            speed_kmh: 180.0,
+            constraint_every: 3,
+            check_every: 2,
+            check_noise_m: 0.05,
+            control_errors: vec![
+                ControlErrorRule::SouthernChecks {
+                    d_north_m: -1.2,
+                    d_east_m: 0.0,
+                },
+                ControlErrorRule::Station(ControlError {
+                    station: "X0400".into(),
+                    d_north_m: 0.0,
+                    d_east_m: 2.0,
+                }),
+            ],
+            seed: 1980,
+            ..Self::default()
+        }
+    }
+}
+
+/// True values of one traverse's system parameters (model units).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct TrueSystemParameters {
+    /// S_phi.
+    pub scale_lat: f64,
+    /// S_lambda.
+    pub scale_lon: f64,
+    /// theta_n.
+    pub misalignment_n: f64,
+    /// theta_e.
+    pub misalignment_e: f64,
+    /// a, arcseconds.
+    pub schuler_amplitude_arcsec: f64,
+}
+
+/// True coordinates of a station.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct TruePosition {
+    /// Latitude, degrees.
+    pub lat: f64,
+    /// Longitude, degrees.
+    pub lon: f64,
+}
+
+/// The truth behind a simulated data set.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Truth {
+    /// The plan that made it.
+    pub plan: SurveyPlan,
+    /// True station coordinates.
+    pub stations: BTreeMap<String, TruePosition>,
+    /// True system parameters per traverse.
+    pub traverses: BTreeMap<String, TrueSystemParameters>,
+    /// Injected blunders.
+    pub blunders: Vec<Blunder>,
+    /// Injected control errors (published minus true), per check point.
+    pub control_errors: Vec<ControlError>,
+}
+
+struct Route {
+    id: String,
+    direction: Direction,
+    stations: Vec<String>,
+}
+
+fn normal(rng: &mut ChaCha8Rng) -> f64 {
+    rng.sample(StandardNormal)
+}
+
+fn distance_km(a: TruePosition, b: TruePosition) -> f64 {
+    let (north, east) = metres_per_arcsec(0.5 * (a.lat + b.lat));
+    let dn = (b.lat - a.lat) * 3600.0 * north;
+    let de = (b.lon - a.lon) * 3600.0 * east;
+    dn.hypot(de) / 1000.0
+}
+
+/// Simulates a survey: the data set and its truth.
+///
+/// ```
+/// use isnet::simulate::{simulate, SurveyPlan};
+/// let (data, truth) = simulate(&SurveyPlan::default());
+/// assert_eq!(data.traverses.len(), 12); // 3 + 3 routes, direct and reverse
+/// assert_eq!(truth.traverses.len(), 12);
+/// ```
+pub fn simulate(plan: &SurveyPlan) -> (Dataset, Truth) {
+    let mut rng = ChaCha8Rng::seed_from_u64(plan.seed);
+    let (lat0, lat1) = plan.lat_range;
+    let (lon0, lon1) = plan.lon_range;
+    let ns = plan.ns_routes.max(1);
+    let ew = plan.ew_routes.max(1);
+    let route_lon = |i: usize| lon0 + (i as f64 + 0.5) * (lon1 - lon0) / ns as f64;
+    let route_lat = |j: usize| lat0 + (j as f64 + 0.5) * (lat1 - lat0) / ew as f64;
+
+    let mut stations: BTreeMap<String, TruePosition> = BTreeMap::new();
+    let mut peripheral = Vec::new();
+    let mut crossings = Vec::new();
+    let mut routes = Vec::new();
+    let k = plan.between;
+    // Stations along a line of `nodes` (fixed positions), with `k` between each pair.
+    let lay = |prefix: &str,
+               nodes: &[(String, TruePosition)],
+               stations: &mut BTreeMap<String, TruePosition>| {
+        let mut ids = Vec::new();
+        for (n, (id, pos)) in nodes.iter().enumerate() {
+            if n > 0 {
+                let prev = nodes[n - 1].1;
+                for b in 1..=k {
+                    let f = b as f64 / (k + 1) as f64;
+                    let sid = format!("{prefix}-{n:02}{b}");
+                    stations.insert(
+                        sid.clone(),
+                        TruePosition {
+                            lat: prev.lat + f * (pos.lat - prev.lat),
+                            lon: prev.lon + f * (pos.lon - prev.lon),
+                        },
+                    );
+                    ids.push(sid);
+                }
+            }
+            stations.insert(id.clone(), *pos);
+            ids.push(id.clone());
+        }
+        ids
+    };
+    for i in 0..ns {
+        let lon = route_lon(i);
+        let mut nodes = vec![(format!("PS{i:02}"), TruePosition { lat: lat0, lon })];
+        for j in 0..ew {
+            nodes.push((
+                format!("X{i:02}{j:02}"),
+                TruePosition {
+                    lat: route_lat(j),
+                    lon,
+                },
+            ));
+        }
+        nodes.push((format!("PN{i:02}"), TruePosition { lat: lat1, lon }));
+        peripheral.push(nodes[0].0.clone());
+        peripheral.push(nodes[nodes.len() - 1].0.clone());
+        let ids = lay(&format!("N{i:02}"), &nodes, &mut stations);
+        routes.push(Route {
+            id: format!("NS{i:02}"),
+            direction: Direction::NS,
+            stations: ids,
+        });
+    }
+    for j in 0..ew {
+        let lat = route_lat(j);
+        let mut nodes = vec![(format!("PW{j:02}"), TruePosition { lat, lon: lon0 })];
+        for i in 0..ns {
+            let id = format!("X{i:02}{j:02}");
+            nodes.push((
+                id.clone(),
+                TruePosition {
+                    lat,
+                    lon: route_lon(i),
+                },
+            ));
+            crossings.push(id);
+        }
+        nodes.push((format!("PE{j:02}"), TruePosition { lat, lon: lon1 }));
+        peripheral.push(nodes[0].0.clone());
+        peripheral.push(nodes[nodes.len() - 1].0.clone());
+        let ids = lay(&format!("E{j:02}"), &nodes, &mut stations);
+        routes.push(Route {
+            id: format!("EW{j:02}"),
+            direction: Direction::EW,
+            stations: ids,
+        });
+    }
+    crossings.sort();
+
+    // Control: constraints on peripheral points, check points on crossings.
+    let model = plan.model;
+    let mut control = Vec::new();
+    let mut constraint_set = std::collections::HashSet::new();
+    for (n, id) in peripheral.iter().enumerate() {
+        if n == 0 || (plan.constraint_every > 0 && n % plan.constraint_every == 0) {
+            let t = stations[id];
+            let s = model.control_sigma_arcsec;
+            control.push(ControlRecord {
+                station: id.clone(),
+                lat: t.lat + s * normal(&mut rng) / 3600.0,
+                lon: t.lon + s * normal(&mut rng) / 3600.0,
+                sigma_arcsec: Some(s),
+                sigma_lat_arcsec: None,
+                sigma_lon_arcsec: None,
+                role: ControlRole::Constraint,
+            });
+            constraint_set.insert(id.clone());
+        }
+    }
+    let mid_lat = 0.5 * (lat0 + lat1);
+    let mut control_errors = Vec::new();
+    if plan.check_every > 0 {
+        for (n, id) in crossings.iter().enumerate() {
+            if n % plan.check_every != 0 {
+                continue;
+            }
+            let t = stations[id];
+            let (mut dn, mut de) = (0.0, 0.0);
+            for rule in &plan.control_errors {
+                match rule {
+                    ControlErrorRule::SouthernChecks {
+                        d_north_m,
+                        d_east_m,
+                    } if t.lat < mid_lat => {
+                        dn = *d_north_m;
+                        de = *d_east_m;
+                    }
+                    ControlErrorRule::Station(e) if e.station == *id => {
+                        dn = e.d_north_m;
+                        de = e.d_east_m;
+                    }
+                    _ => {}
+                }
+            }
+            let (north, east) = metres_per_arcsec(t.lat);
+            let noise_n = plan.check_noise_m * normal(&mut rng);
+            let noise_e = plan.check_noise_m * normal(&mut rng);
+            if dn != 0.0 || de != 0.0 {
+                control_errors.push(ControlError {
+                    station: id.clone(),
+                    d_north_m: dn,
+                    d_east_m: de,
+                });
+            }
+            control.push(ControlRecord {
+                station: id.clone(),
+                lat: t.lat + (dn + noise_n) / north / 3600.0,
+                lon: t.lon + (de + noise_e) / east / 3600.0,
+                sigma_arcsec: None,
+                sigma_lat_arcsec: None,
+                sigma_lon_arcsec: None,
+                role: ControlRole::Check,
+            });
+        }
+    }
+
+    // Runs: direct, then reverse, each after the previous one.
+    let start: DateTime<Utc> = DateTime::parse_from_rfc3339("1980-06-10T14:00:00Z")
+        .expect("fixed start time")
+        .with_timezone(&Utc);
+    let mut clock = start;
+    let mut traverses = Vec::new();
+    let mut true_params = BTreeMap::new();
+    let omega = model.schuler_omega_per_s();
+    for route in &routes {
+        let runs: Vec<(String, Vec<String>)> = if plan.reverse {
+            let mut rev = route.stations.clone();
+            rev.reverse();
+            vec![
+                (format!("{}-D", route.id), route.stations.clone()),
+                (format!("{}-R", route.id), rev),
+            ]
+        } else {
+            vec![(format!("{}-D", route.id), route.stations.clone())]
+        };
+        for (id, seq) in runs {
+            let p = TrueSystemParameters {
+                scale_lat: model.prior_sigma.scale * normal(&mut rng),
+                scale_lon: model.prior_sigma.scale * normal(&mut rng),
+                misalignment_n: model.prior_sigma.misalignment * normal(&mut rng),
+                misalignment_e: model.prior_sigma.misalignment * normal(&mut rng),
+                schuler_amplitude_arcsec: model.prior_sigma.schuler_amplitude_arcsec
+                    * normal(&mut rng),
+            };
+            true_params.insert(id.clone(), p);
+            let origin = if constraint_set.contains(&seq[0]) {
+                Origin::Control
+            } else {
+                Origin::Smoothed
+            };
+            let s0 = stations[&seq[0]];
+            let mut elapsed = 0.0_f64;
+            let mut points = Vec::new();
+            for (n, sid) in seq.iter().enumerate() {
+                let pos = stations[sid];
+                if n > 0 {
+                    let hours = distance_km(stations[&seq[n - 1]], pos) / plan.speed_kmh;
+                    let zupts = (hours * 60.0 / plan.zupt_interval_min).floor();
+                    elapsed +=
+                        (hours * 3600.0 + zupts * plan.zupt_stop_s + plan.station_stop_s).round();
+                }
+                let (s_lat, s_lon) = model.observation_sigmas(route.direction, origin, elapsed);
+                let dphi = (pos.lat - s0.lat) * 3600.0;
+                let dlam = (pos.lon - s0.lon) * 3600.0;
+                let mut lat = pos.lat * 3600.0
+                    + p.scale_lat * dphi
+                    + p.misalignment_n * dlam
+                    + s_lat * normal(&mut rng);
+                let mut lon = pos.lon * 3600.0
+                    + p.scale_lon * dlam
+                    + p.misalignment_e * dphi
+                    + p.schuler_amplitude_arcsec * (omega * elapsed).sin()
+                    + s_lon * normal(&mut rng);
+                let (north, east) = metres_per_arcsec(pos.lat);
+                for b in plan
+                    .blunders
+                    .iter()
+                    .filter(|b| b.traverse == id && b.point == n)
+                {
+                    match b.component {
+                        Component::Lat => lat += b.metres / north,
+                        Component::Lon => lon += b.metres / east,
+                    }
+                }
+                points.push(PointInput {
+                    station: sid.clone(),
+                    time: (clock + Duration::seconds(elapsed as i64))
+                        .to_rfc3339_opts(chrono::SecondsFormat::Secs, true),
+                    lat: lat / 3600.0,
+                    lon: lon / 3600.0,
+                });
+            }
+            clock += Duration::seconds(elapsed as i64 + 1800);
+            traverses.push(TraverseInput {
+                id,
+                direction: Some(route.direction),
+                origin: Some(origin),
+                points,
+            });
+        }
+    }
+    let dataset = Dataset {
+        network: plan.network.clone(),
+        config: DatasetConfig { model },
+        control,
+        traverses,
+    };
+    let truth = Truth {
+        plan: plan.clone(),
+        stations,
+        traverses: true_params,
+        blunders: plan.blunders.clone(),
+        control_errors,
+    };
+    (dataset, truth)
+}

@@ -1,0 +1,111 @@
+//! Chi-square tests of the adjustment (DESIGN.md section 6).
+
+use serde::{Deserialize, Serialize};
+use statrs::distribution::{ChiSquared, ContinuousCDF};
+
+/// Significance level of the global test (two-sided).
+pub const GLOBAL_TEST_ALPHA: f64 = 0.05;
+/// Significance level of the innovation test of an arriving traverse.
+pub const INNOVATION_ALPHA: f64 = 0.01;
+/// Critical value of the w-test (Baarda data snooping, alpha 0.001 two-sided).
+pub const W_CRITICAL: f64 = 3.29;
+/// Redundancy number below which an observation is uncontrolled and has no w.
+pub const MIN_REDUNDANCY: f64 = 1e-6;
+
+/// Upper-tail probability P(chi2_dof > value); 1 for dof 0.
+///
+/// ```
+/// // The median of chi-square with 2 dof is 2 ln 2.
+/// let p = isnet::stats::chi_square_sf(2.0 * 2f64.ln(), 2);
+/// assert!((p - 0.5).abs() < 1e-12);
+/// ```
+pub fn chi_square_sf(value: f64, dof: usize) -> f64 {
+    if dof == 0 {
+        return 1.0;
+    }
+    let d = ChiSquared::new(dof as f64).expect("positive dof");
+    d.sf(value.max(0.0))
+}
+
+/// Quantile of chi-square with `dof` degrees of freedom.
+///
+/// ```
+/// let q = isnet::stats::chi_square_quantile(0.95, 2);
+/// assert!((q - (-2.0 * 0.05f64.ln())).abs() < 1e-9);
+/// ```
+pub fn chi_square_quantile(p: f64, dof: usize) -> f64 {
+    if dof == 0 {
+        return 0.0;
+    }
+    ChiSquared::new(dof as f64)
+        .expect("positive dof")
+        .inverse_cdf(p)
+}
+
+/// The global test of v'Pv against chi-square with dof degrees of freedom.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct GlobalTest {
+    /// Significance level, two-sided.
+    pub alpha: f64,
+    /// Lower critical value of v'Pv; null without redundancy.
+    pub lower: Option<f64>,
+    /// Upper critical value of v'Pv; null without redundancy.
+    pub upper: Option<f64>,
+    /// Whether v'Pv lies between them (true without redundancy).
+    pub passed: bool,
+}
+
+impl GlobalTest {
+    /// Tests `vtpv` with `dof` degrees of freedom at [`GLOBAL_TEST_ALPHA`].
+    ///
+    /// ```
+    /// let t = isnet::stats::GlobalTest::new(100.0, 100);
+    /// assert!(t.passed);
+    /// assert!((t.lower.unwrap() - 74.22).abs() < 0.01 && (t.upper.unwrap() - 129.56).abs() < 0.01);
+    /// ```
+    pub fn new(vtpv: f64, dof: i64) -> Self {
+        if dof <= 0 {
+            return Self {
+                alpha: GLOBAL_TEST_ALPHA,
+                lower: None,
+                upper: None,
+                passed: true,
+            };
+        }
+        let dof = dof as usize;
+        let lower = chi_square_quantile(GLOBAL_TEST_ALPHA / 2.0, dof);
+        let upper = chi_square_quantile(1.0 - GLOBAL_TEST_ALPHA / 2.0, dof);
+        Self {
+            alpha: GLOBAL_TEST_ALPHA,
+            lower: Some(lower),
+            upper: Some(upper),
+            passed: (lower..=upper).contains(&vtpv),
+        }
+    }
+}
+
+/// The innovation test of one arriving traverse.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Innovation {
+    /// The traverse's increment of v'Pv.
+    pub vtpv: f64,
+    /// Its degrees of freedom: rows minus new station parameters.
+    pub dof: usize,
+    /// P(chi2_dof > vtpv).
+    pub p_value: f64,
+    /// Whether the traverse passed at [`INNOVATION_ALPHA`].
+    pub passed: bool,
+}
+
+impl Innovation {
+    /// Tests an increment of v'Pv with `dof` degrees of freedom.
+    pub fn new(vtpv: f64, dof: usize) -> Self {
+        let p_value = chi_square_sf(vtpv, dof);
+        Self {
+            vtpv,
+            dof,
+            p_value,
+            passed: p_value >= INNOVATION_ALPHA,
+        }
+    }
+}

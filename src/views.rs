@@ -1,0 +1,543 @@
+//! What a network's solution looks like on the wire (API.md).
+//!
+//! Stations, traverses with their system parameters and residuals, quality,
+//! check points and covariance blocks, computed from the current estimate and
+//! its cofactor matrix. Sigmas are a priori (unit-weight sigma 1); the quality
+//! summary gives sigma0^2 for scaling. North and east metres use GRS80 radii
+//! of curvature at the station's adjusted latitude.
+
+use crate::geodesy::{ErrorEllipse, metres_per_arcsec};
+use crate::model::{ControlRole, Direction, Origin};
+use crate::network::Network;
+use crate::observation::traverse_rows;
+use crate::params::{Component, PPM, ParamKey, SystemParameter};
+use crate::stats::{GlobalTest, Innovation, MIN_REDUNDANCY, W_CRITICAL};
+use serde::{Deserialize, Serialize};
+use std::collections::HashMap;
+
+/// The published coordinates of a station's control record.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ControlSummary {
+    /// Constraint or check.
+    pub role: ControlRole,
+    /// Published latitude, degrees.
+    pub lat: f64,
+    /// Published longitude, degrees.
+    pub lon: f64,
+}
+
+/// An adjusted station.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StationView {
+    /// Station id.
+    pub station: String,
+    /// Adjusted latitude, degrees.
+    pub lat: f64,
+    /// Adjusted longitude, degrees.
+    pub lon: f64,
+    /// Sigma of latitude, arcseconds.
+    pub sigma_lat_arcsec: f64,
+    /// Sigma of longitude, arcseconds.
+    pub sigma_lon_arcsec: f64,
+    /// Sigma north, metres.
+    pub sigma_north_m: f64,
+    /// Sigma east, metres.
+    pub sigma_east_m: f64,
+    /// Standard error ellipse (and its 95 % axes).
+    pub ellipse: ErrorEllipse,
+    /// The station's control record, if any.
+    pub control: Option<ControlSummary>,
+    /// Traverses that observe the station, in order of arrival.
+    pub traverses: Vec<String>,
+}
+
+/// Value and sigma of a dimensionless system parameter.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Estimate {
+    /// Estimated value.
+    pub value: f64,
+    /// Its sigma.
+    pub sigma: f64,
+}
+
+/// Value and sigma of the Schuler amplitude.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct AngleEstimate {
+    /// Estimated amplitude, arcseconds.
+    pub value_arcsec: f64,
+    /// Its sigma, arcseconds.
+    pub sigma_arcsec: f64,
+}
+
+/// The five system parameters of a traverse.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct SystemParameters {
+    /// Latitude scale factor S_phi.
+    pub scale_lat: Estimate,
+    /// Longitude scale factor S_lambda.
+    pub scale_lon: Estimate,
+    /// Misalignment theta_n.
+    pub misalignment_n: Estimate,
+    /// Misalignment theta_e.
+    pub misalignment_e: Estimate,
+    /// Schuler amplitude a.
+    pub schuler_amplitude: AngleEstimate,
+}
+
+/// Residuals of one observed point: adjusted observation minus observed.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Residual {
+    /// Station id.
+    pub station: String,
+    /// Observation time as posted.
+    pub time: String,
+    /// Latitude residual, arcseconds.
+    pub v_lat_arcsec: f64,
+    /// Longitude residual, arcseconds.
+    pub v_lon_arcsec: f64,
+    /// Latitude residual, metres north.
+    pub v_north_m: f64,
+    /// Longitude residual, metres east.
+    pub v_east_m: f64,
+    /// Standardized latitude residual (w-test); null where uncontrolled.
+    pub w_lat: Option<f64>,
+    /// Standardized longitude residual; null where uncontrolled.
+    pub w_lon: Option<f64>,
+    /// Redundancy number of the latitude observation.
+    pub r_lat: f64,
+    /// Redundancy number of the longitude observation.
+    pub r_lon: f64,
+    /// |w_lat| exceeds the critical value 3.29.
+    pub flagged_lat: bool,
+    /// |w_lon| exceeds the critical value 3.29.
+    pub flagged_lon: bool,
+}
+
+/// A traverse as listed.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TraverseSummary {
+    /// Traverse id.
+    pub id: String,
+    /// Direction used for the weights.
+    pub direction: Direction,
+    /// Origin kind used for the weights.
+    pub origin: Origin,
+    /// Network revision at which it was accepted.
+    pub added_revision: u64,
+    /// Number of points.
+    pub points: usize,
+    /// Number of observations (2 per point).
+    pub observations: usize,
+    /// Stations it brought into the solution.
+    pub new_stations: Vec<String>,
+    /// Its innovation test on arrival.
+    pub innovation: Innovation,
+}
+
+/// A traverse with its estimated system parameters and residuals.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TraverseView {
+    /// Traverse id.
+    pub id: String,
+    /// Direction used for the weights.
+    pub direction: Direction,
+    /// Origin kind used for the weights.
+    pub origin: Origin,
+    /// Network revision of the solution shown.
+    pub revision: u64,
+    /// Network revision at which it was accepted.
+    pub added_revision: u64,
+    /// Its innovation test on arrival.
+    pub innovation: Innovation,
+    /// The five system parameters.
+    pub parameters: SystemParameters,
+    /// One entry per point.
+    pub residuals: Vec<Residual>,
+}
+
+/// The largest standardized residual of the network.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct MaxAbsW {
+    /// |w|.
+    pub value: f64,
+    /// Traverse of the observation.
+    pub traverse: String,
+    /// Station of the observation.
+    pub station: String,
+    /// `lat` or `lon`.
+    pub component: Component,
+}
+
+/// The quality summary dashboards poll.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Quality {
+    /// Network name.
+    pub network: String,
+    /// Revision.
+    pub revision: u64,
+    /// Number of traverses.
+    pub traverses: usize,
+    /// Number of stations in the solution.
+    pub stations: usize,
+    /// Traverse observations n1.
+    pub observations: usize,
+    /// Prior observations n2.
+    pub prior_observations: usize,
+    /// Parameters u.
+    pub parameters: usize,
+    /// Degrees of freedom n1 + n2 - u.
+    pub dof: i64,
+    /// Weighted sum of squared residuals.
+    pub vtpv: f64,
+    /// A posteriori variance of unit weight; null without redundancy.
+    pub sigma0_squared: Option<f64>,
+    /// The global chi-square test.
+    pub global_test: GlobalTest,
+    /// The largest |w|; null when no observation is controlled.
+    pub max_abs_w: Option<MaxAbsW>,
+    /// Time of the last change, RFC 3339.
+    pub updated_at: String,
+}
+
+/// One check point: published minus adjusted.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CheckPoint {
+    /// Station id.
+    pub station: String,
+    /// Published minus adjusted latitude, metres north.
+    pub d_north_m: f64,
+    /// Published minus adjusted longitude, metres east.
+    pub d_east_m: f64,
+    /// Sigma of the adjusted position, north, metres.
+    pub sigma_north_m: f64,
+    /// Sigma of the adjusted position, east, metres.
+    pub sigma_east_m: f64,
+}
+
+/// The check-point table as the paper reports it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CheckPoints {
+    /// Every check point reached by a traverse.
+    pub points: Vec<CheckPoint>,
+    /// RMS of d_north; null without points.
+    pub rms_north_m: Option<f64>,
+    /// RMS of d_east.
+    pub rms_east_m: Option<f64>,
+    /// Mean of d_north.
+    pub mean_north_m: Option<f64>,
+    /// Mean of d_east.
+    pub mean_east_m: Option<f64>,
+    /// RMS of d_north after removing its mean.
+    pub rms_after_mean_north_m: Option<f64>,
+    /// RMS of d_east after removing its mean.
+    pub rms_after_mean_east_m: Option<f64>,
+}
+
+/// A block of the covariance matrix in model units.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CovarianceBlock {
+    /// Parameter names, as asked.
+    pub params: Vec<String>,
+    /// Model unit of each parameter.
+    pub units: Vec<String>,
+    /// Cofactor (a priori covariance) matrix.
+    pub matrix: Vec<Vec<f64>>,
+}
+
+/// A view could not be built because a name is unknown.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum ViewError {
+    /// The parameter name does not parse.
+    BadName(String),
+    /// The parameter is not in the solution.
+    UnknownParameter(String),
+}
+
+fn station_traverses(net: &Network) -> HashMap<&str, Vec<String>> {
+    let mut map: HashMap<&str, Vec<String>> = HashMap::new();
+    for t in net.traverses() {
+        for p in &t.points {
+            let list = map.entry(p.station.as_str()).or_default();
+            if list.last() != Some(&t.id) {
+                list.push(t.id.clone());
+            }
+        }
+    }
+    map
+}
+
+fn station_view(net: &Network, id: &str, traverses: Vec<String>) -> Option<StationView> {
+    let s = net.solution();
+    let i = s.params().station(id)?;
+    let lat = s.value(i) / 3600.0;
+    let lon = s.value(i + 1) / 3600.0;
+    let (north, east) = metres_per_arcsec(lat);
+    let (sl, sn) = (s.sigma(i), s.sigma(i + 1));
+    let ellipse = ErrorEllipse::from_covariance(
+        s.cofactor(i, i) * north * north,
+        s.cofactor(i + 1, i + 1) * east * east,
+        s.cofactor(i, i + 1) * north * east,
+    );
+    Some(StationView {
+        station: id.into(),
+        lat,
+        lon,
+        sigma_lat_arcsec: sl,
+        sigma_lon_arcsec: sn,
+        sigma_north_m: sl * north,
+        sigma_east_m: sn * east,
+        ellipse,
+        control: net.controls().get(id).map(|c| ControlSummary {
+            role: c.role,
+            lat: c.lat,
+            lon: c.lon,
+        }),
+        traverses,
+    })
+}
+
+/// One adjusted station.
+pub fn station(net: &Network, id: &str) -> Option<StationView> {
+    let traverses = net
+        .traverses()
+        .filter(|t| t.points.iter().any(|p| p.station == id))
+        .map(|t| t.id.clone())
+        .collect();
+    station_view(net, id, traverses)
+}
+
+/// Every adjusted station, in order of entry.
+pub fn stations(net: &Network) -> Vec<StationView> {
+    let mut map = station_traverses(net);
+    net.solution()
+        .params()
+        .stations()
+        .iter()
+        .filter_map(|id| station_view(net, id, map.remove(id.as_str()).unwrap_or_default()))
+        .collect()
+}
+
+/// The residuals of a traverse at the current estimate, with w-tests.
+pub fn residuals(net: &Network, id: &str) -> Option<Vec<Residual>> {
+    let t = net.traverse(id)?;
+    let s = net.solution();
+    let rows = traverse_rows(net.model(), t, s.params(), |i| s.value(i));
+    let tested = |k: usize| {
+        let row = &rows[k];
+        let var = row.sigma * row.sigma;
+        let qvv = var - s.quadratic_form(&row.coefficients);
+        let r = qvv / var;
+        let w = (r >= MIN_REDUNDANCY).then(|| row.misclosure / qvv.sqrt());
+        (row.misclosure, w, r.max(0.0))
+    };
+    Some(
+        t.points
+            .iter()
+            .enumerate()
+            .map(|(j, p)| {
+                let (v_lat, w_lat, r_lat) = tested(2 * j);
+                let (v_lon, w_lon, r_lon) = tested(2 * j + 1);
+                let i = s
+                    .params()
+                    .station(&p.station)
+                    .expect("station of a stored traverse");
+                let (north, east) = metres_per_arcsec(s.value(i) / 3600.0);
+                Residual {
+                    station: p.station.clone(),
+                    time: p.time.clone(),
+                    v_lat_arcsec: v_lat,
+                    v_lon_arcsec: v_lon,
+                    v_north_m: v_lat * north,
+                    v_east_m: v_lon * east,
+                    w_lat,
+                    w_lon,
+                    r_lat,
+                    r_lon,
+                    flagged_lat: w_lat.is_some_and(|w| w.abs() > W_CRITICAL),
+                    flagged_lon: w_lon.is_some_and(|w| w.abs() > W_CRITICAL),
+                }
+            })
+            .collect(),
+    )
+}
+
+/// The estimated system parameters of a traverse in model units.
+pub fn system_parameters(net: &Network, id: &str) -> Option<SystemParameters> {
+    let s = net.solution();
+    let first = s.params().traverse(id)?;
+    let est = |p: SystemParameter| {
+        let i = first + p.offset();
+        Estimate {
+            value: s.value(i) / PPM,
+            sigma: s.sigma(i) / PPM,
+        }
+    };
+    let i = first + SystemParameter::SchulerAmplitude.offset();
+    Some(SystemParameters {
+        scale_lat: est(SystemParameter::ScaleLat),
+        scale_lon: est(SystemParameter::ScaleLon),
+        misalignment_n: est(SystemParameter::MisalignmentN),
+        misalignment_e: est(SystemParameter::MisalignmentE),
+        schuler_amplitude: AngleEstimate {
+            value_arcsec: s.value(i),
+            sigma_arcsec: s.sigma(i),
+        },
+    })
+}
+
+/// A traverse with parameters and residuals.
+pub fn traverse(net: &Network, id: &str) -> Option<TraverseView> {
+    let t = net.traverse(id)?;
+    let record = net.record(id)?;
+    Some(TraverseView {
+        id: t.id.clone(),
+        direction: t.direction,
+        origin: t.origin,
+        revision: net.revision(),
+        added_revision: record.revision,
+        innovation: record.innovation,
+        parameters: system_parameters(net, id)?,
+        residuals: residuals(net, id)?,
+    })
+}
+
+/// Every traverse, in order of arrival.
+pub fn traverse_summaries(net: &Network) -> Vec<TraverseSummary> {
+    net.traverses()
+        .filter_map(|t| {
+            let r = net.record(&t.id)?;
+            Some(TraverseSummary {
+                id: t.id.clone(),
+                direction: t.direction,
+                origin: t.origin,
+                added_revision: r.revision,
+                points: t.points.len(),
+                observations: r.observations,
+                new_stations: r.new_stations.clone(),
+                innovation: r.innovation,
+            })
+        })
+        .collect()
+}
+
+/// The quality summary.
+pub fn quality(net: &Network) -> Quality {
+    let s = net.solution();
+    let mut max_abs_w: Option<MaxAbsW> = None;
+    for t in net.traverses() {
+        for r in residuals(net, &t.id).unwrap_or_default() {
+            for (w, component) in [(r.w_lat, Component::Lat), (r.w_lon, Component::Lon)] {
+                let Some(w) = w else { continue };
+                if max_abs_w.as_ref().is_none_or(|m| w.abs() > m.value) {
+                    max_abs_w = Some(MaxAbsW {
+                        value: w.abs(),
+                        traverse: t.id.clone(),
+                        station: r.station.clone(),
+                        component,
+                    });
+                }
+            }
+        }
+    }
+    Quality {
+        network: net.name().into(),
+        revision: net.revision(),
+        traverses: net.traverse_count(),
+        stations: s.params().stations().len(),
+        observations: s.n1(),
+        prior_observations: s.n2(),
+        parameters: s.parameter_count(),
+        dof: s.dof(),
+        vtpv: s.vtpv(),
+        sigma0_squared: s.sigma0_squared(),
+        global_test: GlobalTest::new(s.vtpv(), s.dof()),
+        max_abs_w,
+        updated_at: net
+            .updated_at()
+            .to_rfc3339_opts(chrono::SecondsFormat::Secs, true),
+    }
+}
+
+fn rms(v: &[f64]) -> f64 {
+    (v.iter().map(|x| x * x).sum::<f64>() / v.len() as f64).sqrt()
+}
+
+/// Published minus adjusted at every check point reached by a traverse.
+pub fn checkpoints(net: &Network) -> CheckPoints {
+    let s = net.solution();
+    let points: Vec<CheckPoint> = net
+        .controls()
+        .values()
+        .filter(|c| c.role == ControlRole::Check)
+        .filter_map(|c| {
+            let i = s.params().station(&c.station)?;
+            let (north, east) = metres_per_arcsec(s.value(i) / 3600.0);
+            Some(CheckPoint {
+                station: c.station.clone(),
+                d_north_m: (c.lat * 3600.0 - s.value(i)) * north,
+                d_east_m: (c.lon * 3600.0 - s.value(i + 1)) * east,
+                sigma_north_m: s.sigma(i) * north,
+                sigma_east_m: s.sigma(i + 1) * east,
+            })
+        })
+        .collect();
+    if points.is_empty() {
+        return CheckPoints {
+            points,
+            rms_north_m: None,
+            rms_east_m: None,
+            mean_north_m: None,
+            mean_east_m: None,
+            rms_after_mean_north_m: None,
+            rms_after_mean_east_m: None,
+        };
+    }
+    let n: Vec<f64> = points.iter().map(|p| p.d_north_m).collect();
+    let e: Vec<f64> = points.iter().map(|p| p.d_east_m).collect();
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+    let (mn, me) = (mean(&n), mean(&e));
+    let n0: Vec<f64> = n.iter().map(|x| x - mn).collect();
+    let e0: Vec<f64> = e.iter().map(|x| x - me).collect();
+    CheckPoints {
+        rms_north_m: Some(rms(&n)),
+        rms_east_m: Some(rms(&e)),
+        mean_north_m: Some(mn),
+        mean_east_m: Some(me),
+        rms_after_mean_north_m: Some(rms(&n0)),
+        rms_after_mean_east_m: Some(rms(&e0)),
+        points,
+    }
+}
+
+/// The covariance block of named parameters, in model units.
+pub fn covariance(net: &Network, names: &[String]) -> Result<CovarianceBlock, ViewError> {
+    let s = net.solution();
+    let mut idx = Vec::with_capacity(names.len());
+    let mut factors = Vec::with_capacity(names.len());
+    let mut units = Vec::with_capacity(names.len());
+    for name in names {
+        let key = ParamKey::parse(name).ok_or_else(|| ViewError::BadName(name.clone()))?;
+        let i = s
+            .params()
+            .index(&key)
+            .ok_or_else(|| ViewError::UnknownParameter(name.clone()))?;
+        idx.push(i);
+        factors.push(key.internal_per_model_unit());
+        units.push(key.model_unit().to_string());
+    }
+    let matrix = idx
+        .iter()
+        .zip(&factors)
+        .map(|(&i, fi)| {
+            idx.iter()
+                .zip(&factors)
+                .map(|(&j, fj)| s.cofactor(i, j) / (fi * fj))
+                .collect()
+        })
+        .collect();
+    Ok(CovarianceBlock {
+        params: names.to_vec(),
+        units,
+        matrix,
+    })
+}

@@ -1,0 +1,96 @@
+//! Shared helpers of the integration tests: comparisons of two solutions of
+//! the same network by name, with the tolerances of DESIGN.md section 5.
+
+#![allow(dead_code)]
+
+use isnet::geodesy::metres_per_arcsec;
+use isnet::params::ParamKey;
+use isnet::solution::Solution;
+
+/// Largest differences between two solutions of one network.
+#[derive(Debug, Default)]
+pub struct Agreement {
+    /// Largest horizontal coordinate difference, metres.
+    pub max_coord_m: f64,
+    /// Largest coordinate difference over its sigma.
+    pub max_coord_sigma: f64,
+    /// Largest relative difference of a station sigma.
+    pub max_sigma_rel: f64,
+    /// Largest difference of a system parameter over its sigma.
+    pub max_system_sigma: f64,
+}
+
+/// Compares `a` against the reference `b`, matching parameters by name.
+pub fn agreement(a: &Solution, b: &Solution) -> Agreement {
+    assert_eq!(a.parameter_count(), b.parameter_count(), "same parameters");
+    let mut out = Agreement::default();
+    for id in b.params().stations() {
+        let i = a.params().station(id).expect("station in both");
+        let j = b.params().station(id).unwrap();
+        let (north, east) = metres_per_arcsec(b.value(j) / 3600.0);
+        for (k, scale) in [(0, north), (1, east)] {
+            let d = (a.value(i + k) - b.value(j + k)).abs();
+            out.max_coord_m = out.max_coord_m.max(d * scale);
+            out.max_coord_sigma = out.max_coord_sigma.max(d / b.sigma(j + k));
+            let rel = (a.sigma(i + k) - b.sigma(j + k)).abs() / b.sigma(j + k);
+            out.max_sigma_rel = out.max_sigma_rel.max(rel);
+        }
+    }
+    for k in 0..b.parameter_count() {
+        if let ParamKey::System(..) = b.params().key(k) {
+            let i = a.params().index(b.params().key(k)).unwrap();
+            let d = (a.value(i) - b.value(k)).abs() / b.sigma(k);
+            out.max_system_sigma = out.max_system_sigma.max(d);
+        }
+    }
+    out
+}
+
+/// Asserts the agreement of a sequential solution with the converged batch
+/// solution that DESIGN.md section 5 promises: coordinates within 1 cm and
+/// 0.5 % of their sigma (the only difference is the linearization point of
+/// each traverse), sigmas within 0.2 %, dof exactly, sigma0^2 within 0.1 %.
+pub fn assert_sequential_matches_batch(seq: &Solution, batch: &Solution, what: &str) {
+    let g = agreement(seq, batch);
+    assert!(
+        g.max_coord_m < 0.01,
+        "{what}: coordinates differ by {:.4} m",
+        g.max_coord_m
+    );
+    assert!(
+        g.max_coord_sigma < 0.005,
+        "{what}: coordinates differ by {:.5} sigma",
+        g.max_coord_sigma
+    );
+    assert!(
+        g.max_sigma_rel < 0.002,
+        "{what}: sigmas differ by {:.5} relative",
+        g.max_sigma_rel
+    );
+    assert_eq!(seq.dof(), batch.dof(), "{what}: dof");
+    if let (Some(s), Some(b)) = (seq.sigma0_squared(), batch.sigma0_squared()) {
+        assert!(
+            (s - b).abs() <= 1e-3 * b,
+            "{what}: sigma0^2 {s} against {b}"
+        );
+    }
+}
+
+/// Asserts agreement after a re-solve: both are converged batch solutions of
+/// the same data from different starting points, so coordinates agree to
+/// 0.01 mm (DESIGN.md), far above the 1e-9" convergence threshold.
+pub fn assert_resolved_matches_batch(solved: &Solution, batch: &Solution, what: &str) {
+    let g = agreement(solved, batch);
+    assert!(
+        g.max_coord_m < 1e-5,
+        "{what}: coordinates differ by {:.3e} m",
+        g.max_coord_m
+    );
+    assert!(
+        g.max_sigma_rel < 1e-9,
+        "{what}: sigmas differ by {:.3e} relative",
+        g.max_sigma_rel
+    );
+    assert_eq!(solved.dof(), batch.dof());
+    assert!((solved.vtpv() - batch.vtpv()).abs() <= 1e-9 * batch.vtpv().max(1.0));
+}
