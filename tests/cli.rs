@@ -1,0 +1,75 @@
+//! The `isnet` binary end to end.
+
+use std::process::Command;
+
+fn isnet() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_isnet"))
+}
+
+#[test]
+fn adjust_prints_the_solution_of_a_fixture() {
+    let out = isnet()
+        .args(["adjust", "-q", "fixtures/manitoba-like.json"])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["stations"].as_array().unwrap().len(), 141);
+    assert_eq!(v["traverses"].as_array().unwrap().len(), 24);
+    assert_eq!(v["quality"]["dof"], 438);
+    assert!(v["checkpoints"]["points"].as_array().unwrap().len() >= 15);
+    assert!(v["traverses"][0]["residuals"][1]["w_lat"].is_number());
+}
+
+#[test]
+fn malformed_data_sets_exit_2_with_a_message() {
+    let dir = tempfile::tempdir().unwrap();
+    let cases = [
+        ("{not json", "malformed"),
+        (
+            r#"{"network": "x", "traverses": [{"id": "T", "points": []}]}"#,
+            "at least two points",
+        ),
+        (r#"{"network": "x", "traverses": 3}"#, "malformed"),
+    ];
+    for (text, needle) in cases {
+        let path = dir.path().join("bad.json");
+        std::fs::write(&path, text).unwrap();
+        let out = isnet().arg("adjust").arg(&path).output().unwrap();
+        assert_eq!(out.status.code(), Some(2), "{text}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains(needle), "{text}: {err}");
+        assert!(!err.contains("panicked"));
+    }
+    let out = isnet()
+        .args(["adjust", "/nonexistent.json"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+}
+
+#[test]
+fn simulate_reproduces_the_committed_fixture() {
+    let dir = tempfile::tempdir().unwrap();
+    let (data, truth) = (dir.path().join("d.json"), dir.path().join("t.json"));
+    let out = isnet()
+        .args(["simulate", "--preset", "manitoba-like", "--out"])
+        .arg(&data)
+        .arg("--truth")
+        .arg(&truth)
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    assert_eq!(
+        std::fs::read_to_string(&data).unwrap(),
+        include_str!("../fixtures/manitoba-like.json")
+    );
+    assert_eq!(
+        std::fs::read_to_string(&truth).unwrap(),
+        include_str!("../fixtures/manitoba-like.truth.json")
+    );
+}
