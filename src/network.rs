@@ -168,12 +168,7 @@ impl Network {
         let was_constraint = old.is_some_and(|c| c.role == ControlRole::Constraint);
         let is_constraint = control.role == ControlRole::Constraint;
         if was_constraint {
-            let mut entries: Vec<Entry> = self
-                .entries
-                .iter()
-                .filter(|e| **e != Entry::Constraint(station.into()))
-                .cloned()
-                .collect();
+            let mut entries = self.entries_without(&Entry::Constraint(station.into()));
             if is_constraint {
                 entries.push(Entry::Constraint(station.into()));
             }
@@ -198,12 +193,7 @@ impl Network {
             .get(station)
             .ok_or_else(|| AdjustmentError::UnknownControl(station.into()))?;
         if control.role == ControlRole::Constraint {
-            let entries = self
-                .entries
-                .iter()
-                .filter(|e| **e != Entry::Constraint(station.into()))
-                .cloned()
-                .collect();
+            let entries = self.entries_without(&Entry::Constraint(station.into()));
             let mut controls = self.controls.clone();
             controls.remove(station);
             self.rebuild_with(entries, controls, self.traverses.clone())?;
@@ -248,12 +238,7 @@ impl Network {
         if !self.traverses.contains_key(id) {
             return Err(AdjustmentError::UnknownTraverse(id.into()));
         }
-        let entries = self
-            .entries
-            .iter()
-            .filter(|e| **e != Entry::Traverse(id.into()))
-            .cloned()
-            .collect();
+        let entries = self.entries_without(&Entry::Traverse(id.into()));
         let mut traverses = self.traverses.clone();
         traverses.remove(id);
         self.rebuild_with(entries, self.controls.clone(), traverses)?;
@@ -284,6 +269,14 @@ impl Network {
     pub fn batch_reference(&self) -> Result<Solution> {
         let items = self.observed(&self.entries);
         batch::adjust(&self.model, &items, None).map(|(s, _)| s)
+    }
+
+    fn entries_without(&self, entry: &Entry) -> Vec<Entry> {
+        self.entries
+            .iter()
+            .filter(|e| *e != entry)
+            .cloned()
+            .collect()
     }
 
     fn observed<'a>(&'a self, entries: &'a [Entry]) -> Vec<Observed<'a>> {

@@ -482,3 +482,61 @@ pub fn simulate(plan: &SurveyPlan) -> (Dataset, Truth) {
     };
     (dataset, truth)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn blunders_and_control_errors_land_where_asked() {
+        let clean = SurveyPlan::default();
+        let mut dirty = clean.clone();
+        dirty.blunders.push(Blunder {
+            traverse: "NS01-D".into(),
+            point: 0,
+            component: Component::Lat,
+            metres: 2.5,
+        });
+        dirty
+            .control_errors
+            .push(ControlErrorRule::Station(ControlError {
+                station: "X0000".into(),
+                d_north_m: 0.0,
+                d_east_m: 2.0,
+            }));
+        let (a, _) = simulate(&clean);
+        let (b, truth) = simulate(&dirty);
+        let find = |d: &Dataset| {
+            d.traverses
+                .iter()
+                .find(|t| t.id == "NS01-D")
+                .unwrap()
+                .points[0]
+                .clone()
+        };
+        let (pa, pb) = (find(&a), find(&b));
+        let (north, _) = metres_per_arcsec(pa.lat);
+        // Same seed, same noise: the only difference is the blunder.
+        assert!(((pb.lat - pa.lat) * 3600.0 * north - 2.5).abs() < 1e-6);
+        assert_eq!(pa.lon, pb.lon);
+        let ca = a.control.iter().find(|c| c.station == "X0000").unwrap();
+        let cb = b.control.iter().find(|c| c.station == "X0000").unwrap();
+        let (_, east) = metres_per_arcsec(ca.lat);
+        assert!(((cb.lon - ca.lon) * 3600.0 * east - 2.0).abs() < 1e-6);
+        assert_eq!(truth.control_errors.len(), 1);
+    }
+
+    #[test]
+    fn observations_follow_the_weight_model_and_times_increase() {
+        let (data, _) = simulate(&SurveyPlan::default());
+        for t in &data.traverses {
+            let tr = crate::model::Traverse::from_input(t, |_| false).unwrap();
+            assert!(
+                tr.points
+                    .windows(2)
+                    .all(|w| w[1].elapsed_s > w[0].elapsed_s)
+            );
+            assert_eq!(tr.direction, t.direction.unwrap());
+        }
+    }
+}

@@ -65,25 +65,34 @@ fn build(ds: &Dataset, order: &[usize], late: &[bool]) -> Network {
     net
 }
 
-/// A random survey entered in a random order, with each constraint put
-/// before the traverses or after the last one that reaches it.
-fn random_network(
-    seed: u64,
-    (ns, ew, between): (usize, usize, usize),
-    reverse: bool,
-    speed: f64,
-    constraint_every: usize,
-    shuffle: &[u32],
-    late: &[bool],
-) -> Network {
+/// The shape of a random survey and the order of its entry: seed, grid
+/// (north-south routes, east-west routes, stations between crossings), speed,
+/// which end points are constraints, a shuffle of the traverses and, per
+/// constraint, whether it comes before everything or after its last traverse.
+type Shape = (u64, (usize, usize, usize), f64, usize, Vec<u32>, Vec<bool>);
+
+fn shapes() -> impl Strategy<Value = Shape> {
+    (
+        0u64..1_000_000,
+        (1usize..4, 1usize..4, 0usize..3),
+        60.0f64..250.0,
+        1usize..5,
+        prop::collection::vec(any::<u32>(), 24),
+        prop::collection::vec(any::<bool>(), 1..6),
+    )
+}
+
+/// A random survey of `shape`, entered as the shape says.
+fn random_network(shape: &Shape, reverse: bool) -> Network {
+    let (seed, (ns, ew, between), speed, constraint_every, shuffle, late) = shape;
     let plan = SurveyPlan {
-        ns_routes: ns,
-        ew_routes: ew,
-        between,
+        ns_routes: *ns,
+        ew_routes: *ew,
+        between: *between,
         reverse,
-        speed_kmh: speed,
-        constraint_every,
-        seed,
+        speed_kmh: *speed,
+        constraint_every: *constraint_every,
+        seed: *seed,
         ..SurveyPlan::default()
     };
     let (ds, _) = simulate(&plan);
@@ -98,15 +107,8 @@ proptest! {
     /// Area surveys as the paper runs them: every route direct and reverse.
     /// DESIGN.md's tolerances hold as they stand.
     #[test]
-    fn random_area_surveys_sequential_equals_batch(
-        seed in 0u64..1_000_000,
-        grid in (1usize..4, 1usize..4, 0usize..3),
-        speed in 60.0f64..250.0,
-        constraint_every in 1usize..5,
-        shuffle in prop::collection::vec(any::<u32>(), 24),
-        late in prop::collection::vec(any::<bool>(), 1..6),
-    ) {
-        let net = random_network(seed, grid, true, speed, constraint_every, &shuffle, &late);
+    fn random_area_surveys_sequential_equals_batch(shape in shapes()) {
+        let net = random_network(&shape, true);
         let batch = net.batch_reference().unwrap();
         assert_sequential_matches_batch(net.solution(), &batch, "random area survey");
         let mut solved = net.clone();
@@ -121,15 +123,8 @@ proptest! {
     /// sigma), so the absolute bound is 2 cm here; the relative bound of
     /// DESIGN.md (0.5 % of sigma) and all the others hold unchanged.
     #[test]
-    fn random_weak_networks_sequential_equals_batch(
-        seed in 0u64..1_000_000,
-        grid in (1usize..4, 1usize..4, 0usize..3),
-        speed in 60.0f64..250.0,
-        constraint_every in 1usize..5,
-        shuffle in prop::collection::vec(any::<u32>(), 24),
-        late in prop::collection::vec(any::<bool>(), 1..6),
-    ) {
-        let net = random_network(seed, grid, false, speed, constraint_every, &shuffle, &late);
+    fn random_weak_networks_sequential_equals_batch(shape in shapes()) {
+        let net = random_network(&shape, false);
         let batch = net.batch_reference().unwrap();
         let g = common::agreement(net.solution(), &batch);
         prop_assert!(g.max_coord_m < 0.02, "coordinates differ by {:.4} m", g.max_coord_m);
