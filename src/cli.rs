@@ -36,6 +36,39 @@ pub enum Command {
     },
     /// Simulate an area survey with known truth.
     Simulate(Box<SimulateArgs>),
+    /// Run the REST service on an embedded SQLite store.
+    Serve {
+        /// Address to listen on (loopback by default).
+        #[arg(long, default_value = "127.0.0.1:8080")]
+        listen: std::net::SocketAddr,
+        /// Data directory of the store.
+        #[arg(long, default_value = "./isnet-data")]
+        data: PathBuf,
+        /// Largest request body, bytes.
+        #[arg(long, default_value_t = crate::http::Limits::default().body_bytes)]
+        max_body_bytes: usize,
+        /// Most points in one traverse.
+        #[arg(long, default_value_t = crate::http::Limits::default().max_points)]
+        max_points: usize,
+        /// Most networks on the server.
+        #[arg(long, default_value_t = crate::http::Limits::default().max_networks)]
+        max_networks: usize,
+        /// Longest time a request may take, seconds.
+        #[arg(long, default_value_t = crate::http::Limits::default().request_timeout.as_secs())]
+        request_timeout_s: u64,
+    },
+    /// Post a data set to a running service: network, control, then the
+    /// traverses in order. Re-running skips what the server already has.
+    Post {
+        /// The data set (JSON, API.md "Offline").
+        dataset: PathBuf,
+        /// The service's base URL.
+        #[arg(long, default_value = "http://127.0.0.1:8080")]
+        url: String,
+        /// Suppress the progress bar.
+        #[arg(long, short)]
+        quiet: bool,
+    },
 }
 
 /// A simulation preset.
@@ -223,6 +256,62 @@ pub fn run(cli: Cli) -> ExitCode {
                 Err(e) => {
                     eprintln!("isnet: {}: {e}", dataset.display());
                     ExitCode::from(2)
+                }
+            }
+        }
+        Command::Serve {
+            listen,
+            data,
+            max_body_bytes,
+            max_points,
+            max_networks,
+            request_timeout_s,
+        } => {
+            crate::telemetry::init();
+            let limits = crate::http::Limits {
+                body_bytes: max_body_bytes,
+                max_points,
+                max_networks,
+                request_timeout: std::time::Duration::from_secs(request_timeout_s),
+            };
+            match crate::serve::run(listen, &data, limits) {
+                Ok(()) => ExitCode::SUCCESS,
+                Err(e) => {
+                    eprintln!("isnet: {e}");
+                    ExitCode::FAILURE
+                }
+            }
+        }
+        Command::Post {
+            dataset,
+            url,
+            quiet,
+        } => {
+            let text = match std::fs::read_to_string(&dataset) {
+                Ok(t) => t,
+                Err(e) => {
+                    eprintln!("isnet: cannot read {}: {e}", dataset.display());
+                    return ExitCode::from(2);
+                }
+            };
+            let ds = match Dataset::from_json(&text) {
+                Ok(ds) => ds,
+                Err(e) => {
+                    eprintln!("isnet: {}: {e}", dataset.display());
+                    return ExitCode::from(2);
+                }
+            };
+            match crate::client::post(&ds, &url, quiet) {
+                Ok(s) => {
+                    eprintln!(
+                        "isnet: {} traverses posted, {} already there, {} control records",
+                        s.posted, s.skipped, s.control
+                    );
+                    ExitCode::SUCCESS
+                }
+                Err(e) => {
+                    eprintln!("isnet: {e}");
+                    ExitCode::FAILURE
                 }
             }
         }

@@ -28,23 +28,36 @@
 //! - [`stats`]: chi-square tests.
 //! - [`dataset`]: the offline data set format and `isnet adjust`.
 //! - [`simulate`]: area surveys with known truth.
+//! - [`store`]: the embedded SQLite store: networks and their journals.
+//! - [`service`]: a served network (network, posted answers, history) and
+//!   how journal entries apply to it.
+//! - [`http`]: the REST service of API.md: router, handlers, errors, state.
+//! - [`telemetry`]: logging and request tracing.
+//! - [`serve`]: `isnet serve`: start-up, listening, graceful shutdown.
+//! - [`client`]: `isnet post`, the field client.
 //! - [`cli`]: the `isnet` command line.
 //!
-//! The numerical core (everything but [`cli`]) has no async runtime and no
-//! HTTP in it; it fails with [`error::AdjustmentError`] and does not panic on
+//! The numerical core ([`model`] to [`simulate`]) has no async runtime and
+//! no HTTP in it; it fails with [`error::AdjustmentError`] and does not panic on
 //! client input.
 
 pub mod batch;
 pub mod cli;
+pub mod client;
 pub mod dataset;
 pub mod error;
 pub mod geodesy;
+pub mod http;
 pub mod model;
 pub mod network;
 pub mod observation;
 pub mod params;
 pub mod sequential;
+pub mod serve;
+pub mod service;
 pub mod simulate;
 pub mod solution;
 pub mod stats;
+pub mod store;
+pub mod telemetry;
 pub mod views;

@@ -114,9 +114,10 @@ impl Network {
         self.updated_at = at;
     }
 
+    /// Advances the revision. The time of the change is the caller's to set
+    /// ([`Network::set_updated_at`]), so that a replay can reproduce it.
     fn bump(&mut self) {
         self.revision += 1;
-        self.updated_at = Utc::now();
     }
 
     /// The current solution.

@@ -1,0 +1,117 @@
+//! `isnet post`: the field client. Puts the network and its control, then
+//! posts the traverses in order with a progress bar, stopping at the first
+//! error with the server's message. Re-running after an interruption skips
+//! what the server already has (identical re-posts answer 200).
+
+use crate::dataset::Dataset;
+use indicatif::{ProgressBar, ProgressStyle};
+use serde_json::{Value, json};
+
+/// What a run of the client did.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct PostSummary {
+    /// Traverses the server accepted now (201).
+    pub posted: usize,
+    /// Traverses the server already had (200).
+    pub skipped: usize,
+    /// Control records sent.
+    pub control: usize,
+}
+
+fn agent() -> ureq::Agent {
+    ureq::Agent::config_builder()
+        .http_status_as_error(false)
+        .build()
+        .into()
+}
+
+fn send(
+    agent: &ureq::Agent,
+    method: &str,
+    url: &str,
+    body: &Value,
+) -> Result<(u16, Value), String> {
+    let req = match method {
+        "PUT" => agent.put(url),
+        _ => agent.post(url),
+    };
+    let mut resp = req
+        .send_json(body)
+        .map_err(|e| format!("{method} {url}: {e}"))?;
+    let status = resp.status().as_u16();
+    let value: Value = resp.body_mut().read_json().unwrap_or(Value::Null);
+    if status >= 400 {
+        let msg = value["error"]["message"]
+            .as_str()
+            .unwrap_or("no message")
+            .to_string();
+        let code = value["error"]["code"].as_str().unwrap_or("unknown");
+        return Err(format!("{method} {url}: {status} {code}: {msg}"));
+    }
+    Ok((status, value))
+}
+
+/// Posts a data set to the server at `base` (e.g. `http://127.0.0.1:8080`).
+pub fn post(dataset: &Dataset, base: &str, quiet: bool) -> Result<PostSummary, String> {
+    let agent = agent();
+    let base = base.trim_end_matches('/');
+    let net = &dataset.network;
+    let mut summary = PostSummary::default();
+    let model = serde_json::to_value(dataset.config.model).expect("model serializes");
+    send(
+        &agent,
+        "PUT",
+        &format!("{base}/v1/networks/{net}"),
+        &json!({ "model": model }),
+    )?;
+    for c in &dataset.control {
+        let body = serde_json::to_value(c.body()).expect("control serializes");
+        send(
+            &agent,
+            "PUT",
+            &format!("{base}/v1/networks/{net}/control/{}", c.station),
+            &body,
+        )?;
+        summary.control += 1;
+    }
+    let bar = if quiet {
+        ProgressBar::hidden()
+    } else {
+        ProgressBar::new(dataset.traverses.len() as u64)
+    };
+    bar.set_style(
+        ProgressStyle::with_template(
+            "{msg:>8} [{bar:40}] {pos}/{len} traverses ({elapsed}, eta {eta})",
+        )
+        .expect("static template")
+        .progress_chars("=> "),
+    );
+    bar.set_message("posting");
+    for t in &dataset.traverses {
+        let body = serde_json::to_value(t).expect("traverse serializes");
+        let (status, answer) = send(
+            &agent,
+            "POST",
+            &format!("{base}/v1/networks/{net}/traverses"),
+            &body,
+        )
+        .inspect_err(|_| bar.abandon())?;
+        if status == 201 {
+            summary.posted += 1;
+            if answer["innovation"]["passed"] == false {
+                bar.println(format!(
+                    "warning: traverse {} fails its innovation test (v'Pv {:.2}, dof {}, p {:.2e})",
+                    t.id,
+                    answer["innovation"]["vtpv"].as_f64().unwrap_or(f64::NAN),
+                    answer["innovation"]["dof"],
+                    answer["innovation"]["p_value"].as_f64().unwrap_or(f64::NAN)
+                ));
+            }
+        } else {
+            summary.skipped += 1;
+        }
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    Ok(summary)
+}

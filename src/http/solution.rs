@@ -1,0 +1,162 @@
+//! Reads of the solution (stations, covariance, quality, check points,
+//! history) and `POST .../solve`.
+
+use super::{ApiError, AppState, tagged};
+use crate::store::JournalEntry;
+use crate::views::{self, ViewError};
+use axum::extract::{Path, Query, State};
+use axum::http::{HeaderMap, StatusCode};
+use axum::response::{IntoResponse, Response};
+use axum::routing::{get, post};
+use axum::{Json, Router};
+use serde::Deserialize;
+use serde_json::json;
+
+/// Routes of this module.
+pub fn router() -> Router<AppState> {
+    Router::new()
+        .route("/v1/networks/{network}/stations", get(stations))
+        .route("/v1/networks/{network}/stations/{station}", get(station))
+        .route("/v1/networks/{network}/covariance", get(covariance))
+        .route("/v1/networks/{network}/quality", get(quality))
+        .route("/v1/networks/{network}/checkpoints", get(checkpoints))
+        .route("/v1/networks/{network}/history", get(history))
+        .route("/v1/networks/{network}/solve", post(solve))
+}
+
+#[tracing::instrument(skip(state, headers))]
+async fn stations(
+    State(state): State<AppState>,
+    Path(network): Path<String>,
+    headers: HeaderMap,
+) -> Result<Response, ApiError> {
+    let snap = state.snapshot(&network)?;
+    Ok(tagged(&headers, &snap, || views::stations(&snap.network)))
+}
+
+#[tracing::instrument(skip(state, headers))]
+async fn station(
+    State(state): State<AppState>,
+    Path((network, station)): Path<(String, String)>,
+    headers: HeaderMap,
+) -> Result<Response, ApiError> {
+    let snap = state.snapshot(&network)?;
+    let view = views::station(&snap.network, &station).ok_or_else(|| {
+        ApiError::new(
+            StatusCode::NOT_FOUND,
+            "station_not_found",
+            format!("no station `{station}` in the solution"),
+        )
+        .with_details(json!({"station": station}))
+    })?;
+    Ok(tagged(&headers, &snap, || view))
+}
+
+/// Query of `GET .../covariance`.
+#[derive(Debug, Deserialize)]
+struct CovarianceQuery {
+    params: Option<String>,
+}
+
+#[tracing::instrument(skip(state, headers, query))]
+async fn covariance(
+    State(state): State<AppState>,
+    Path(network): Path<String>,
+    query: Result<Query<CovarianceQuery>, axum::extract::rejection::QueryRejection>,
+    headers: HeaderMap,
+) -> Result<Response, ApiError> {
+    let snap = state.snapshot(&network)?;
+    let names: Vec<String> = query
+        .ok()
+        .and_then(|q| q.0.params)
+        .map(|p| {
+            p.split(',')
+                .map(str::trim)
+                .filter(|s| !s.is_empty())
+                .map(String::from)
+                .collect()
+        })
+        .unwrap_or_default();
+    if names.is_empty() {
+        return Err(ApiError::new(
+            StatusCode::BAD_REQUEST,
+            "missing_params",
+            "give the parameters as ?params=station/<id>/lat,traverse/<id>/scale_lat,...",
+        ));
+    }
+    if names.len() > 1000 {
+        return Err(ApiError::new(
+            StatusCode::BAD_REQUEST,
+            "too_many_params",
+            "at most 1000 parameters per request",
+        ));
+    }
+    let block = views::covariance(&snap.network, &names).map_err(|e| match e {
+        ViewError::BadName(n) => ApiError::new(
+            StatusCode::BAD_REQUEST,
+            "bad_parameter_name",
+            format!(
+                "`{n}` is not a parameter name (station/<id>/lat|lon, traverse/<id>/<parameter>)"
+            ),
+        )
+        .with_details(json!({"param": n})),
+        ViewError::UnknownParameter(n) => ApiError::new(
+            StatusCode::NOT_FOUND,
+            "parameter_not_found",
+            format!("`{n}` is not in the solution"),
+        )
+        .with_details(json!({"param": n})),
+    })?;
+    Ok(tagged(&headers, &snap, || block))
+}
+
+#[tracing::instrument(skip(state, headers))]
+async fn quality(
+    State(state): State<AppState>,
+    Path(network): Path<String>,
+    headers: HeaderMap,
+) -> Result<Response, ApiError> {
+    let snap = state.snapshot(&network)?;
+    Ok(tagged(&headers, &snap, || views::quality(&snap.network)))
+}
+
+#[tracing::instrument(skip(state, headers))]
+async fn checkpoints(
+    State(state): State<AppState>,
+    Path(network): Path<String>,
+    headers: HeaderMap,
+) -> Result<Response, ApiError> {
+    let snap = state.snapshot(&network)?;
+    Ok(tagged(&headers, &snap, || {
+        views::checkpoints(&snap.network)
+    }))
+}
+
+#[tracing::instrument(skip(state, headers))]
+async fn history(
+    State(state): State<AppState>,
+    Path(network): Path<String>,
+    headers: HeaderMap,
+) -> Result<Response, ApiError> {
+    let snap = state.snapshot(&network)?;
+    Ok(tagged(&headers, &snap, || snap.history.clone()))
+}
+
+#[tracing::instrument(skip(state))]
+async fn solve(
+    State(state): State<AppState>,
+    Path(network): Path<String>,
+) -> Result<Response, ApiError> {
+    let answer = state
+        .write(&network, move |s| {
+            let report = s.solve()?;
+            let answer = json!({
+                "quality": views::quality(&s.network),
+                "max_change_m": report.max_change_m,
+                "iterations": report.iterations,
+            });
+            Ok((Some(JournalEntry::Solve), answer))
+        })
+        .await?;
+    Ok(Json(answer).into_response())
+}

@@ -1,0 +1,93 @@
+//! `isnet serve`: open the store, replay it, listen, shut down gracefully.
+
+use crate::http::{AppState, Limits, StartError, app};
+use crate::store::Store;
+use std::net::SocketAddr;
+use std::path::Path;
+use std::time::Duration;
+use tokio::net::TcpListener;
+
+/// How long in-flight requests may take to finish after a shutdown signal.
+pub const DRAIN_TIMEOUT: Duration = Duration::from_secs(10);
+
+/// Opens the store in `data` and loads every network (blocking).
+pub fn open_state(data: &Path, limits: Limits) -> Result<AppState, StartError> {
+    let store = Store::open(data)?;
+    tracing::info!(path = %store.path().display(), "store opened");
+    AppState::load(store, limits)
+}
+
+/// Serves `state` on `listener` until `shutdown` resolves, then drains
+/// in-flight requests for at most [`DRAIN_TIMEOUT`].
+pub async fn serve_until(
+    listener: TcpListener,
+    state: AppState,
+    shutdown: impl std::future::Future<Output = ()> + Send + 'static,
+) -> std::io::Result<()> {
+    let (tx, rx) = tokio::sync::oneshot::channel::<()>();
+    let server = axum::serve(listener, app(state)).with_graceful_shutdown(async move {
+        shutdown.await;
+        let _ = tx.send(());
+    });
+    let drain = async move {
+        if rx.await.is_ok() {
+            tokio::time::sleep(DRAIN_TIMEOUT).await;
+        } else {
+            std::future::pending::<()>().await;
+        }
+    };
+    tokio::select! {
+        result = server => result,
+        _ = drain => {
+            tracing::warn!("drain timeout reached; closing remaining connections");
+            Ok(())
+        }
+    }
+}
+
+/// Resolves on ctrl-c or SIGTERM.
+pub async fn shutdown_signal() {
+    let ctrl_c = async {
+        let _ = tokio::signal::ctrl_c().await;
+    };
+    #[cfg(unix)]
+    let terminate = async {
+        match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
+            Ok(mut s) => {
+                s.recv().await;
+            }
+            Err(_) => std::future::pending::<()>().await,
+        }
+    };
+    #[cfg(not(unix))]
+    let terminate = std::future::pending::<()>();
+    tokio::select! {
+        _ = ctrl_c => {},
+        _ = terminate => {},
+    }
+    tracing::info!("shutdown signal received; draining");
+}
+
+/// The whole `isnet serve`: returns an error message for the exit status.
+pub fn run(listen: SocketAddr, data: &Path, limits: Limits) -> Result<(), String> {
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()
+        .map_err(|e| e.to_string())?;
+    runtime.block_on(async {
+        let data = data.to_path_buf();
+        let state = tokio::task::spawn_blocking(move || open_state(&data, limits))
+            .await
+            .map_err(|e| e.to_string())?
+            .map_err(|e| e.to_string())?;
+        let listener = TcpListener::bind(listen)
+            .await
+            .map_err(|e| format!("cannot listen on {listen}: {e}"))?;
+        let addr = listener.local_addr().map_err(|e| e.to_string())?;
+        println!("isnet listening on http://{addr}");
+        tracing::info!(%addr, "listening");
+        serve_until(listener, state, shutdown_signal())
+            .await
+            .map_err(|e| e.to_string())
+    })
+}

@@ -1,0 +1,195 @@
+//! A network as the service keeps it: the [`Network`] itself, the answers
+//! given to posted traverses (for idempotent re-posts) and the per-revision
+//! history dashboards plot. Every accepted change is a [`JournalEntry`];
+//! applying the journal in order rebuilds exactly this state.
+//!
+//! Synchronous and free of HTTP: the web layer clones a state, applies a
+//! change to the clone on a blocking thread, commits the entry to the store
+//! and only then publishes the clone.
+
+use crate::error::AdjustmentError;
+use crate::model::{ModelConfig, Traverse, TraverseInput};
+use crate::network::{Change, Network, SolveReport};
+use crate::stats::Innovation;
+use crate::store::{JournalEntry, JournalRow};
+use crate::views;
+use serde::{Deserialize, Serialize};
+use std::collections::HashMap;
+
+/// One revision of a network, as the history lists it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct HistoryEntry {
+    /// Revision.
+    pub revision: u64,
+    /// The traverse this revision added; null for other changes.
+    pub traverse: Option<String>,
+    /// sigma0^2 after the change; null without redundancy.
+    pub sigma0_squared: Option<f64>,
+    /// Degrees of freedom after the change.
+    pub dof: i64,
+    /// Largest station sigma (north or east), metres.
+    pub max_station_sigma_m: f64,
+    /// The innovation test of the added traverse; null for other changes.
+    pub innovation: Option<Innovation>,
+}
+
+/// What was answered when a traverse was accepted.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Posted {
+    /// The body as posted.
+    pub input: TraverseInput,
+    /// The 201 answer.
+    pub result: serde_json::Value,
+}
+
+/// A served network.
+#[derive(Debug, Clone)]
+pub struct ServedNetwork {
+    /// The network and its solution.
+    pub network: Network,
+    /// Accepted traverse bodies and answers, by id.
+    pub posted: HashMap<String, Posted>,
+    /// One entry per revision, oldest first.
+    pub history: Vec<HistoryEntry>,
+}
+
+/// The answer to an accepted traverse (API.md, `POST .../traverses`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TraverseAccepted {
+    /// Network name.
+    pub network: String,
+    /// Revision after the traverse.
+    pub revision: u64,
+    /// Traverse id.
+    pub traverse: String,
+    /// Stations that entered the solution with it.
+    pub new_stations: Vec<String>,
+    /// Its observation count.
+    pub observations: usize,
+    /// Its innovation test on arrival.
+    pub innovation: Innovation,
+    /// Quality after it.
+    pub quality: views::Quality,
+}
+
+impl ServedNetwork {
+    /// An empty network.
+    pub fn new(name: &str, model: ModelConfig) -> Result<Self, AdjustmentError> {
+        Ok(Self {
+            network: Network::new(name, model)?,
+            posted: HashMap::new(),
+            history: Vec::new(),
+        })
+    }
+
+    /// Rebuilds a network from its journal.
+    pub fn replay(
+        name: &str,
+        model: ModelConfig,
+        rows: &[JournalRow],
+    ) -> Result<Self, (i64, AdjustmentError)> {
+        let mut s = Self::new(name, model).map_err(|e| (0, e))?;
+        for row in rows {
+            if let Ok(at) = chrono::DateTime::parse_from_rfc3339(&row.at) {
+                s.network.set_updated_at(at.with_timezone(&chrono::Utc));
+            }
+            s.apply(&row.entry).map_err(|e| (row.seq, e))?;
+        }
+        Ok(s)
+    }
+
+    /// Applies a journaled change. Returns whether it changed anything.
+    pub fn apply(&mut self, entry: &JournalEntry) -> Result<Change, AdjustmentError> {
+        match entry {
+            JournalEntry::PutControl { station, control } => {
+                let change = self.network.put_control(station, control)?;
+                if change == Change::Applied {
+                    self.record(None, None);
+                }
+                Ok(change)
+            }
+            JournalEntry::DeleteControl { station } => {
+                self.network.delete_control(station)?;
+                self.record(None, None);
+                Ok(Change::Applied)
+            }
+            JournalEntry::AddTraverse {
+                input,
+                traverse,
+                result,
+            } => {
+                self.add_traverse(input.clone(), traverse.clone(), Some(result.clone()))?;
+                Ok(Change::Applied)
+            }
+            JournalEntry::DeleteTraverse { id } => {
+                self.network.delete_traverse(id)?;
+                self.posted.remove(id);
+                self.record(None, None);
+                Ok(Change::Applied)
+            }
+            JournalEntry::Solve => {
+                self.solve()?;
+                Ok(Change::Applied)
+            }
+        }
+    }
+
+    /// Re-solves with the batch adjustment.
+    pub fn solve(&mut self) -> Result<SolveReport, AdjustmentError> {
+        let report = self.network.solve()?;
+        self.record(None, None);
+        Ok(report)
+    }
+
+    /// Adds a validated traverse; `result` is the stored answer when
+    /// replaying, `None` when it is accepted now (the answer is computed).
+    pub fn add_traverse(
+        &mut self,
+        input: TraverseInput,
+        traverse: Traverse,
+        result: Option<serde_json::Value>,
+    ) -> Result<serde_json::Value, AdjustmentError> {
+        let id = traverse.id.clone();
+        let record = self.network.add_validated_traverse(traverse)?.clone();
+        let result = match result {
+            Some(r) => r,
+            None => serde_json::to_value(TraverseAccepted {
+                network: self.network.name().into(),
+                revision: self.network.revision(),
+                traverse: id.clone(),
+                new_stations: record.new_stations.clone(),
+                observations: record.observations,
+                innovation: record.innovation,
+                quality: views::quality(&self.network),
+            })
+            .expect("answers serialize"),
+        };
+        self.posted.insert(
+            id.clone(),
+            Posted {
+                input,
+                result: result.clone(),
+            },
+        );
+        self.record(Some(id), Some(record.innovation));
+        Ok(result)
+    }
+
+    fn record(&mut self, traverse: Option<String>, innovation: Option<Innovation>) {
+        let s = self.network.solution();
+        let mut max_sigma: f64 = 0.0;
+        for id in s.params().stations() {
+            let i = s.params().station(id).expect("listed station");
+            let (north, east) = crate::geodesy::metres_per_arcsec(s.value(i) / 3600.0);
+            max_sigma = max_sigma.max(s.sigma(i) * north).max(s.sigma(i + 1) * east);
+        }
+        self.history.push(HistoryEntry {
+            revision: self.network.revision(),
+            traverse,
+            sigma0_squared: s.sigma0_squared(),
+            dof: s.dof(),
+            max_station_sigma_m: max_sigma,
+            innovation,
+        });
+    }
+}

@@ -1,0 +1,272 @@
+//! The embedded store: SQLite (WAL, `synchronous=FULL`) holding each network's
+//! model and its journal of accepted changes.
+//!
+//! A change is committed here before the service acknowledges it, and on
+//! start every network is rebuilt by replaying its journal in order. Replay is
+//! deterministic, so the rebuilt network is the one that was acknowledged,
+//! bit for bit. A store that cannot be opened or read fails loudly; it never
+//! turns into a silently empty network.
+
+use crate::model::{ControlInput, ModelConfig, Traverse, TraverseInput};
+use rusqlite::{Connection, OptionalExtension, params};
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex};
+use thiserror::Error;
+
+/// File name of the database inside the data directory.
+pub const DB_FILE: &str = "isnet.sqlite3";
+
+/// Failures of the store.
+#[derive(Debug, Error)]
+pub enum StoreError {
+    /// SQLite refused an operation.
+    #[error("store {path}: {source}")]
+    Sqlite {
+        /// The database file.
+        path: PathBuf,
+        /// What SQLite said.
+        source: rusqlite::Error,
+    },
+    /// The data directory cannot be created or read.
+    #[error("data directory {path}: {source}")]
+    Io {
+        /// The directory.
+        path: PathBuf,
+        /// What the OS said.
+        source: std::io::Error,
+    },
+    /// The database is damaged.
+    #[error(
+        "store {path} is damaged ({detail}); restore it from a backup or move it aside to start empty"
+    )]
+    Corrupt {
+        /// The database file.
+        path: PathBuf,
+        /// SQLite's integrity report.
+        detail: String,
+    },
+    /// A journal row does not decode.
+    #[error("store {path}: journal entry {seq} of network `{network}` does not decode: {detail}")]
+    BadEntry {
+        /// The database file.
+        path: PathBuf,
+        /// The network.
+        network: String,
+        /// The entry's sequence number.
+        seq: i64,
+        /// The decoding error.
+        detail: String,
+    },
+}
+
+/// One accepted change of a network, as journaled.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum JournalEntry {
+    /// A control record was put.
+    PutControl {
+        /// Station id.
+        station: String,
+        /// The record.
+        control: ControlInput,
+    },
+    /// A control record was removed.
+    DeleteControl {
+        /// Station id.
+        station: String,
+    },
+    /// A traverse was accepted.
+    AddTraverse {
+        /// The body as posted (for idempotent re-posts).
+        input: TraverseInput,
+        /// The validated traverse with direction and origin resolved.
+        traverse: Traverse,
+        /// The answer given when it was accepted.
+        result: serde_json::Value,
+    },
+    /// A traverse was removed.
+    DeleteTraverse {
+        /// Traverse id.
+        id: String,
+    },
+    /// The network was re-solved.
+    Solve,
+}
+
+/// A journal row: the entry and when it was accepted.
+#[derive(Debug, Clone, PartialEq)]
+pub struct JournalRow {
+    /// Sequence number within the network.
+    pub seq: i64,
+    /// RFC 3339 time of acceptance.
+    pub at: String,
+    /// The change.
+    pub entry: JournalEntry,
+}
+
+/// A stored network.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StoredNetwork {
+    /// Name.
+    pub name: String,
+    /// Model configuration.
+    pub model: ModelConfig,
+}
+
+/// Handle to the store: a shallow clone shares one connection.
+#[derive(Debug, Clone)]
+pub struct Store {
+    conn: Arc<Mutex<Connection>>,
+    path: PathBuf,
+}
+
+impl Store {
+    /// Opens (creating if needed) the store in `dir`, checks its integrity and
+    /// sets WAL with full synchronous commits.
+    pub fn open(dir: &Path) -> Result<Self, StoreError> {
+        std::fs::create_dir_all(dir).map_err(|source| StoreError::Io {
+            path: dir.into(),
+            source,
+        })?;
+        let path = dir.join(DB_FILE);
+        let sql = |source| StoreError::Sqlite {
+            path: path.clone(),
+            source,
+        };
+        let conn = Connection::open(&path).map_err(sql)?;
+        let check: String = conn
+            .query_row("PRAGMA quick_check", [], |r| r.get(0))
+            .map_err(|e| StoreError::Corrupt {
+                path: path.clone(),
+                detail: e.to_string(),
+            })?;
+        if check != "ok" {
+            return Err(StoreError::Corrupt {
+                path,
+                detail: check,
+            });
+        }
+        conn.pragma_update(None, "journal_mode", "WAL")
+            .map_err(sql)?;
+        conn.pragma_update(None, "synchronous", "FULL")
+            .map_err(sql)?;
+        conn.busy_timeout(std::time::Duration::from_secs(5))
+            .map_err(sql)?;
+        conn.execute_batch(
+            "CREATE TABLE IF NOT EXISTS networks (
+                 name TEXT PRIMARY KEY,
+                 model TEXT NOT NULL,
+                 created_at TEXT NOT NULL
+             );
+             CREATE TABLE IF NOT EXISTS journal (
+                 network TEXT NOT NULL REFERENCES networks(name),
+                 seq INTEGER NOT NULL,
+                 at TEXT NOT NULL,
+                 entry TEXT NOT NULL,
+                 PRIMARY KEY (network, seq)
+             );",
+        )
+        .map_err(sql)?;
+        Ok(Self {
+            conn: Arc::new(Mutex::new(conn)),
+            path,
+        })
+    }
+
+    /// The database file.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    fn with<T>(
+        &self,
+        f: impl FnOnce(&mut Connection) -> rusqlite::Result<T>,
+    ) -> Result<T, StoreError> {
+        let mut conn = self.conn.lock().unwrap_or_else(|p| p.into_inner());
+        f(&mut conn).map_err(|source| StoreError::Sqlite {
+            path: self.path.clone(),
+            source,
+        })
+    }
+
+    /// Every stored network, by name.
+    pub fn networks(&self) -> Result<Vec<StoredNetwork>, StoreError> {
+        let rows: Vec<(String, String)> = self.with(|c| {
+            let mut st = c.prepare("SELECT name, model FROM networks ORDER BY name")?;
+            st.query_map([], |r| Ok((r.get(0)?, r.get(1)?)))?.collect()
+        })?;
+        rows.into_iter()
+            .map(|(name, model)| {
+                let model = serde_json::from_str(&model).map_err(|e| StoreError::BadEntry {
+                    path: self.path.clone(),
+                    network: name.clone(),
+                    seq: 0,
+                    detail: e.to_string(),
+                })?;
+                Ok(StoredNetwork { name, model })
+            })
+            .collect()
+    }
+
+    /// Creates a network (committed before return).
+    pub fn create_network(
+        &self,
+        name: &str,
+        model: &ModelConfig,
+        at: &str,
+    ) -> Result<(), StoreError> {
+        let model = serde_json::to_string(model).expect("model serializes");
+        self.with(|c| {
+            c.execute(
+                "INSERT INTO networks (name, model, created_at) VALUES (?1, ?2, ?3)",
+                params![name, model, at],
+            )
+            .map(|_| ())
+        })
+    }
+
+    /// Appends a change to a network's journal (committed before return).
+    pub fn append(&self, network: &str, at: &str, entry: &JournalEntry) -> Result<i64, StoreError> {
+        let text = serde_json::to_string(entry).expect("journal entries serialize");
+        self.with(|c| {
+            let tx = c.transaction()?;
+            let last: Option<i64> = tx
+                .query_row(
+                    "SELECT MAX(seq) FROM journal WHERE network = ?1",
+                    params![network],
+                    |r| r.get(0),
+                )
+                .optional()?
+                .flatten();
+            let seq = last.unwrap_or(0) + 1;
+            tx.execute(
+                "INSERT INTO journal (network, seq, at, entry) VALUES (?1, ?2, ?3, ?4)",
+                params![network, seq, at, text],
+            )?;
+            tx.commit()?;
+            Ok(seq)
+        })
+    }
+
+    /// A network's journal in order.
+    pub fn journal(&self, network: &str) -> Result<Vec<JournalRow>, StoreError> {
+        let rows: Vec<(i64, String, String)> = self.with(|c| {
+            let mut st =
+                c.prepare("SELECT seq, at, entry FROM journal WHERE network = ?1 ORDER BY seq")?;
+            st.query_map(params![network], |r| Ok((r.get(0)?, r.get(1)?, r.get(2)?)))?
+                .collect()
+        })?;
+        rows.into_iter()
+            .map(|(seq, at, entry)| {
+                let entry = serde_json::from_str(&entry).map_err(|e| StoreError::BadEntry {
+                    path: self.path.clone(),
+                    network: network.into(),
+                    seq,
+                    detail: e.to_string(),
+                })?;
+                Ok(JournalRow { seq, at, entry })
+            })
+            .collect()
+    }
+}

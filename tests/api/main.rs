@@ -1,0 +1,8 @@
+//! Integration tests over real HTTP: the app on port 0 with a temporary data
+//! directory.
+
+mod bad_input;
+mod helpers;
+mod ingest;
+mod openapi;
+mod semantics;
