@@ -5,4 +5,5 @@ mod bad_input;
 mod helpers;
 mod ingest;
 mod openapi;
+mod robustness;
 mod semantics;
