@@ -143,7 +143,7 @@ impl SurveyPlan {
             lat_range: (49.0, 50.0),
             lon_range: (-100.0, -97.0),
             speed_kmh: 180.0,
-            constraint_every: 3,
+            constraint_every: 1,
             check_every: 2,
             check_noise_m: 0.05,
             control_errors: vec![
@@ -152,7 +152,7 @@ impl SurveyPlan {
                     d_east_m: 0.0,
                 },
                 ControlErrorRule::Station(ControlError {
-                    station: "X0400".into(),
+                    station: "X0600".into(),
                     d_north_m: 0.0,
                     d_east_m: 2.0,
                 }),

@@ -20,7 +20,7 @@ fn adjust_prints_the_solution_of_a_fixture() {
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(v["stations"].as_array().unwrap().len(), 141);
     assert_eq!(v["traverses"].as_array().unwrap().len(), 24);
-    assert_eq!(v["quality"]["dof"], 438);
+    assert_eq!(v["quality"]["dof"], 470);
     assert!(v["checkpoints"]["points"].as_array().unwrap().len() >= 15);
     assert!(v["traverses"][0]["residuals"][1]["w_lat"].is_number());
 }

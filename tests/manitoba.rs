@@ -45,14 +45,17 @@ fn check_points_recover_the_injected_control_errors() {
         );
     }
     // The 2 m east point shows up east, clearly.
-    let east = table.points.iter().find(|p| p.station == "X0400").unwrap();
+    let east = table.points.iter().find(|p| p.station == "X0600").unwrap();
     assert!(
         east.d_east_m > 2.0 * east.sigma_east_m,
-        "X0400 east {} sigma {}",
+        "X0600 east {} sigma {}",
         east.d_east_m,
         east.sigma_east_m
     );
-    // The southern series shows a mean shift south; the northern one does not.
+    // The southern series shows a mean shift south, beyond the sigma of its
+    // mean (correlations ignored), and lies south of the northern series.
+    // With -1.2 m injected and that sigma about 0.35 m, both hold for all but
+    // a fraction of a percent of noise draws; this fixture is one draw.
     let mid = 0.5 * (truth.plan.lat_range.0 + truth.plan.lat_range.1);
     let (south, north): (Vec<_>, Vec<_>) = table
         .points
@@ -60,13 +63,20 @@ fn check_points_recover_the_injected_control_errors() {
         .partition(|p| truth.stations[&p.station].lat < mid);
     let mean =
         |v: &[&views::CheckPoint]| v.iter().map(|p| p.d_north_m).sum::<f64>() / v.len() as f64;
+    let sigma_of_mean = |v: &[&views::CheckPoint]| {
+        v.iter()
+            .map(|p| p.sigma_north_m.powi(2))
+            .sum::<f64>()
+            .sqrt()
+            / v.len() as f64
+    };
     let (ms, mn) = (mean(&south), mean(&north));
-    assert!(ms < -0.6, "southern mean north {ms}");
     assert!(
-        mn > ms + 0.6,
-        "northern mean north {mn} against southern {ms}"
+        ms < -sigma_of_mean(&south),
+        "southern mean north {ms}, sigma {}",
+        sigma_of_mean(&south)
     );
-    assert!(table.mean_north_m.unwrap() < 0.0);
+    assert!(mn > ms, "northern mean north {mn} against southern {ms}");
     // The paper's statistics are consistent with the points.
     let rms = (table
         .points

@@ -21,6 +21,11 @@ fn readers_never_see_a_half_applied_traverse() {
     for t in &ds.traverses {
         expected.push(expected.last().unwrap() + 2 * t.points.len() as u64);
     }
+    let constraints = ds
+        .control
+        .iter()
+        .filter(|c| c.role == isnet::model::ControlRole::Constraint)
+        .count() as u64;
     let done = Arc::new(AtomicBool::new(false));
     let readers: Vec<_> = (0..3)
         .map(|_| {
@@ -34,7 +39,7 @@ fn readers_never_see_a_half_applied_traverse() {
                     assert_eq!(q["observations"].as_u64().unwrap(), expected[k], "{q}");
                     assert_eq!(
                         q["prior_observations"].as_u64().unwrap(),
-                        5 * k as u64 + 2 * 8,
+                        5 * k as u64 + 2 * constraints,
                         "{q}"
                     );
                     assert_eq!(
