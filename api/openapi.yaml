@@ -635,7 +635,7 @@ components:
         sigma_east_m: {type: number}
     CheckPoints:
       type: object
-      required: [points, rms_north_m, rms_east_m, mean_north_m, mean_east_m, rms_after_mean_north_m, rms_after_mean_east_m]
+      required: [points, rms_north_m, rms_east_m, mean_north_m, mean_east_m, rms_after_mean_north_m, rms_after_mean_east_m, helmert]
       properties:
         points: {type: array, items: {$ref: '#/components/schemas/CheckPoint'}}
         rms_north_m: {type: number, nullable: true}
@@ -644,6 +644,35 @@ components:
         mean_east_m: {type: number, nullable: true}
         rms_after_mean_north_m: {type: number, nullable: true}
         rms_after_mean_east_m: {type: number, nullable: true}
+        helmert: {$ref: '#/components/schemas/HelmertFit'}
+    HelmertFit:
+      type: object
+      nullable: true
+      description: |
+        4-parameter 2D similarity fit (adjusted to published) about the
+        centroid of the check points, unit weights, sigmas a posteriori.
+      required: [points, shift_north_m, shift_east_m, rotation_arcsec, scale_ppm, sigma_shift_north_m, sigma_shift_east_m, sigma_rotation_arcsec, sigma_scale_ppm, rms_north_m, rms_east_m, residuals]
+      properties:
+        points: {type: integer}
+        shift_north_m: {type: number}
+        shift_east_m: {type: number}
+        rotation_arcsec: {type: number, description: positive from north towards east}
+        scale_ppm: {type: number}
+        sigma_shift_north_m: {type: number}
+        sigma_shift_east_m: {type: number}
+        sigma_rotation_arcsec: {type: number}
+        sigma_scale_ppm: {type: number}
+        rms_north_m: {type: number}
+        rms_east_m: {type: number}
+        residuals:
+          type: array
+          items:
+            type: object
+            required: [station, d_north_m, d_east_m]
+            properties:
+              station: {type: string}
+              d_north_m: {type: number}
+              d_east_m: {type: number}
     HistoryEntry:
       type: object
       required: [revision, traverse, sigma0_squared, dof, max_station_sigma_m, innovation]

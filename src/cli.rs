@@ -36,6 +36,18 @@ pub enum Command {
     },
     /// Simulate an area survey with known truth.
     Simulate(Box<SimulateArgs>),
+    /// Write the paper's analysis of a data set as Markdown with SVG figures.
+    Report {
+        /// The data set (JSON, API.md "Offline").
+        dataset: PathBuf,
+        /// The simulation truth, to compare the area survey and the
+        /// single-traverse baseline against.
+        #[arg(long)]
+        truth: Option<PathBuf>,
+        /// Output directory.
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// Run the REST service on an embedded SQLite store.
     Serve {
         /// Address to listen on (loopback by default).
@@ -312,6 +324,53 @@ pub fn run(cli: Cli) -> ExitCode {
                 Err(e) => {
                     eprintln!("isnet: {e}");
                     ExitCode::FAILURE
+                }
+            }
+        }
+        Command::Report {
+            dataset,
+            truth,
+            out,
+        } => {
+            let read = |p: &PathBuf| {
+                std::fs::read_to_string(p).map_err(|e| format!("cannot read {}: {e}", p.display()))
+            };
+            let mut source = dataset.display().to_string();
+            if let Some(p) = &truth {
+                source.push_str(&format!(" --truth {}", p.display()));
+            }
+            source.push_str(&format!(" --out {}", out.display()));
+            let result = read(&dataset)
+                .and_then(|t| {
+                    Dataset::from_json(&t).map_err(|e| format!("{}: {e}", dataset.display()))
+                })
+                .and_then(|ds| {
+                    let truth = match &truth {
+                        Some(p) => Some(
+                            serde_json::from_str::<crate::simulate::Truth>(&read(p)?)
+                                .map_err(|e| format!("{}: {e}", p.display()))?,
+                        ),
+                        None => None,
+                    };
+                    crate::report::write_report(&ds, truth.as_ref(), &out, &source)
+                });
+            match result {
+                Ok(s) => {
+                    eprintln!(
+                        "isnet: report written to {}",
+                        out.join("report.md").display()
+                    );
+                    if let (Some(a), Some(b)) = (s.area_rms_m, s.baseline_rms_m) {
+                        eprintln!(
+                            "isnet: area survey {a:.2} m RMS against single traverses {b:.2} m ({:.1} times better)",
+                            b / a
+                        );
+                    }
+                    ExitCode::SUCCESS
+                }
+                Err(e) => {
+                    eprintln!("isnet: {e}");
+                    ExitCode::from(2)
                 }
             }
         }

@@ -28,6 +28,9 @@
 //! - [`stats`]: chi-square tests.
 //! - [`dataset`]: the offline data set format and `isnet adjust`.
 //! - [`simulate`]: area surveys with known truth.
+//! - [`diagnostics`]: the Helmert fit of check points and the single-traverse
+//!   smoothing baseline.
+//! - [`report`]: `isnet report`, the paper's analysis as Markdown and SVG.
 //! - [`store`]: the embedded SQLite store: networks and their journals.
 //! - [`service`]: a served network (network, posted answers, history) and
 //!   how journal entries apply to it.
@@ -45,6 +48,7 @@ pub mod batch;
 pub mod cli;
 pub mod client;
 pub mod dataset;
+pub mod diagnostics;
 pub mod error;
 pub mod geodesy;
 pub mod http;
@@ -52,6 +56,7 @@ pub mod model;
 pub mod network;
 pub mod observation;
 pub mod params;
+pub mod report;
 pub mod sequential;
 pub mod serve;
 pub mod service;

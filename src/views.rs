@@ -231,6 +231,8 @@ pub struct CheckPoints {
     pub rms_after_mean_north_m: Option<f64>,
     /// RMS of d_east after removing its mean.
     pub rms_after_mean_east_m: Option<f64>,
+    /// The 4-parameter similarity fit; null with fewer than three points.
+    pub helmert: Option<crate::diagnostics::HelmertFit>,
 }
 
 /// A block of the covariance matrix in model units.
@@ -490,6 +492,7 @@ pub fn checkpoints(net: &Network) -> CheckPoints {
             mean_east_m: None,
             rms_after_mean_north_m: None,
             rms_after_mean_east_m: None,
+            helmert: None,
         };
     }
     let n: Vec<f64> = points.iter().map(|p| p.d_north_m).collect();
@@ -505,6 +508,9 @@ pub fn checkpoints(net: &Network) -> CheckPoints {
         mean_east_m: Some(me),
         rms_after_mean_north_m: Some(rms(&n0)),
         rms_after_mean_east_m: Some(rms(&e0)),
+        helmert: crate::diagnostics::helmert_fit(&crate::diagnostics::check_fit_points(
+            net, &points,
+        )),
         points,
     }
 }
