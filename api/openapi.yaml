@@ -16,6 +16,38 @@ info:
 servers:
   - url: http://127.0.0.1:8080
 paths:
+  /:
+    get:
+      summary: The dashboard (`?network=NAME` picks a network)
+      parameters:
+        - name: network
+          in: query
+          required: false
+          schema: {type: string}
+      responses:
+        '200':
+          description: The dashboard page
+          content:
+            text/html:
+              schema: {type: string}
+  /dashboard.js:
+    get:
+      summary: The dashboard's script
+      responses:
+        '200':
+          description: JavaScript
+          content:
+            text/javascript:
+              schema: {type: string}
+  /dashboard.css:
+    get:
+      summary: The dashboard's style sheet
+      responses:
+        '200':
+          description: CSS
+          content:
+            text/css:
+              schema: {type: string}
   /v1/networks:
     get:
       summary: List the networks
@@ -488,13 +520,14 @@ components:
         quality: {$ref: '#/components/schemas/Quality'}
     TraverseSummary:
       type: object
-      required: [id, direction, origin, added_revision, points, observations, new_stations, innovation]
+      required: [id, direction, origin, added_revision, points, stations, observations, new_stations, innovation]
       properties:
         id: {type: string}
         direction: {type: string, enum: [NS, EW]}
         origin: {type: string, enum: [control, smoothed]}
         added_revision: {type: integer}
         points: {type: integer}
+        stations: {type: array, items: {type: string}, description: the stations of its points in order}
         observations: {type: integer}
         new_stations: {type: array, items: {type: string}}
         innovation: {$ref: '#/components/schemas/Innovation'}

@@ -126,6 +126,8 @@ pub struct TraverseSummary {
     pub added_revision: u64,
     /// Number of points.
     pub points: usize,
+    /// The stations of its points, in order (the line to draw).
+    pub stations: Vec<String>,
     /// Number of observations (2 per point).
     pub observations: usize,
     /// Stations it brought into the solution.
@@ -414,6 +416,7 @@ pub fn traverse_summaries(net: &Network) -> Vec<TraverseSummary> {
                 origin: t.origin,
                 added_revision: r.revision,
                 points: t.points.len(),
+                stations: t.points.iter().map(|p| p.station.clone()).collect(),
                 observations: r.observations,
                 new_stations: r.new_stations.clone(),
                 innovation: r.innovation,

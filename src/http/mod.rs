@@ -9,6 +9,7 @@
 //! acknowledged is lost.
 
 pub mod control;
+pub mod dashboard;
 pub mod error;
 pub mod networks;
 pub mod solution;
@@ -31,6 +32,9 @@ use std::time::Duration;
 /// checks `api/openapi.yaml` against this list and this list against the
 /// router.
 pub const ROUTES: &[(&str, &str)] = &[
+    ("GET", "/"),
+    ("GET", "/dashboard.js"),
+    ("GET", "/dashboard.css"),
     ("GET", "/v1/networks"),
     ("PUT", "/v1/networks/{network}"),
     ("GET", "/v1/networks/{network}"),
@@ -361,6 +365,7 @@ async fn method_not_allowed() -> ApiError {
 pub fn app(state: AppState) -> Router {
     let limits = *state.limits();
     Router::new()
+        .merge(dashboard::router())
         .merge(networks::router())
         .merge(control::router())
         .merge(traverses::router())

@@ -1,0 +1,264 @@
+// isnet dashboard: a live map and quality panel of one network.
+// Plain JS, no dependencies: the page must work with no internet.
+"use strict";
+
+const SVG = "http://www.w3.org/2000/svg";
+const POLL_MS = 2000;
+const state = { network: null, etag: null, revision: null, stations: [], byId: new Map(), selected: null };
+
+function el(name, attrs = {}, parent = null) {
+  const e = document.createElementNS(SVG, name);
+  for (const [k, v] of Object.entries(attrs)) e.setAttribute(k, v);
+  if (parent) parent.appendChild(e);
+  return e;
+}
+
+function fmt(x, digits = 3) {
+  if (x === null || x === undefined) return "–";
+  if (typeof x !== "number") return String(x);
+  if (x !== 0 && (Math.abs(x) < 1e-3 || Math.abs(x) >= 1e5)) return x.toExponential(2);
+  return x.toFixed(digits);
+}
+
+async function getJson(path) {
+  const r = await fetch(path, { headers: { Accept: "application/json" } });
+  if (!r.ok) throw new Error(`${path}: ${r.status}`);
+  return r.json();
+}
+
+function setStatus(text) {
+  document.getElementById("status").textContent = text;
+}
+
+// Equirectangular projection of the stations onto the map's viewBox.
+function projection(stations, width) {
+  const lats = stations.map(s => s.lat), lons = stations.map(s => s.lon);
+  const lat0 = Math.min(...lats), lat1 = Math.max(...lats), lon0 = Math.min(...lons), lon1 = Math.max(...lons);
+  const cos = Math.cos(((lat0 + lat1) / 2) * Math.PI / 180);
+  const margin = 40;
+  const k = (width - 2 * margin) / Math.max((lon1 - lon0) * cos, 1e-9);
+  const height = Math.max((lat1 - lat0) * k, 1) + 2 * margin + 30;
+  // metres per pixel at the map's middle latitude, for drawing metres to scale
+  const mPerPx = (111320 * cos) / k;
+  return { width, height, mPerPx, xy: (lat, lon) => [margin + (lon - lon0) * cos * k, margin + (lat1 - lat) * k] };
+}
+
+function drawMap(stations, traverses, checkpoints) {
+  const svg = document.getElementById("map");
+  svg.replaceChildren();
+  if (stations.length === 0) {
+    el("text", { x: 20, y: 40 }, svg).textContent = "No stations yet.";
+    svg.setAttribute("viewBox", "0 0 600 80");
+    return;
+  }
+  const p = projection(stations, 1000);
+  svg.setAttribute("viewBox", `0 0 ${p.width} ${p.height}`);
+  const gTrav = el("g", { id: "traverses" }, svg);
+  const gEll = el("g", { id: "ellipses" }, svg);
+  const gVec = el("g", { id: "vectors" }, svg);
+  const gSta = el("g", { id: "stations" }, svg);
+
+  for (const t of traverses) {
+    const pts = t.stations.map(id => state.byId.get(id)).filter(Boolean).map(s => p.xy(s.lat, s.lon).map(v => v.toFixed(1)).join(","));
+    const line = el("polyline", { points: pts.join(" "), class: "traverse", stroke: t.direction === "NS" ? "var(--ns)" : "var(--ew)", "data-traverse": t.id }, gTrav);
+    el("title", {}, line).textContent = `${t.id} (${t.direction}, ${t.innovation.passed ? "innovation passed" : "innovation FAILED"})`;
+    line.addEventListener("click", () => showTraverse(t.id));
+  }
+
+  // Ellipses exaggerated so the largest is about 14 px across its semi-major axis.
+  const maxAxis = Math.max(...stations.map(s => s.ellipse.semi_major_m), 1e-6);
+  const exaggeration = niceNumber((14 * p.mPerPx) / maxAxis);
+  for (const s of stations) {
+    const [x, y] = p.xy(s.lat, s.lon);
+    const rx = (s.ellipse.semi_major_m * exaggeration) / p.mPerPx, ry = (s.ellipse.semi_minor_m * exaggeration) / p.mPerPx;
+    el("ellipse", { cx: x, cy: y, rx, ry, fill: "none", stroke: "var(--ellipse)", "stroke-width": 1, transform: `rotate(${s.ellipse.azimuth_deg - 90} ${x} ${y})` }, gEll);
+  }
+
+  // Check-point residual vectors (published minus adjusted), like the paper's Fig. 3.
+  const maxVec = Math.max(...checkpoints.points.map(c => Math.hypot(c.d_north_m, c.d_east_m)), 1e-6);
+  const vecScale = 60 / maxVec; // px per metre
+  for (const c of checkpoints.points) {
+    const s = state.byId.get(c.station);
+    if (!s) continue;
+    const [x, y] = p.xy(s.lat, s.lon);
+    const x1 = x + c.d_east_m * vecScale, y1 = y - c.d_north_m * vecScale;
+    el("line", { x1: x, y1: y, x2: x1, y2: y1, stroke: "var(--check)", "stroke-width": 2, "marker-end": "url(#arrow)" }, gVec);
+  }
+  const defs = el("defs", {}, svg);
+  const marker = el("marker", { id: "arrow", viewBox: "0 0 10 10", refX: 9, refY: 5, markerWidth: 6, markerHeight: 6, orient: "auto-start-reverse" }, defs);
+  el("path", { d: "M 0 0 L 10 5 L 0 10 z", fill: "var(--check)" }, marker);
+
+  for (const s of stations) {
+    const [x, y] = p.xy(s.lat, s.lon);
+    const role = s.control ? s.control.role : null;
+    let mark;
+    if (role === "constraint") {
+      mark = el("polygon", { points: `${x},${y - 7} ${x - 6},${y + 5} ${x + 6},${y + 5}`, fill: "var(--constraint)" }, gSta);
+    } else if (role === "check") {
+      mark = el("circle", { cx: x, cy: y, r: 5.5, fill: "white", stroke: "var(--check)", "stroke-width": 2 }, gSta);
+    } else {
+      mark = el("circle", { cx: x, cy: y, r: 3, fill: "#333" }, gSta);
+    }
+    mark.classList.add("station");
+    mark.setAttribute("data-station", s.station);
+    if (state.selected === s.station) mark.classList.add("selected");
+    el("title", {}, mark).textContent = s.station;
+    mark.addEventListener("click", () => showStation(s.station));
+  }
+
+  // Scale bar for the residual vectors.
+  const bar = niceNumber(maxVec / 2);
+  const yb = p.height - 18;
+  el("line", { x1: 40, y1: yb, x2: 40 + bar * vecScale, y2: yb, stroke: "var(--check)", "stroke-width": 3 }, svg);
+  el("text", { x: 40, y: yb + 14, "font-size": 12 }, svg).textContent = `${bar} m (check-point vectors)`;
+
+  document.getElementById("legend").innerHTML =
+    `<span><svg width="24" height="8"><line x1="0" y1="4" x2="24" y2="4" stroke="var(--ns)" stroke-width="3"/></svg>north-south run</span>` +
+    `<span><svg width="24" height="8"><line x1="0" y1="4" x2="24" y2="4" stroke="var(--ew)" stroke-width="3"/></svg>east-west run</span>` +
+    `<span><svg width="14" height="14"><polygon points="7,1 1,13 13,13" fill="var(--constraint)"/></svg>constraint</span>` +
+    `<span><svg width="14" height="14"><circle cx="7" cy="7" r="5" fill="white" stroke="var(--check)" stroke-width="2"/></svg>check point (vector: published − adjusted)</span>` +
+    `<span><svg width="14" height="14"><circle cx="7" cy="7" r="3" fill="#333"/></svg>station</span>` +
+    `<span id="ellipse-legend"><svg width="20" height="14"><ellipse cx="10" cy="7" rx="9" ry="5" fill="none" stroke="var(--ellipse)"/></svg>standard error ellipses ×${exaggeration}</span>`;
+}
+
+function niceNumber(x) {
+  const p = Math.pow(10, Math.floor(Math.log10(x)));
+  for (const k of [1, 2, 5, 10]) if (k * p >= x) return +(k * p).toPrecision(3);
+  return 10 * p;
+}
+
+function drawQuality(q, history) {
+  const last = [...history].reverse().find(h => h.traverse !== null);
+  const verdict = (ok) => `<span class="${ok ? "pass" : "fail"}">${ok ? "passed" : "failed"}</span>`;
+  const gt = q.global_test;
+  const rows = [
+    ["revision", `<span id="revision">${q.revision}</span>`],
+    ["traverses / stations", `${q.traverses} / ${q.stations}`],
+    ["observations", `${q.observations} + ${q.prior_observations} prior`],
+    ["parameters / dof", `${q.parameters} / ${q.dof}`],
+    ["σ₀²", `<span id="sigma0">${fmt(q.sigma0_squared, 3)}</span>`],
+    ["global test", gt.lower === null ? "no redundancy" : `${verdict(gt.passed)} (v'Pv ${fmt(q.vtpv, 1)} in ${fmt(gt.lower, 1)}–${fmt(gt.upper, 1)})`],
+    ["max |w|", q.max_abs_w ? `<span class="${q.max_abs_w.value > 3.29 ? "fail" : ""}">${fmt(q.max_abs_w.value, 2)}</span> ${q.max_abs_w.traverse} at ${q.max_abs_w.station} (${q.max_abs_w.component})` : "–"],
+    ["last traverse", last ? `<span id="last-traverse">${last.traverse}</span>: innovation ${verdict(last.innovation.passed)} (p ${fmt(last.innovation.p_value, 3)})` : "–"],
+    ["updated", q.updated_at],
+  ];
+  document.getElementById("quality").innerHTML = rows.map(([k, v]) => `<dt>${k}</dt><dd>${v}</dd>`).join("");
+}
+
+function drawChart(id, history, key, label) {
+  const svg = document.getElementById(id);
+  svg.replaceChildren();
+  const w = 340, h = 130, l = 46, r = 8, t = 16, b = 22;
+  svg.setAttribute("viewBox", `0 0 ${w} ${h}`);
+  const pts = history.filter(e => e[key] !== null && e[key] !== undefined);
+  el("text", { x: l, y: 11, "font-size": 11 }, svg).textContent = label;
+  if (pts.length === 0) return;
+  const r0 = history[0].revision, r1 = Math.max(history[history.length - 1].revision, r0 + 1);
+  const vmax = Math.max(...pts.map(e => e[key])) * 1.1 || 1;
+  const x = (rev) => l + ((rev - r0) / (r1 - r0)) * (w - l - r);
+  const y = (v) => t + (1 - v / vmax) * (h - t - b);
+  el("line", { x1: l, y1: h - b, x2: w - r, y2: h - b, stroke: "#999" }, svg);
+  el("line", { x1: l, y1: t, x2: l, y2: h - b, stroke: "#999" }, svg);
+  el("text", { x: l - 4, y: t + 4, "text-anchor": "end", "font-size": 10 }, svg).textContent = fmt(vmax, 2);
+  el("text", { x: l - 4, y: h - b, "text-anchor": "end", "font-size": 10 }, svg).textContent = "0";
+  el("text", { x: l, y: h - 6, "font-size": 10 }, svg).textContent = `revision ${r0}`;
+  el("text", { x: w - r, y: h - 6, "text-anchor": "end", "font-size": 10 }, svg).textContent = `${r1}`;
+  el("polyline", { points: pts.map(e => `${x(e.revision).toFixed(1)},${y(e[key]).toFixed(1)}`).join(" "), fill: "none", stroke: "#263238", "stroke-width": 1.5 }, svg);
+  if (key === "sigma0_squared" && vmax > 1) {
+    el("line", { x1: l, y1: y(1), x2: w - r, y2: y(1), stroke: "#2e7d32", "stroke-dasharray": "4 3" }, svg);
+  }
+}
+
+function showStation(id) {
+  const s = state.byId.get(id);
+  if (!s) return;
+  state.selected = id;
+  document.querySelectorAll(".station.selected").forEach(e => e.classList.remove("selected"));
+  document.querySelectorAll(`[data-station="${CSS.escape(id)}"]`).forEach(e => e.classList.add("selected"));
+  document.getElementById("details-title").textContent = `Station ${id}`;
+  const c = s.control ? `${s.control.role} (published ${s.control.lat.toFixed(9)}, ${s.control.lon.toFixed(9)})` : "–";
+  document.getElementById("details").innerHTML = `<dl>
+    <dt>latitude</dt><dd>${s.lat.toFixed(9)}°</dd><dt>longitude</dt><dd>${s.lon.toFixed(9)}°</dd>
+    <dt>σ lat / lon</dt><dd>${fmt(s.sigma_lat_arcsec, 4)}" / ${fmt(s.sigma_lon_arcsec, 4)}"</dd>
+    <dt>σ north / east</dt><dd>${fmt(s.sigma_north_m, 3)} m / ${fmt(s.sigma_east_m, 3)} m</dd>
+    <dt>ellipse</dt><dd>${fmt(s.ellipse.semi_major_m, 3)} × ${fmt(s.ellipse.semi_minor_m, 3)} m at ${s.ellipse.azimuth_deg.toFixed(1)}° (95 %: ${fmt(s.ellipse.semi_major_95_m, 3)} × ${fmt(s.ellipse.semi_minor_95_m, 3)} m)</dd>
+    <dt>control</dt><dd>${c}</dd>
+    <dt>traverses</dt><dd>${s.traverses.map(t => `<a href="#" data-open-traverse="${t}">${t}</a>`).join(", ")}</dd></dl>`;
+  document.querySelectorAll("[data-open-traverse]").forEach(a => a.addEventListener("click", (ev) => { ev.preventDefault(); showTraverse(a.dataset.openTraverse); }));
+}
+
+async function showTraverse(id) {
+  const t = await getJson(`/v1/networks/${encodeURIComponent(state.network)}/traverses/${encodeURIComponent(id)}`);
+  document.querySelectorAll(".traverse.selected").forEach(e => e.classList.remove("selected"));
+  document.querySelectorAll(`[data-traverse="${CSS.escape(id)}"]`).forEach(e => e.classList.add("selected"));
+  document.getElementById("details-title").textContent = `Traverse ${id}`;
+  const p = t.parameters;
+  const inn = t.innovation;
+  const w = (v, flagged) => `<td class="${flagged ? "flag" : ""}">${v === null ? "–" : fmt(v, 2)}</td>`;
+  document.getElementById("details").innerHTML = `<dl>
+    <dt>direction / origin</dt><dd>${t.direction} / ${t.origin}</dd>
+    <dt>innovation</dt><dd><span class="${inn.passed ? "pass" : "fail"}">${inn.passed ? "passed" : "failed"}</span> v'Pv ${fmt(inn.vtpv, 2)}, dof ${inn.dof}, p ${fmt(inn.p_value, 3)}</dd>
+    <dt>S<sub>φ</sub></dt><dd>${fmt(p.scale_lat.value)} ± ${fmt(p.scale_lat.sigma)}</dd>
+    <dt>S<sub>λ</sub></dt><dd>${fmt(p.scale_lon.value)} ± ${fmt(p.scale_lon.sigma)}</dd>
+    <dt>θ<sub>n</sub></dt><dd>${fmt(p.misalignment_n.value)} ± ${fmt(p.misalignment_n.sigma)}</dd>
+    <dt>θ<sub>e</sub></dt><dd>${fmt(p.misalignment_e.value)} ± ${fmt(p.misalignment_e.sigma)}</dd>
+    <dt>Schuler a</dt><dd>${fmt(p.schuler_amplitude.value_arcsec, 4)}" ± ${fmt(p.schuler_amplitude.sigma_arcsec, 4)}"</dd></dl>
+    <table><thead><tr><th>station</th><th>v N (m)</th><th>v E (m)</th><th>w lat</th><th>w lon</th></tr></thead><tbody>
+    ${t.residuals.map(r => `<tr><td>${r.station}</td><td>${fmt(r.v_north_m, 3)}</td><td>${fmt(r.v_east_m, 3)}</td>${w(r.w_lat, r.flagged_lat)}${w(r.w_lon, r.flagged_lon)}</tr>`).join("")}
+    </tbody></table>`;
+}
+
+async function redraw() {
+  const base = `/v1/networks/${encodeURIComponent(state.network)}`;
+  const [stations, traverses, checkpoints, quality, history] = await Promise.all([
+    getJson(`${base}/stations`), getJson(`${base}/traverses`), getJson(`${base}/checkpoints`), getJson(`${base}/quality`), getJson(`${base}/history`),
+  ]);
+  state.stations = stations;
+  state.byId = new Map(stations.map(s => [s.station, s]));
+  state.revision = quality.revision;
+  drawMap(stations, traverses, checkpoints);
+  drawQuality(quality, history);
+  drawChart("history-sigma0", history, "sigma0_squared", "σ₀² by revision");
+  drawChart("history-sigma", history, "max_station_sigma_m", "largest station σ (m) by revision");
+  if (state.selected && state.byId.has(state.selected)) showStation(state.selected);
+}
+
+async function poll() {
+  try {
+    const headers = state.etag ? { "If-None-Match": state.etag } : {};
+    const r = await fetch(`/v1/networks/${encodeURIComponent(state.network)}/quality`, { headers, cache: "no-store" });
+    if (r.status === 200) {
+      state.etag = r.headers.get("ETag");
+      const q = await r.json();
+      if (q.revision !== state.revision) await redraw();
+    }
+    setStatus(`live · revision ${state.revision} · ${new Date().toLocaleTimeString()}`);
+  } catch (e) {
+    setStatus(`connection lost (${e.message}); retrying`);
+  }
+  setTimeout(poll, POLL_MS);
+}
+
+async function main() {
+  const networks = await getJson("/v1/networks");
+  const select = document.getElementById("network-select");
+  const wanted = new URLSearchParams(location.search).get("network");
+  for (const n of networks) {
+    const o = document.createElement("option");
+    o.value = n.network;
+    o.textContent = `${n.network} (${n.traverses} traverses)`;
+    select.appendChild(o);
+  }
+  if (networks.length === 0) {
+    setStatus("no networks yet; waiting");
+    setTimeout(() => location.reload(), 5000);
+    return;
+  }
+  state.network = networks.some(n => n.network === wanted) ? wanted : networks[0].network;
+  select.value = state.network;
+  select.addEventListener("change", () => { location.search = `?network=${encodeURIComponent(select.value)}`; });
+  await redraw();
+  poll();
+}
+
+main().catch(e => setStatus(`error: ${e.message}`));

@@ -1,0 +1,71 @@
+// Drives the dashboard in Debian's headless Chromium through playwright-core.
+// Run by tests/api/dashboard.rs:
+//   node dashboard.mjs URL NETWORK STATIONS SIGMA0_TEXT NEXT_TRAVERSE.json [SCREENSHOT.png]
+// Prints one JSON object with what it saw; exits 1 on any failed check.
+import { chromium } from "playwright-core";
+import { readFileSync } from "node:fs";
+
+const [url, network, stations, sigma0, nextFile, screenshot] = process.argv.slice(2);
+const next = JSON.parse(readFileSync(nextFile, "utf8"));
+const browser = await chromium.launch({
+  executablePath: process.env.CHROMIUM || "/usr/bin/chromium",
+  args: ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+         "--disable-background-networking", "--disable-component-update", "--disable-sync"],
+});
+const failures = [];
+const seen = {};
+const errors = [];
+try {
+  const page = await browser.newPage({ viewport: { width: 1400, height: 900 } });
+  page.on("console", (m) => { if (m.type() === "error") errors.push(m.text()); });
+  page.on("pageerror", (e) => errors.push(String(e)));
+  await page.goto(`${url}/?network=${encodeURIComponent(network)}`);
+  await page.waitForSelector("#stations [data-station]", { timeout: 10000 });
+
+  seen.stations = await page.locator("#stations [data-station]").count();
+  if (seen.stations !== Number(stations)) failures.push(`drew ${seen.stations} stations, expected ${stations}`);
+  seen.titles = await page.locator("#stations [data-station] title").count();
+  if (seen.titles !== seen.stations) failures.push("a station has no tooltip");
+  seen.sigma0 = (await page.locator("#sigma0").textContent()).trim();
+  if (seen.sigma0 !== sigma0) failures.push(`sigma0^2 shown as ${seen.sigma0}, expected ${sigma0}`);
+  seen.ellipseLegend = (await page.locator("#ellipse-legend").textContent()).trim();
+  if (!/×\d/.test(seen.ellipseLegend)) failures.push("the legend does not state the ellipse exaggeration");
+
+  // Details on click.
+  await page.locator('#stations [data-station]').first().click();
+  seen.stationDetails = (await page.locator("#details-title").textContent()).trim();
+  if (!seen.stationDetails.startsWith("Station ")) failures.push("clicking a station shows no details");
+  await page.locator("#traverses [data-traverse]").first().dispatchEvent("click");
+  await page.waitForSelector("#details table tbody tr", { timeout: 5000 });
+  seen.traverseDetails = (await page.locator("#details-title").textContent()).trim();
+  if (!seen.traverseDetails.startsWith("Traverse ")) failures.push("clicking a traverse shows no details");
+
+  // A traverse posted while the page is open appears without a reload.
+  const before = await page.locator("#traverses [data-traverse]").count();
+  const t0 = Date.now();
+  const resp = await fetch(`${url}/v1/networks/${encodeURIComponent(network)}/traverses`, {
+    method: "POST", headers: { "Content-Type": "application/json" }, body: JSON.stringify(next),
+  });
+  if (resp.status !== 201) failures.push(`posting the next traverse answered ${resp.status}`);
+  // "attached": a straight polyline has a zero-area box, which Playwright
+  // never calls visible.
+  await page.waitForSelector(`#traverses [data-traverse="${next.id}"]`, { state: "attached", timeout: 5000 })
+    .catch(() => failures.push("the new traverse did not appear within 5 s"));
+  seen.appearedMs = Date.now() - t0;
+  seen.traversesBefore = before;
+  seen.traversesAfter = await page.locator("#traverses [data-traverse]").count();
+  seen.lastTraverse = (await page.locator("#last-traverse").textContent().catch(() => "")).trim();
+  if (seen.lastTraverse !== next.id) failures.push(`quality panel shows last traverse ${seen.lastTraverse}`);
+
+  if (screenshot) {
+    await page.locator("#stations [data-station]").first().click();
+    await page.screenshot({ path: screenshot, fullPage: true });
+  }
+} catch (e) {
+  failures.push(String(e));
+} finally {
+  await browser.close();
+}
+if (errors.length) failures.push(`console errors: ${errors.join(" | ")}`);
+console.log(JSON.stringify({ seen, errors, failures }));
+process.exit(failures.length ? 1 : 0);
