@@ -451,9 +451,9 @@ components:
       properties:
         lat: {type: number, minimum: -90, maximum: 90}
         lon: {type: number, minimum: -180, maximum: 180}
-        sigma_arcsec: {type: number, exclusiveMinimum: true, minimum: 0}
-        sigma_lat_arcsec: {type: number, exclusiveMinimum: true, minimum: 0}
-        sigma_lon_arcsec: {type: number, exclusiveMinimum: true, minimum: 0}
+        sigma_arcsec: {type: number, minimum: 0.000001, maximum: 10000}
+        sigma_lat_arcsec: {type: number, minimum: 0.000001, maximum: 10000}
+        sigma_lon_arcsec: {type: number, minimum: 0.000001, maximum: 10000}
         role: {$ref: '#/components/schemas/ControlRole'}
     ControlPoint:
       type: object

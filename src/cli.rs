@@ -68,6 +68,18 @@ pub enum Command {
         /// Longest time a request may take, seconds.
         #[arg(long, default_value_t = crate::http::Limits::default().request_timeout.as_secs())]
         request_timeout_s: u64,
+        /// Most writes that may wait for one network before 503.
+        #[arg(long, default_value_t = crate::http::Limits::default().max_pending_writes)]
+        max_pending_writes: usize,
+        /// Largest size of the store, MiB (writes past it get 503).
+        #[arg(long)]
+        max_store_mib: Option<u64>,
+        /// File holding the bearer token for writes (instead of ISNET_TOKEN).
+        #[arg(long)]
+        token_file: Option<PathBuf>,
+        /// Require the token for reads too.
+        #[arg(long)]
+        protect_reads: bool,
     },
     /// Post a data set to a running service: network, control, then the
     /// traverses in order. Re-running skips what the server already has.
@@ -80,6 +92,9 @@ pub enum Command {
         /// Suppress the progress bar.
         #[arg(long, short)]
         quiet: bool,
+        /// File holding the server's bearer token (instead of ISNET_TOKEN).
+        #[arg(long)]
+        token_file: Option<PathBuf>,
     },
 }
 
@@ -278,6 +293,10 @@ pub fn run(cli: Cli) -> ExitCode {
             max_points,
             max_networks,
             request_timeout_s,
+            max_pending_writes,
+            max_store_mib,
+            token_file,
+            protect_reads,
         } => {
             crate::telemetry::init();
             let limits = crate::http::Limits {
@@ -285,8 +304,28 @@ pub fn run(cli: Cli) -> ExitCode {
                 max_points,
                 max_networks,
                 request_timeout: std::time::Duration::from_secs(request_timeout_s),
+                max_pending_writes,
             };
-            match crate::serve::run(listen, &data, limits) {
+            let token = match &token_file {
+                Some(p) => match std::fs::read_to_string(p) {
+                    Ok(t) => Some(t.trim().to_string()),
+                    Err(e) => {
+                        eprintln!("isnet: cannot read the token file {}: {e}", p.display());
+                        return ExitCode::from(2);
+                    }
+                },
+                None => std::env::var("ISNET_TOKEN").ok(),
+            }
+            .filter(|t| !t.is_empty());
+            if protect_reads && token.is_none() {
+                eprintln!("isnet: --protect-reads needs a token (ISNET_TOKEN or --token-file)");
+                return ExitCode::from(2);
+            }
+            let access = crate::http::auth::Access {
+                token,
+                protect_reads,
+            };
+            match crate::serve::run(listen, &data, limits, access, max_store_mib) {
                 Ok(()) => ExitCode::SUCCESS,
                 Err(e) => {
                     eprintln!("isnet: {e}");
@@ -298,7 +337,18 @@ pub fn run(cli: Cli) -> ExitCode {
             dataset,
             url,
             quiet,
+            token_file,
         } => {
+            let token = match &token_file {
+                Some(p) => match std::fs::read_to_string(p) {
+                    Ok(t) => Some(t.trim().to_string()),
+                    Err(e) => {
+                        eprintln!("isnet: cannot read the token file {}: {e}", p.display());
+                        return ExitCode::from(2);
+                    }
+                },
+                None => std::env::var("ISNET_TOKEN").ok(),
+            };
             let text = match std::fs::read_to_string(&dataset) {
                 Ok(t) => t,
                 Err(e) => {
@@ -313,7 +363,7 @@ pub fn run(cli: Cli) -> ExitCode {
                     return ExitCode::from(2);
                 }
             };
-            match crate::client::post(&ds, &url, quiet) {
+            match crate::client::post(&ds, &url, quiet, token.as_deref()) {
                 Ok(s) => {
                     eprintln!(
                         "isnet: {} traverses posted, {} already there, {} control records",

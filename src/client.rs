@@ -27,14 +27,18 @@ fn agent() -> ureq::Agent {
 
 fn send(
     agent: &ureq::Agent,
+    token: Option<&str>,
     method: &str,
     url: &str,
     body: &Value,
 ) -> Result<(u16, Value), String> {
-    let req = match method {
+    let mut req = match method {
         "PUT" => agent.put(url),
         _ => agent.post(url),
     };
+    if let Some(t) = token {
+        req = req.header("Authorization", &format!("Bearer {t}"));
+    }
     let mut resp = req
         .send_json(body)
         .map_err(|e| format!("{method} {url}: {e}"))?;
@@ -51,8 +55,14 @@ fn send(
     Ok((status, value))
 }
 
-/// Posts a data set to the server at `base` (e.g. `http://127.0.0.1:8080`).
-pub fn post(dataset: &Dataset, base: &str, quiet: bool) -> Result<PostSummary, String> {
+/// Posts a data set to the server at `base` (e.g. `http://127.0.0.1:8080`),
+/// with the bearer `token` if the server wants one.
+pub fn post(
+    dataset: &Dataset,
+    base: &str,
+    quiet: bool,
+    token: Option<&str>,
+) -> Result<PostSummary, String> {
     let agent = agent();
     let base = base.trim_end_matches('/');
     let net = &dataset.network;
@@ -60,6 +70,7 @@ pub fn post(dataset: &Dataset, base: &str, quiet: bool) -> Result<PostSummary, S
     let model = serde_json::to_value(dataset.config.model).expect("model serializes");
     send(
         &agent,
+        token,
         "PUT",
         &format!("{base}/v1/networks/{net}"),
         &json!({ "model": model }),
@@ -68,6 +79,7 @@ pub fn post(dataset: &Dataset, base: &str, quiet: bool) -> Result<PostSummary, S
         let body = serde_json::to_value(c.body()).expect("control serializes");
         send(
             &agent,
+            token,
             "PUT",
             &format!("{base}/v1/networks/{net}/control/{}", c.station),
             &body,
@@ -91,6 +103,7 @@ pub fn post(dataset: &Dataset, base: &str, quiet: bool) -> Result<PostSummary, S
         let body = serde_json::to_value(t).expect("traverse serializes");
         let (status, answer) = send(
             &agent,
+            token,
             "POST",
             &format!("{base}/v1/networks/{net}/traverses"),
             &body,

@@ -109,13 +109,18 @@ impl Default for ModelConfig {
     }
 }
 
-fn positive(field: &str, value: f64) -> Result<()> {
-    if value.is_finite() && value > 0.0 {
+/// Accepted range of every sigma given in arcseconds: from 1 microarcsecond
+/// (0.03 mm) to 1e4" (300 km). Outside it the squares lose all precision or
+/// overflow, and no real survey comes near either end.
+pub const SIGMA_ARCSEC_RANGE: (f64, f64) = (1e-6, 1e4);
+
+fn in_range(field: &str, value: f64, (lo, hi): (f64, f64)) -> Result<()> {
+    if value.is_finite() && (lo..=hi).contains(&value) {
         Ok(())
     } else {
         Err(AdjustmentError::InvalidModel {
             field: field.into(),
-            reason: format!("must be a positive finite number, got {value}"),
+            reason: format!("must lie between {lo:e} and {hi:e}, got {value}"),
         })
     }
 }
@@ -124,39 +129,44 @@ impl ModelConfig {
     /// Checks that every sigma and the Schuler period are positive and finite and
     /// that the drift rates are non-negative.
     pub fn validate(&self) -> Result<()> {
-        positive(
+        let sigma = SIGMA_ARCSEC_RANGE;
+        in_range(
             "origin_sigma_arcsec.control",
             self.origin_sigma_arcsec.control,
+            sigma,
         )?;
-        positive(
+        in_range(
             "origin_sigma_arcsec.smoothed",
             self.origin_sigma_arcsec.smoothed,
+            sigma,
         )?;
-        for (field, v) in [
-            (
-                "drift_arcsec_per_hour.along",
-                self.drift_arcsec_per_hour.along,
-            ),
-            (
-                "drift_arcsec_per_hour.across",
-                self.drift_arcsec_per_hour.across,
-            ),
-        ] {
-            if !(v.is_finite() && v >= 0.0) {
-                return Err(AdjustmentError::InvalidModel {
-                    field: field.into(),
-                    reason: format!("must be a non-negative finite number, got {v}"),
-                });
-            }
-        }
-        positive("prior_sigma.scale", self.prior_sigma.scale)?;
-        positive("prior_sigma.misalignment", self.prior_sigma.misalignment)?;
-        positive(
+        in_range(
+            "drift_arcsec_per_hour.along",
+            self.drift_arcsec_per_hour.along,
+            (0.0, sigma.1),
+        )?;
+        in_range(
+            "drift_arcsec_per_hour.across",
+            self.drift_arcsec_per_hour.across,
+            (0.0, sigma.1),
+        )?;
+        in_range("prior_sigma.scale", self.prior_sigma.scale, (1e-12, 1.0))?;
+        in_range(
+            "prior_sigma.misalignment",
+            self.prior_sigma.misalignment,
+            (1e-12, 1.0),
+        )?;
+        in_range(
             "prior_sigma.schuler_amplitude_arcsec",
             self.prior_sigma.schuler_amplitude_arcsec,
+            sigma,
         )?;
-        positive("schuler_period_minutes", self.schuler_period_minutes)?;
-        positive("control_sigma_arcsec", self.control_sigma_arcsec)?;
+        in_range(
+            "schuler_period_minutes",
+            self.schuler_period_minutes,
+            (1.0, 1e5),
+        )?;
+        in_range("control_sigma_arcsec", self.control_sigma_arcsec, sigma)?;
         Ok(())
     }
 

@@ -313,7 +313,23 @@ impl Solution {
                 });
             }
         }
-        let rotated = qr.compute_Q().transpose() * &ao;
+        // Q' [A_o | e] by applying the Householder reflectors to it in place:
+        // O(m p t) work and no m x m matrix.
+        let mut rotated = ao;
+        let scratch = faer::linalg::householder::apply_block_householder_sequence_transpose_on_the_left_in_place_scratch::<f64>(
+            m,
+            qr.Q_coeff().nrows(),
+            t + 1,
+        );
+        let mut buffer = faer::dyn_stack::MemBuffer::new(scratch);
+        faer::linalg::householder::apply_block_householder_sequence_transpose_on_the_left_in_place_with_conj(
+            qr.Q_basis(),
+            qr.Q_coeff(),
+            faer::Conj::No,
+            rotated.as_mut(),
+            Par::Seq,
+            faer::dyn_stack::MemStack::new(&mut buffer),
+        );
         let top = rotated.subrows(0, p).to_owned();
         let bottom = rotated.subrows(p, m - p).to_owned();
         Ok(Block {

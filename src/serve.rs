@@ -1,5 +1,6 @@
 //! `isnet serve`: open the store, replay it, listen, shut down gracefully.
 
+use crate::http::auth::Access;
 use crate::http::{AppState, Limits, StartError, app};
 use crate::store::Store;
 use std::net::SocketAddr;
@@ -10,11 +11,25 @@ use tokio::net::TcpListener;
 /// How long in-flight requests may take to finish after a shutdown signal.
 pub const DRAIN_TIMEOUT: Duration = Duration::from_secs(10);
 
-/// Opens the store in `data` and loads every network (blocking).
+/// Opens the store in `data` and loads every network (blocking), open to all.
 pub fn open_state(data: &Path, limits: Limits) -> Result<AppState, StartError> {
+    open_state_with(data, limits, Access::default(), None)
+}
+
+/// Opens the store in `data`, capped at `max_store_bytes` if given, and
+/// loads every network with `access` in force (blocking).
+pub fn open_state_with(
+    data: &Path,
+    limits: Limits,
+    access: Access,
+    max_store_bytes: Option<u64>,
+) -> Result<AppState, StartError> {
     let store = Store::open(data)?;
-    tracing::info!(path = %store.path().display(), "store opened");
-    AppState::load(store, limits)
+    if let Some(bytes) = max_store_bytes {
+        store.limit_size(bytes)?;
+    }
+    tracing::info!(path = %store.path().display(), protected = access.token.is_some(), "store opened");
+    AppState::load_with(store, limits, access)
 }
 
 /// Serves `state` on `listener` until `shutdown` resolves, then drains
@@ -69,17 +84,25 @@ pub async fn shutdown_signal() {
 }
 
 /// The whole `isnet serve`: returns an error message for the exit status.
-pub fn run(listen: SocketAddr, data: &Path, limits: Limits) -> Result<(), String> {
+pub fn run(
+    listen: SocketAddr,
+    data: &Path,
+    limits: Limits,
+    access: Access,
+    max_store_mib: Option<u64>,
+) -> Result<(), String> {
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .enable_all()
         .build()
         .map_err(|e| e.to_string())?;
     runtime.block_on(async {
         let data = data.to_path_buf();
-        let state = tokio::task::spawn_blocking(move || open_state(&data, limits))
-            .await
-            .map_err(|e| e.to_string())?
-            .map_err(|e| e.to_string())?;
+        let state = tokio::task::spawn_blocking(move || {
+            open_state_with(&data, limits, access, max_store_mib.map(|m| m << 20))
+        })
+        .await
+        .map_err(|e| e.to_string())?
+        .map_err(|e| e.to_string())?;
         let listener = TcpListener::bind(listen)
             .await
             .map_err(|e| format!("cannot listen on {listen}: {e}"))?;

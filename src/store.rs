@@ -174,6 +174,17 @@ impl Store {
         })
     }
 
+    /// Caps the database at about `bytes` (SQLite's `max_page_count`): past
+    /// it every write fails as on a full disk and is answered 503, while
+    /// reads go on. Never shrinks below the current size.
+    pub fn limit_size(&self, bytes: u64) -> Result<(), StoreError> {
+        self.with(|c| {
+            let page: i64 = c.query_row("PRAGMA page_size", [], |r| r.get(0))?;
+            let pages = (bytes as i64 / page).max(1);
+            c.query_row(&format!("PRAGMA max_page_count = {pages}"), [], |_| Ok(()))
+        })
+    }
+
     /// The database file.
     pub fn path(&self) -> &Path {
         &self.path

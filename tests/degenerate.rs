@@ -107,18 +107,18 @@ fn non_positive_sigmas_are_rejected() {
 
 #[test]
 fn a_traverse_whose_new_stations_cannot_be_determined_is_an_error_and_changes_nothing() {
-    // Weights spanning 36 orders of magnitude: station B is observed only
-    // once, an hour after a 1e-18" origin, with a drift of 1e18"/h. Its
-    // whitened column is 1e-36 of the origin's: numerically undetermined.
+    // Weights at the two ends of the accepted ranges: station B is observed
+    // only once, ten hours after a 1e-6" origin, with a drift of 1e4"/h. Its
+    // whitened column is 1e-11 of the origin's: numerically undetermined.
     let mut model = ModelConfig::default();
-    model.origin_sigma_arcsec.control = 1e-18;
-    model.origin_sigma_arcsec.smoothed = 1e-18;
-    model.drift_arcsec_per_hour.along = 1e18;
-    model.drift_arcsec_per_hour.across = 1e18;
+    model.origin_sigma_arcsec.control = 1e-6;
+    model.origin_sigma_arcsec.smoothed = 1e-6;
+    model.drift_arcsec_per_hour.along = 1e4;
+    model.drift_arcsec_per_hour.across = 1e4;
     let mut net = Network::new("n", model).unwrap();
     let json = r#"{"id": "T1", "points": [
       {"station": "A", "time": "1980-06-10T14:00:00Z", "lat": 49.0, "lon": -98.0},
-      {"station": "B", "time": "1980-06-10T15:00:00Z", "lat": 49.2, "lon": -98.0}]}"#;
+      {"station": "B", "time": "1980-06-11T00:00:00Z", "lat": 49.2, "lon": -98.0}]}"#;
     let e = net.add_traverse(&traverse(json)).unwrap_err();
     match &e {
         AdjustmentError::Undetermined {

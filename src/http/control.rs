@@ -1,10 +1,10 @@
 //! `PUT/GET/DELETE /v1/networks/{network}/control/{station}` and the list.
 
-use super::{ApiError, AppJson, AppState, check_path_id, tagged};
+use super::{ApiError, AppJson, AppPath, AppState, check_path_id, tagged};
 use crate::model::{ControlInput, ControlPoint};
 use crate::network::Change;
 use crate::store::JournalEntry;
-use axum::extract::{Path, State};
+use axum::extract::State;
 use axum::http::{HeaderMap, StatusCode};
 use axum::response::{IntoResponse, Response};
 use axum::routing::get;
@@ -36,7 +36,7 @@ pub fn router() -> Router<AppState> {
 #[tracing::instrument(skip(state, body))]
 async fn put(
     State(state): State<AppState>,
-    Path((network, station)): Path<(String, String)>,
+    AppPath((network, station)): AppPath<(String, String)>,
     AppJson(body): AppJson<ControlInput>,
 ) -> Result<Response, ApiError> {
     check_path_id("station", &station)?;
@@ -70,7 +70,7 @@ async fn put(
 #[tracing::instrument(skip(state))]
 async fn delete(
     State(state): State<AppState>,
-    Path((network, station)): Path<(String, String)>,
+    AppPath((network, station)): AppPath<(String, String)>,
 ) -> Result<Json<ControlWritten>, ApiError> {
     let answer = state
         .write(&network, move |s| {
@@ -90,7 +90,7 @@ async fn delete(
 #[tracing::instrument(skip(state, headers))]
 async fn show(
     State(state): State<AppState>,
-    Path((network, station)): Path<(String, String)>,
+    AppPath((network, station)): AppPath<(String, String)>,
     headers: HeaderMap,
 ) -> Result<Response, ApiError> {
     let snap = state.snapshot(&network)?;
@@ -106,7 +106,7 @@ async fn show(
 #[tracing::instrument(skip(state, headers))]
 async fn list(
     State(state): State<AppState>,
-    Path(network): Path<String>,
+    AppPath(network): AppPath<String>,
     headers: HeaderMap,
 ) -> Result<Response, ApiError> {
     let snap = state.snapshot(&network)?;

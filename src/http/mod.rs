@@ -8,6 +8,7 @@
 //! wait for an update and never see a half-applied one, and nothing
 //! acknowledged is lost.
 
+pub mod auth;
 pub mod control;
 pub mod dashboard;
 pub mod error;
@@ -22,7 +23,7 @@ use axum::Router;
 use axum::extract::DefaultBodyLimit;
 use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
 use axum::response::{IntoResponse, Response};
-pub use error::{ApiError, AppJson};
+pub use error::{ApiError, AppJson, AppPath};
 use serde::Serialize;
 use std::collections::BTreeMap;
 use std::sync::{Arc, RwLock};
@@ -66,15 +67,19 @@ pub struct Limits {
     pub max_networks: usize,
     /// Longest time a request may take.
     pub request_timeout: Duration,
+    /// Most writes that may wait for one network's writer; past that a write
+    /// is answered 503 with `Retry-After` instead of piling up.
+    pub max_pending_writes: usize,
 }
 
 impl Default for Limits {
     fn default() -> Self {
         Self {
             body_bytes: 4 << 20,
-            max_points: 10_000,
+            max_points: 2_000,
             max_networks: 1_000,
             request_timeout: Duration::from_secs(120),
+            max_pending_writes: 64,
         }
     }
 }
@@ -82,17 +87,20 @@ impl Default for Limits {
 /// One served network: its writer lock and its last published state.
 #[derive(Debug)]
 pub struct NetworkHandle {
-    /// Held by the one writer of this network.
-    write: tokio::sync::Mutex<()>,
+    /// Held by the one writer of this network (owned by its blocking task).
+    write: Arc<tokio::sync::Mutex<()>>,
     /// The last published state; readers clone the `Arc` and let go at once.
     current: RwLock<Arc<ServedNetwork>>,
+    /// Writes waiting for or holding the writer lock.
+    pending: std::sync::atomic::AtomicUsize,
 }
 
 impl NetworkHandle {
     fn new(state: ServedNetwork) -> Self {
         Self {
-            write: tokio::sync::Mutex::new(()),
+            write: Arc::new(tokio::sync::Mutex::new(())),
             current: RwLock::new(Arc::new(state)),
+            pending: std::sync::atomic::AtomicUsize::new(0),
         }
     }
 
@@ -114,8 +122,9 @@ struct Shared {
     store: Store,
     networks: RwLock<BTreeMap<String, Arc<NetworkHandle>>>,
     /// Serializes network creation against the network limit.
-    create: tokio::sync::Mutex<()>,
+    create: Arc<tokio::sync::Mutex<()>>,
     limits: Limits,
+    access: auth::Access,
 }
 
 /// Application state. Cloning is shallow: every clone shares one store and
@@ -144,8 +153,18 @@ pub enum StartError {
 }
 
 impl AppState {
-    /// Loads every network of the store by replaying its journal. Blocking.
+    /// Loads every network of the store by replaying its journal, with the
+    /// service open to all. Blocking.
     pub fn load(store: Store, limits: Limits) -> Result<Self, StartError> {
+        Self::load_with(store, limits, auth::Access::default())
+    }
+
+    /// Loads every network of the store, with `access` in force. Blocking.
+    pub fn load_with(
+        store: Store,
+        limits: Limits,
+        access: auth::Access,
+    ) -> Result<Self, StartError> {
         let mut networks = BTreeMap::new();
         for stored in store.networks()? {
             let started = std::time::Instant::now();
@@ -170,8 +189,9 @@ impl AppState {
             shared: Arc::new(Shared {
                 store,
                 networks: RwLock::new(networks),
-                create: tokio::sync::Mutex::new(()),
+                create: Arc::new(tokio::sync::Mutex::new(())),
                 limits,
+                access,
             }),
         })
     }
@@ -179,6 +199,11 @@ impl AppState {
     /// The limits in force.
     pub fn limits(&self) -> &Limits {
         &self.shared.limits
+    }
+
+    /// Who may do what.
+    pub fn access(&self) -> &auth::Access {
+        &self.shared.access
     }
 
     /// The store.
@@ -215,7 +240,12 @@ impl AppState {
     /// Runs one write on network `name`: `change` gets a clone of the current
     /// state on a blocking thread and returns the journal entry of what it
     /// did (`None`: nothing changed) and the answer. The entry is committed to
-    /// the store before the new state is published and the answer returned.
+    /// the store and the new state published before the answer returns.
+    ///
+    /// The blocking task owns the writer lock and does the commit and the
+    /// publication together, so a request that is dropped half-way (a
+    /// timeout, a client that hangs up) cannot leave a committed change
+    /// unpublished or let another writer start from a stale state.
     pub async fn write<T, F>(&self, name: &str, change: F) -> Result<T, ApiError>
     where
         T: Send + 'static,
@@ -224,41 +254,37 @@ impl AppState {
             + 'static,
     {
         let handle = self.network(name)?;
-        let _writer = handle.write.lock().await;
-        let current = handle.snapshot();
+        let queued = Pending::enter(handle.clone(), self.shared.limits.max_pending_writes)?;
+        let writer = handle.write.clone().lock_owned().await;
         let store = self.shared.store.clone();
         let network = name.to_string();
-        let outcome = tokio::task::spawn_blocking(move || {
+        tokio::task::spawn_blocking(move || {
+            let (_queued, _writer) = (queued, writer);
             let now = chrono::Utc::now();
             let at = now.to_rfc3339_opts(chrono::SecondsFormat::Micros, true);
-            let mut next = (*current).clone();
+            let mut next = (*handle.snapshot()).clone();
             // The journal's time is the change's time, so a replay shows the
             // same `updated_at` (the clone is dropped if nothing changes).
             next.network.set_updated_at(now);
             let (entry, answer) = change(&mut next)?;
-            match entry {
-                Some(entry) => {
-                    store.append(&network, &at, &entry)?;
-                    Ok::<_, ApiError>((Some(next), answer))
-                }
-                None => Ok((None, answer)),
+            if let Some(entry) = entry {
+                store.append(&network, &at, &entry)?;
+                handle.publish(next);
             }
+            Ok(answer)
         })
-        .await??;
-        let (next, answer) = outcome;
-        if let Some(next) = next {
-            handle.publish(next);
-        }
-        Ok(answer)
+        .await?
     }
 
     /// Creates a network; `Ok(false)` when it exists already with this model.
+    /// Like [`AppState::write`], the commit and the publication happen
+    /// together on a task that a dropped request cannot interrupt.
     pub async fn create(
         &self,
         name: &str,
         model: crate::model::ModelConfig,
     ) -> Result<bool, ApiError> {
-        let _creating = self.shared.create.lock().await;
+        let creating = self.shared.create.clone().lock_owned().await;
         if let Ok(h) = self.network(name) {
             let existing = *h.snapshot().network.model();
             return if existing == model {
@@ -289,19 +315,47 @@ impl AppState {
             ));
         }
         let state = ServedNetwork::new(name, model)?;
-        let store = self.shared.store.clone();
+        let shared = self.shared.clone();
         let owned = name.to_string();
         tokio::task::spawn_blocking(move || {
+            let _creating = creating;
             let at = chrono::Utc::now().to_rfc3339_opts(chrono::SecondsFormat::Micros, true);
-            store.create_network(&owned, &model, &at)
+            shared.store.create_network(&owned, &model, &at)?;
+            shared
+                .networks
+                .write()
+                .unwrap_or_else(|p| p.into_inner())
+                .insert(owned, Arc::new(NetworkHandle::new(state)));
+            Ok::<_, ApiError>(())
         })
         .await??;
-        self.shared
-            .networks
-            .write()
-            .unwrap_or_else(|p| p.into_inner())
-            .insert(name.to_string(), Arc::new(NetworkHandle::new(state)));
         Ok(true)
+    }
+}
+
+/// A place in a network's write queue, given back on drop.
+struct Pending(Arc<NetworkHandle>);
+
+impl Pending {
+    fn enter(handle: Arc<NetworkHandle>, max: usize) -> Result<Self, ApiError> {
+        use std::sync::atomic::Ordering;
+        if handle.pending.fetch_add(1, Ordering::SeqCst) >= max {
+            handle.pending.fetch_sub(1, Ordering::SeqCst);
+            return Err(ApiError::new(
+                StatusCode::SERVICE_UNAVAILABLE,
+                "busy",
+                format!("{max} writes are already waiting for this network; retry shortly"),
+            ));
+        }
+        Ok(Self(handle))
+    }
+}
+
+impl Drop for Pending {
+    fn drop(&mut self) {
+        self.0
+            .pending
+            .fetch_sub(1, std::sync::atomic::Ordering::SeqCst);
     }
 }
 
@@ -360,6 +414,26 @@ async fn method_not_allowed() -> ApiError {
     )
 }
 
+/// Answers 503 in the error shape when a request outlives the time limit.
+/// A write that was already running still completes (see
+/// [`AppState::write`]), so the message says to look before repeating it.
+async fn time_limit(
+    axum::extract::State(state): axum::extract::State<AppState>,
+    req: axum::extract::Request,
+    next: axum::middleware::Next,
+) -> Response {
+    let limit = state.limits().request_timeout;
+    match tokio::time::timeout(limit, next.run(req)).await {
+        Ok(resp) => resp,
+        Err(_) => ApiError::new(
+            StatusCode::SERVICE_UNAVAILABLE,
+            "timeout",
+            format!("the request took longer than {} s; a write may still complete, so look before repeating it", limit.as_secs()),
+        )
+        .into_response(),
+    }
+}
+
 /// The service's router: every resource module's routes, the error-shaped
 /// fallbacks, the body limit, the request timeout and request tracing.
 pub fn app(state: AppState) -> Router {
@@ -373,9 +447,13 @@ pub fn app(state: AppState) -> Router {
         .fallback(route_not_found)
         .method_not_allowed_fallback(method_not_allowed)
         .layer(DefaultBodyLimit::max(limits.body_bytes))
-        .layer(tower_http::timeout::TimeoutLayer::with_status_code(
-            StatusCode::SERVICE_UNAVAILABLE,
-            limits.request_timeout,
+        .layer(axum::middleware::from_fn_with_state(
+            state.clone(),
+            time_limit,
+        ))
+        .layer(axum::middleware::from_fn_with_state(
+            state.clone(),
+            auth::require_token,
         ))
         .layer(crate::telemetry::trace_layer())
         .with_state(state)

@@ -1,9 +1,9 @@
 //! `PUT/GET /v1/networks/{network}` and `GET /v1/networks`.
 
-use super::{ApiError, AppJson, AppState, check_path_id, tagged};
+use super::{ApiError, AppJson, AppPath, AppState, check_path_id, tagged};
 use crate::model::ModelConfig;
 use crate::views::{self, Quality};
-use axum::extract::{Path, State};
+use axum::extract::State;
 use axum::http::{HeaderMap, StatusCode};
 use axum::response::{IntoResponse, Response};
 use axum::routing::get;
@@ -55,7 +55,7 @@ pub fn router() -> Router<AppState> {
 #[tracing::instrument(skip(state, body))]
 async fn put(
     State(state): State<AppState>,
-    Path(network): Path<String>,
+    AppPath(network): AppPath<String>,
     AppJson(body): AppJson<NetworkBody>,
 ) -> Result<Response, ApiError> {
     check_path_id("network", &network)?;
@@ -86,7 +86,7 @@ async fn put(
 #[tracing::instrument(skip(state, headers))]
 async fn show(
     State(state): State<AppState>,
-    Path(network): Path<String>,
+    AppPath(network): AppPath<String>,
     headers: HeaderMap,
 ) -> Result<Response, ApiError> {
     let snap = state.snapshot(&network)?;

@@ -1,10 +1,10 @@
 //! Reads of the solution (stations, covariance, quality, check points,
 //! history) and `POST .../solve`.
 
-use super::{ApiError, AppState, tagged};
+use super::{ApiError, AppPath, AppState, tagged};
 use crate::store::JournalEntry;
 use crate::views::{self, ViewError};
-use axum::extract::{Path, Query, State};
+use axum::extract::{Query, State};
 use axum::http::{HeaderMap, StatusCode};
 use axum::response::{IntoResponse, Response};
 use axum::routing::{get, post};
@@ -27,7 +27,7 @@ pub fn router() -> Router<AppState> {
 #[tracing::instrument(skip(state, headers))]
 async fn stations(
     State(state): State<AppState>,
-    Path(network): Path<String>,
+    AppPath(network): AppPath<String>,
     headers: HeaderMap,
 ) -> Result<Response, ApiError> {
     let snap = state.snapshot(&network)?;
@@ -37,7 +37,7 @@ async fn stations(
 #[tracing::instrument(skip(state, headers))]
 async fn station(
     State(state): State<AppState>,
-    Path((network, station)): Path<(String, String)>,
+    AppPath((network, station)): AppPath<(String, String)>,
     headers: HeaderMap,
 ) -> Result<Response, ApiError> {
     let snap = state.snapshot(&network)?;
@@ -61,7 +61,7 @@ struct CovarianceQuery {
 #[tracing::instrument(skip(state, headers, query))]
 async fn covariance(
     State(state): State<AppState>,
-    Path(network): Path<String>,
+    AppPath(network): AppPath<String>,
     query: Result<Query<CovarianceQuery>, axum::extract::rejection::QueryRejection>,
     headers: HeaderMap,
 ) -> Result<Response, ApiError> {
@@ -113,7 +113,7 @@ async fn covariance(
 #[tracing::instrument(skip(state, headers))]
 async fn quality(
     State(state): State<AppState>,
-    Path(network): Path<String>,
+    AppPath(network): AppPath<String>,
     headers: HeaderMap,
 ) -> Result<Response, ApiError> {
     let snap = state.snapshot(&network)?;
@@ -123,7 +123,7 @@ async fn quality(
 #[tracing::instrument(skip(state, headers))]
 async fn checkpoints(
     State(state): State<AppState>,
-    Path(network): Path<String>,
+    AppPath(network): AppPath<String>,
     headers: HeaderMap,
 ) -> Result<Response, ApiError> {
     let snap = state.snapshot(&network)?;
@@ -135,7 +135,7 @@ async fn checkpoints(
 #[tracing::instrument(skip(state, headers))]
 async fn history(
     State(state): State<AppState>,
-    Path(network): Path<String>,
+    AppPath(network): AppPath<String>,
     headers: HeaderMap,
 ) -> Result<Response, ApiError> {
     let snap = state.snapshot(&network)?;
@@ -145,9 +145,9 @@ async fn history(
 #[tracing::instrument(skip(state))]
 async fn solve(
     State(state): State<AppState>,
-    Path(network): Path<String>,
+    AppPath(network): AppPath<String>,
 ) -> Result<Response, ApiError> {
-    let answer = state
+    let (tag, answer) = state
         .write(&network, move |s| {
             let report = s.solve()?;
             let answer = json!({
@@ -155,8 +155,8 @@ async fn solve(
                 "max_change_m": report.max_change_m,
                 "iterations": report.iterations,
             });
-            Ok((Some(JournalEntry::Solve), answer))
+            Ok((Some(JournalEntry::Solve), (super::etag(s), answer)))
         })
         .await?;
-    Ok(Json(answer).into_response())
+    Ok(([(axum::http::header::ETAG, tag)], Json(answer)).into_response())
 }

@@ -1,12 +1,12 @@
 //! `POST/GET /v1/networks/{network}/traverses` and one traverse.
 
-use super::{ApiError, AppJson, AppState, tagged};
+use super::{ApiError, AppJson, AppPath, AppState, etag, tagged};
 use crate::error::AdjustmentError;
 use crate::model::{Traverse, TraverseInput};
 use crate::store::JournalEntry;
 use crate::views;
-use axum::extract::{Path, State};
-use axum::http::{HeaderMap, StatusCode};
+use axum::extract::State;
+use axum::http::{HeaderMap, StatusCode, header};
 use axum::response::{IntoResponse, Response};
 use axum::routing::get;
 use axum::{Json, Router};
@@ -35,7 +35,7 @@ fn conflict(id: &str) -> ApiError {
 #[tracing::instrument(skip(state, body), fields(traverse = %body.id, points = body.points.len()))]
 async fn post(
     State(state): State<AppState>,
-    Path(network): Path<String>,
+    AppPath(network): AppPath<String>,
     AppJson(body): AppJson<TraverseInput>,
 ) -> Result<Response, ApiError> {
     let max = state.limits().max_points;
@@ -50,19 +50,25 @@ async fn post(
         ));
     }
     // An identical re-post is answered from the published state, without a write.
-    if let Some(p) = state.snapshot(&network)?.posted.get(&body.id) {
+    let snap = state.snapshot(&network)?;
+    if let Some(p) = snap.posted.get(&body.id) {
         return if p.input == body {
-            Ok((StatusCode::OK, Json(p.result.clone())).into_response())
+            Ok((
+                StatusCode::OK,
+                [(header::ETAG, etag(&snap))],
+                Json(p.result.clone()),
+            )
+                .into_response())
         } else {
             Err(conflict(&body.id))
         };
     }
     let started = Instant::now();
-    let (status, result) = state
+    let (status, tag, result) = state
         .write(&network, move |s| {
             if let Some(p) = s.posted.get(&body.id) {
                 return if p.input == body {
-                    Ok((None, (StatusCode::OK, p.result.clone())))
+                    Ok((None, (StatusCode::OK, etag(s), p.result.clone())))
                 } else {
                     Err(conflict(&body.id))
                 };
@@ -74,7 +80,7 @@ async fn post(
                 traverse,
                 result: result.clone(),
             };
-            Ok((Some(entry), (StatusCode::CREATED, result)))
+            Ok((Some(entry), (StatusCode::CREATED, etag(s), result)))
         })
         .await?;
     if status == StatusCode::CREATED {
@@ -89,13 +95,13 @@ async fn post(
             "traverse ingested"
         );
     }
-    Ok((status, Json(result)).into_response())
+    Ok((status, [(header::ETAG, tag)], Json(result)).into_response())
 }
 
 #[tracing::instrument(skip(state))]
 async fn delete(
     State(state): State<AppState>,
-    Path((network, id)): Path<(String, String)>,
+    AppPath((network, id)): AppPath<(String, String)>,
 ) -> Result<Response, ApiError> {
     let answer = state
         .write(&network, move |s| {
@@ -111,7 +117,7 @@ async fn delete(
 #[tracing::instrument(skip(state, headers))]
 async fn show(
     State(state): State<AppState>,
-    Path((network, id)): Path<(String, String)>,
+    AppPath((network, id)): AppPath<(String, String)>,
     headers: HeaderMap,
 ) -> Result<Response, ApiError> {
     let snap = state.snapshot(&network)?;
@@ -126,7 +132,7 @@ async fn show(
 #[tracing::instrument(skip(state, headers))]
 async fn list(
     State(state): State<AppState>,
-    Path(network): Path<String>,
+    AppPath(network): AppPath<String>,
     headers: HeaderMap,
 ) -> Result<Response, ApiError> {
     let snap = state.snapshot(&network)?;

@@ -32,6 +32,16 @@ impl Answer {
 impl TestApp {
     /// Starts the app on `data` (created if needed).
     pub fn start_on(data: &Path, limits: Limits) -> Self {
+        Self::start_with(data, limits, isnet::http::auth::Access::default(), None)
+    }
+
+    /// Starts the app with access rules and an optional store size cap.
+    pub fn start_with(
+        data: &Path,
+        limits: Limits,
+        access: isnet::http::auth::Access,
+        max_store_bytes: Option<u64>,
+    ) -> Self {
         let (tx_addr, rx_addr) = std::sync::mpsc::channel();
         let (tx_stop, rx_stop) = tokio::sync::oneshot::channel::<()>();
         let dir = data.to_path_buf();
@@ -42,7 +52,8 @@ impl TestApp {
                 .build()
                 .unwrap();
             rt.block_on(async move {
-                let state = isnet::serve::open_state(&dir, limits).expect("store opens");
+                let state = isnet::serve::open_state_with(&dir, limits, access, max_store_bytes)
+                    .expect("store opens");
                 let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
                 tx_addr.send(listener.local_addr().unwrap()).unwrap();
                 isnet::serve::serve_until(listener, state, async move {
@@ -133,6 +144,39 @@ impl TestApp {
             _ => self.agent.post(&url),
         };
         Self::answer(req.header("Content-Type", "application/json").send(body))
+    }
+
+    /// Sends a request with an `Authorization: Bearer` header.
+    pub fn with_token(
+        &self,
+        method: &str,
+        path: &str,
+        token: &str,
+        body: Option<&Value>,
+    ) -> Answer {
+        let url = self.url(path);
+        let auth = format!("Bearer {token}");
+        match method {
+            "GET" => Self::answer(self.agent.get(&url).header("Authorization", &auth).call()),
+            "DELETE" => Self::answer(
+                self.agent
+                    .delete(&url)
+                    .header("Authorization", &auth)
+                    .call(),
+            ),
+            "PUT" => Self::answer(
+                self.agent
+                    .put(&url)
+                    .header("Authorization", &auth)
+                    .send_json(body.unwrap_or(&Value::Null)),
+            ),
+            _ => Self::answer(
+                self.agent
+                    .post(&url)
+                    .header("Authorization", &auth)
+                    .send_json(body.unwrap_or(&Value::Null)),
+            ),
+        }
     }
 
     pub fn delete(&self, path: &str) -> Answer {

@@ -106,10 +106,10 @@ fn the_field_client_posts_and_a_rerun_skips_what_is_stored() {
     // An interrupted first run: only the first 10 traverses.
     let all = ds.traverses.clone();
     ds.traverses.truncate(10);
-    let first = isnet::client::post(&ds, &url, true).unwrap();
+    let first = isnet::client::post(&ds, &url, true, None).unwrap();
     assert_eq!((first.posted, first.skipped), (10, 0));
     ds.traverses = all;
-    let second = isnet::client::post(&ds, &url, true).unwrap();
+    let second = isnet::client::post(&ds, &url, true, None).unwrap();
     assert_eq!((second.posted, second.skipped), (14, 10));
     assert_eq!(
         app.get("/v1/networks/manitoba-like/quality").body["traverses"],
@@ -117,7 +117,7 @@ fn the_field_client_posts_and_a_rerun_skips_what_is_stored() {
     );
     // A changed traverse under a stored id stops the client with the server's message.
     ds.traverses[3].points[1].lat += 1e-6;
-    let err = isnet::client::post(&ds, &url, true).unwrap_err();
+    let err = isnet::client::post(&ds, &url, true, None).unwrap_err();
     assert!(
         err.contains("409") && err.contains("traverse_conflict"),
         "{err}"
