@@ -2,6 +2,7 @@
 //! directory.
 
 mod bad_input;
+mod concurrency;
 mod dashboard;
 mod helpers;
 mod ingest;
