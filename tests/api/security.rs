@@ -135,3 +135,13 @@ fn a_full_store_refuses_writes_with_503_keeps_reads_and_loses_nothing() {
         201
     );
 }
+
+#[test]
+fn the_network_limit_is_a_clear_4xx() {
+    let dir = tempfile::tempdir().unwrap();
+    let app = TestApp::start_on(dir.path(), Limits { max_networks: 1, ..Limits::default() });
+    assert_eq!(app.put("/v1/networks/one", &json!({})).status, 201);
+    let a = app.put("/v1/networks/two", &json!({}));
+    assert_eq!((a.status, a.code()), (422, "too_many_networks"));
+    assert_eq!(app.get("/v1/networks").body.as_array().unwrap().len(), 1);
+}
