@@ -414,7 +414,7 @@ async fn method_not_allowed() -> ApiError {
     )
 }
 
-/// Answers 503 in the error shape when a request outlives the time limit.
+/// Answers 408 in the error shape when a request outlives the time limit.
 /// A write that was already running still completes (see
 /// [`AppState::write`]), so the message says to look before repeating it.
 async fn time_limit(
@@ -426,7 +426,7 @@ async fn time_limit(
     match tokio::time::timeout(limit, next.run(req)).await {
         Ok(resp) => resp,
         Err(_) => ApiError::new(
-            StatusCode::SERVICE_UNAVAILABLE,
+            StatusCode::REQUEST_TIMEOUT,
             "timeout",
             format!("the request took longer than {} s; a write may still complete, so look before repeating it", limit.as_secs()),
         )

@@ -139,9 +139,50 @@ fn a_full_store_refuses_writes_with_503_keeps_reads_and_loses_nothing() {
 #[test]
 fn the_network_limit_is_a_clear_4xx() {
     let dir = tempfile::tempdir().unwrap();
-    let app = TestApp::start_on(dir.path(), Limits { max_networks: 1, ..Limits::default() });
+    let app = TestApp::start_on(
+        dir.path(),
+        Limits {
+            max_networks: 1,
+            ..Limits::default()
+        },
+    );
     assert_eq!(app.put("/v1/networks/one", &json!({})).status, 201);
     let a = app.put("/v1/networks/two", &json!({}));
     assert_eq!((a.status, a.code()), (422, "too_many_networks"));
     assert_eq!(app.get("/v1/networks").body.as_array().unwrap().len(), 1);
+}
+
+#[test]
+fn a_request_over_the_time_limit_is_408_and_a_running_write_still_completes() {
+    let dir = tempfile::tempdir().unwrap();
+    let ds = Dataset::from_json(SMALL).unwrap();
+    {
+        let app = TestApp::start(dir.path());
+        let mut c = ds.clone();
+        c.traverses.clear();
+        app.load(&c);
+    }
+    // A limit of one nanosecond: a write that has to wait for its blocking
+    // task is over it at once.
+    let app = TestApp::start_on(
+        dir.path(),
+        Limits {
+            request_timeout: std::time::Duration::from_nanos(1),
+            ..Limits::default()
+        },
+    );
+    let a = app.post(
+        "/v1/networks/small/traverses",
+        &serde_json::to_value(&ds.traverses[0]).unwrap(),
+    );
+    assert_eq!((a.status, a.code()), (408, "timeout"), "{a:?}");
+    app.stop();
+    // The write itself ran to the end: it is stored, and a re-post is the
+    // idempotent 200 of the stored answer.
+    let app = TestApp::start(dir.path());
+    let again = app.post(
+        "/v1/networks/small/traverses",
+        &serde_json::to_value(&ds.traverses[0]).unwrap(),
+    );
+    assert_eq!(again.status, 200, "{again:?}");
 }
