@@ -74,6 +74,19 @@ impl Canvas {
         )
     }
 
+    /// The `points` attribute of a traverse's polyline.
+    fn path(&self, t: &crate::model::Traverse) -> String {
+        let pts: Vec<String> = t
+            .points
+            .iter()
+            .map(|p| {
+                let (x, y) = self.xy(p.lat, p.lon);
+                format!("{x:.1},{y:.1}")
+            })
+            .collect();
+        pts.join(" ")
+    }
+
     fn open(&self, title: &str) -> String {
         format!(
             "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{w:.0}\" height=\"{h:.0}\" viewBox=\"0 0 {w:.0} {h:.0}\" font-family=\"sans-serif\" font-size=\"11\">\n\
@@ -138,18 +151,10 @@ pub fn network_map(net: &Network) -> String {
             Direction::NS => "#1f77b4",
             Direction::EW => "#ff7f0e",
         };
-        let path: Vec<String> = t
-            .points
-            .iter()
-            .map(|p| {
-                let (x, y) = c.xy(p.lat, p.lon);
-                format!("{x:.1},{y:.1}")
-            })
-            .collect();
         let _ = writeln!(
             svg,
             "<polyline points=\"{}\" fill=\"none\" stroke=\"{colour}\" stroke-width=\"1.5\" opacity=\"0.7\"><title>{}</title></polyline>",
-            path.join(" "),
+            c.path(t),
             t.id
         );
     }
@@ -216,18 +221,10 @@ pub fn vector_map(
     let c = Canvas::new(&pts, 900.0);
     let mut svg = c.open(title);
     for t in net.traverses() {
-        let path: Vec<String> = t
-            .points
-            .iter()
-            .map(|p| {
-                let (x, y) = c.xy(p.lat, p.lon);
-                format!("{x:.1},{y:.1}")
-            })
-            .collect();
         let _ = writeln!(
             svg,
             "<polyline points=\"{}\" fill=\"none\" stroke=\"#ccc\" stroke-width=\"1\"/>",
-            path.join(" ")
+            c.path(t)
         );
     }
     let largest = vectors

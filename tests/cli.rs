@@ -1,5 +1,7 @@
 //! The `isnet` binary end to end.
 
+mod common;
+
 use std::process::Command;
 
 fn isnet() -> Command {
@@ -76,24 +78,8 @@ fn simulate_reproduces_the_committed_fixture() {
 
 #[test]
 fn serve_prints_its_url_and_stops_cleanly_on_sigterm() {
-    use std::io::{BufRead, BufReader};
     let dir = tempfile::tempdir().unwrap();
-    let mut child = isnet()
-        .args(["serve", "--listen", "127.0.0.1:0", "--data"])
-        .arg(dir.path())
-        .stdout(std::process::Stdio::piped())
-        .stderr(std::process::Stdio::null())
-        .spawn()
-        .unwrap();
-    let mut line = String::new();
-    BufReader::new(child.stdout.take().unwrap())
-        .read_line(&mut line)
-        .unwrap();
-    let url = line
-        .trim()
-        .strip_prefix("isnet listening on ")
-        .expect("the URL line")
-        .to_string();
+    let (mut child, url) = common::start_binary(dir.path());
     let agent: ureq::Agent = ureq::Agent::config_builder()
         .http_status_as_error(false)
         .build()

@@ -94,3 +94,26 @@ pub fn assert_resolved_matches_batch(solved: &Solution, batch: &Solution, what: 
     assert_eq!(solved.dof(), batch.dof());
     assert!((solved.vtpv() - batch.vtpv()).abs() <= 1e-9 * batch.vtpv().max(1.0));
 }
+
+/// Starts the real `isnet serve` binary on `dir` at a free loopback port and
+/// returns the child and the URL it printed.
+pub fn start_binary(dir: &std::path::Path) -> (std::process::Child, String) {
+    use std::io::{BufRead, BufReader};
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_isnet"))
+        .args(["serve", "--listen", "127.0.0.1:0", "--data"])
+        .arg(dir)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let mut line = String::new();
+    BufReader::new(child.stdout.take().unwrap())
+        .read_line(&mut line)
+        .unwrap();
+    let url = line
+        .trim()
+        .strip_prefix("isnet listening on ")
+        .expect("the URL line")
+        .to_string();
+    (child, url)
+}
