@@ -119,6 +119,21 @@ pub struct StoredNetwork {
 pub struct Store {
     conn: Arc<Mutex<Connection>>,
     path: PathBuf,
+    /// Opened on a read-only data directory: every write fails (503).
+    read_only: bool,
+}
+
+/// Whether this process can create files in `dir` (checked by doing it, so
+/// that permissions, read-only mounts and full disks all count).
+fn dir_is_writable(dir: &Path) -> bool {
+    let probe = dir.join(format!(".isnet-write-probe-{}", std::process::id()));
+    match std::fs::File::create(&probe) {
+        Ok(_) => {
+            let _ = std::fs::remove_file(&probe);
+            true
+        }
+        Err(_) => false,
+    }
 }
 
 impl Store {
@@ -130,6 +145,9 @@ impl Store {
             source,
         })?;
         let path = dir.join(DB_FILE);
+        if path.exists() && !dir_is_writable(dir) {
+            return Self::open_read_only(&path);
+        }
         let sql = |source| StoreError::Sqlite {
             path: path.clone(),
             source,
@@ -171,7 +189,57 @@ impl Store {
         Ok(Self {
             conn: Arc::new(Mutex::new(conn)),
             path,
+            read_only: false,
         })
+    }
+
+    /// Opens an existing store that this process may not write (a read-only
+    /// data directory): reads are served, every write fails and is answered
+    /// 503. After a clean shutdown there is no write-ahead log and
+    /// `immutable=1` lets SQLite read without creating its shared-memory
+    /// file; after a crash the log holds acknowledged changes, so it is read
+    /// through the existing shared-memory file instead (or the start fails).
+    fn open_read_only(path: &Path) -> Result<Self, StoreError> {
+        use rusqlite::OpenFlags;
+        let sql = |source| StoreError::Sqlite {
+            path: path.to_path_buf(),
+            source,
+        };
+        let wal = path.with_file_name(format!("{DB_FILE}-wal"));
+        let pending_log = std::fs::metadata(&wal).is_ok_and(|m| m.len() > 0);
+        let uri = if pending_log {
+            format!("file:{}?mode=ro", path.display())
+        } else {
+            format!("file:{}?mode=ro&immutable=1", path.display())
+        };
+        let conn = Connection::open_with_flags(
+            &uri,
+            OpenFlags::SQLITE_OPEN_READ_ONLY | OpenFlags::SQLITE_OPEN_URI,
+        )
+        .map_err(sql)?;
+        let check: String = conn
+            .query_row("PRAGMA quick_check", [], |r| r.get(0))
+            .map_err(|e| StoreError::Corrupt {
+                path: path.to_path_buf(),
+                detail: e.to_string(),
+            })?;
+        if check != "ok" {
+            return Err(StoreError::Corrupt {
+                path: path.to_path_buf(),
+                detail: check,
+            });
+        }
+        tracing::warn!(path = %path.display(), "the data directory is read-only: serving reads, writes answer 503");
+        Ok(Self {
+            conn: Arc::new(Mutex::new(conn)),
+            path: path.to_path_buf(),
+            read_only: true,
+        })
+    }
+
+    /// Whether this store takes no writes (its directory is read-only).
+    pub fn is_read_only(&self) -> bool {
+        self.read_only
     }
 
     /// Caps the database at about `bytes` (SQLite's `max_page_count`): past
