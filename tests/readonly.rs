@@ -20,19 +20,14 @@ fn stop(mut child: Child) {
     child.wait().unwrap();
 }
 
-fn start_as_nobody(dir: &std::path::Path) -> (Child, String) {
+/// Runs `bin` (a copy of the binary that `nobody` can reach: the build tree
+/// may sit under a directory only root can enter) as user `nobody`.
+fn start_as_nobody(bin: &std::path::Path, dir: &std::path::Path) -> (Child, String) {
     use std::io::{BufRead, BufReader};
     let mut child = Command::new("setpriv")
-        .args([
-            "--reuid=65534",
-            "--regid=65534",
-            "--clear-groups",
-            env!("CARGO_BIN_EXE_isnet"),
-            "serve",
-            "--listen",
-            "127.0.0.1:0",
-            "--data",
-        ])
+        .args(["--reuid=65534", "--regid=65534", "--clear-groups"])
+        .arg(bin)
+        .args(["serve", "--listen", "127.0.0.1:0", "--data"])
         .arg(dir)
         .stdout(Stdio::piped())
         .stderr(Stdio::null())
@@ -89,6 +84,9 @@ fn a_read_only_data_directory_serves_reads_and_refuses_writes_with_503() {
     let tmp = tempfile::tempdir().unwrap();
     std::fs::set_permissions(tmp.path(), std::fs::Permissions::from_mode(0o755)).unwrap();
     let dir = tmp.path().join("data");
+    let bin = tmp.path().join("isnet");
+    std::fs::copy(env!("CARGO_BIN_EXE_isnet"), &bin).unwrap();
+    std::fs::set_permissions(&bin, std::fs::Permissions::from_mode(0o755)).unwrap();
     let ds = Dataset::from_json(SMALL).unwrap();
     let mut first = ds.clone();
     let last = first.traverses.pop().unwrap();
@@ -103,7 +101,7 @@ fn a_read_only_data_directory_serves_reads_and_refuses_writes_with_503() {
             .unwrap();
     }
 
-    let (child, url) = start_as_nobody(&dir);
+    let (child, url) = start_as_nobody(&bin, &dir);
     let (s, stations) = get(&format!("{url}/v1/networks/small/stations"));
     assert_eq!(s, 200);
     assert_eq!(stations, before, "reads go on, from the stored state");
@@ -138,7 +136,7 @@ fn a_read_only_data_directory_serves_reads_and_refuses_writes_with_503() {
         std::fs::set_permissions(e.unwrap().path(), std::fs::Permissions::from_mode(0o644))
             .unwrap();
     }
-    let (child, url) = start_as_nobody(&dir);
+    let (child, url) = start_as_nobody(&bin, &dir);
     let (s, stations) = get(&format!("{url}/v1/networks/small/stations"));
     assert_eq!(s, 200);
     assert_eq!(
