@@ -228,6 +228,21 @@ impl SimulateArgs {
     }
 }
 
+/// The bearer token from `--token-file`, else `ISNET_TOKEN`; empty is none.
+fn read_token(file: Option<&PathBuf>) -> Result<Option<String>, ExitCode> {
+    let token = match file {
+        Some(p) => match std::fs::read_to_string(p) {
+            Ok(t) => Some(t.trim().to_string()),
+            Err(e) => {
+                eprintln!("isnet: cannot read the token file {}: {e}", p.display());
+                return Err(ExitCode::from(2));
+            }
+        },
+        None => std::env::var("ISNET_TOKEN").ok(),
+    };
+    Ok(token.filter(|t| !t.is_empty()))
+}
+
 fn progress_bar(total: u64, quiet: bool) -> ProgressBar {
     if quiet {
         return ProgressBar::hidden();
@@ -306,17 +321,10 @@ pub fn run(cli: Cli) -> ExitCode {
                 request_timeout: std::time::Duration::from_secs(request_timeout_s),
                 max_pending_writes,
             };
-            let token = match &token_file {
-                Some(p) => match std::fs::read_to_string(p) {
-                    Ok(t) => Some(t.trim().to_string()),
-                    Err(e) => {
-                        eprintln!("isnet: cannot read the token file {}: {e}", p.display());
-                        return ExitCode::from(2);
-                    }
-                },
-                None => std::env::var("ISNET_TOKEN").ok(),
-            }
-            .filter(|t| !t.is_empty());
+            let token = match read_token(token_file.as_ref()) {
+                Ok(t) => t,
+                Err(code) => return code,
+            };
             if protect_reads && token.is_none() {
                 eprintln!("isnet: --protect-reads needs a token (ISNET_TOKEN or --token-file)");
                 return ExitCode::from(2);
@@ -339,15 +347,9 @@ pub fn run(cli: Cli) -> ExitCode {
             quiet,
             token_file,
         } => {
-            let token = match &token_file {
-                Some(p) => match std::fs::read_to_string(p) {
-                    Ok(t) => Some(t.trim().to_string()),
-                    Err(e) => {
-                        eprintln!("isnet: cannot read the token file {}: {e}", p.display());
-                        return ExitCode::from(2);
-                    }
-                },
-                None => std::env::var("ISNET_TOKEN").ok(),
+            let token = match read_token(token_file.as_ref()) {
+                Ok(t) => t,
+                Err(code) => return code,
             };
             let text = match std::fs::read_to_string(&dataset) {
                 Ok(t) => t,

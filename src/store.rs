@@ -123,6 +123,22 @@ pub struct Store {
     read_only: bool,
 }
 
+/// SQLite's `quick_check`: a damaged file is an error that names it.
+fn integrity_check(conn: &Connection, path: &Path) -> Result<(), StoreError> {
+    let corrupt = |detail: String| StoreError::Corrupt {
+        path: path.to_path_buf(),
+        detail,
+    };
+    let check: String = conn
+        .query_row("PRAGMA quick_check", [], |r| r.get(0))
+        .map_err(|e| corrupt(e.to_string()))?;
+    if check == "ok" {
+        Ok(())
+    } else {
+        Err(corrupt(check))
+    }
+}
+
 /// Whether this process can create files in `dir` (checked by doing it, so
 /// that permissions, read-only mounts and full disks all count).
 fn dir_is_writable(dir: &Path) -> bool {
@@ -153,18 +169,7 @@ impl Store {
             source,
         };
         let conn = Connection::open(&path).map_err(sql)?;
-        let check: String = conn
-            .query_row("PRAGMA quick_check", [], |r| r.get(0))
-            .map_err(|e| StoreError::Corrupt {
-                path: path.clone(),
-                detail: e.to_string(),
-            })?;
-        if check != "ok" {
-            return Err(StoreError::Corrupt {
-                path,
-                detail: check,
-            });
-        }
+        integrity_check(&conn, &path)?;
         conn.pragma_update(None, "journal_mode", "WAL")
             .map_err(sql)?;
         conn.pragma_update(None, "synchronous", "FULL")
@@ -217,18 +222,7 @@ impl Store {
             OpenFlags::SQLITE_OPEN_READ_ONLY | OpenFlags::SQLITE_OPEN_URI,
         )
         .map_err(sql)?;
-        let check: String = conn
-            .query_row("PRAGMA quick_check", [], |r| r.get(0))
-            .map_err(|e| StoreError::Corrupt {
-                path: path.to_path_buf(),
-                detail: e.to_string(),
-            })?;
-        if check != "ok" {
-            return Err(StoreError::Corrupt {
-                path: path.to_path_buf(),
-                detail: check,
-            });
-        }
+        integrity_check(&conn, path)?;
         tracing::warn!(path = %path.display(), "the data directory is read-only: serving reads, writes answer 503");
         Ok(Self {
             conn: Arc::new(Mutex::new(conn)),

@@ -98,8 +98,17 @@ pub fn assert_resolved_matches_batch(solved: &Solution, batch: &Solution, what: 
 /// Starts the real `isnet serve` binary on `dir` at a free loopback port and
 /// returns the child and the URL it printed.
 pub fn start_binary(dir: &std::path::Path) -> (std::process::Child, String) {
+    start_serve(std::process::Command::new(env!("CARGO_BIN_EXE_isnet")), dir)
+}
+
+/// Runs `command` (the binary, or a wrapper that ends with it) with
+/// `serve --listen 127.0.0.1:0 --data dir` and waits for the URL it prints.
+pub fn start_serve(
+    mut command: std::process::Command,
+    dir: &std::path::Path,
+) -> (std::process::Child, String) {
     use std::io::{BufRead, BufReader};
-    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_isnet"))
+    let mut child = command
         .args(["serve", "--listen", "127.0.0.1:0", "--data"])
         .arg(dir)
         .stdout(std::process::Stdio::piped())
