@@ -25,8 +25,9 @@
 //! Gauss-Newton steps that use only the marginal cofactors of the old
 //! parameters it touches, cheap next to the update). The misclosures stay
 //! referred to the current estimate, so the update itself is the one above.
-//! On the Manitoba-like fixture this takes the difference from the converged
-//! batch solution from 9.4 mm (0.87 % of sigma) down to 1.0 mm (0.07 %).
+//! On the first Manitoba-like fixture (constraints on a third of the end
+//! points) this took the difference from the converged batch solution from
+//! 9.4 mm (0.87 % of sigma) down to 1.0 mm (0.07 %).
 //!
 //! Every fallible step (rank of `R_n`, Cholesky of `M`, finiteness) runs before
 //! anything is written, and a failed update rolls back what it appended.
