@@ -11,6 +11,7 @@
 use crate::batch::{self, Observed};
 use crate::error::{AdjustmentError, Result};
 use crate::model::{ControlInput, ControlPoint, ControlRole, ModelConfig, Traverse, TraverseInput};
+use crate::sequential::TraverseUpdate;
 use crate::solution::Solution;
 use crate::stats::Innovation;
 use chrono::{DateTime, Utc};
@@ -38,6 +39,18 @@ pub struct TraverseRecord {
     pub observations: usize,
     /// Its innovation test on arrival (recomputed by a rebuild).
     pub innovation: Innovation,
+}
+
+impl TraverseRecord {
+    /// The record of a sequential update accepted at `revision`.
+    fn new(revision: u64, update: TraverseUpdate) -> Self {
+        Self {
+            revision,
+            new_stations: update.new_stations,
+            observations: update.observations,
+            innovation: Innovation::new(update.innovation.vtpv, update.innovation.dof),
+        }
+    }
 }
 
 /// Outcome of a re-solve.
@@ -220,15 +233,8 @@ impl Network {
         let update = self.solution.add_traverse(&self.model, &traverse)?;
         self.bump();
         let id = traverse.id.clone();
-        self.records.insert(
-            id.clone(),
-            TraverseRecord {
-                revision: self.revision,
-                new_stations: update.new_stations,
-                observations: update.observations,
-                innovation: Innovation::new(update.innovation.vtpv, update.innovation.dof),
-            },
-        );
+        self.records
+            .insert(id.clone(), TraverseRecord::new(self.revision, update));
         self.entries.push(Entry::Traverse(id.clone()));
         self.traverses.insert(id.clone(), traverse);
         Ok(&self.records[&id])
@@ -305,18 +311,7 @@ impl Network {
                         .records
                         .get(id)
                         .map_or(self.revision + 1, |r| r.revision);
-                    records.insert(
-                        id.clone(),
-                        TraverseRecord {
-                            revision,
-                            new_stations: update.new_stations,
-                            observations: update.observations,
-                            innovation: Innovation::new(
-                                update.innovation.vtpv,
-                                update.innovation.dof,
-                            ),
-                        },
-                    );
+                    records.insert(id.clone(), TraverseRecord::new(revision, update));
                 }
                 Entry::Solve => {
                     let items = observed_items(&entries[..k], &controls, &traverses);

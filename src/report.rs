@@ -98,6 +98,11 @@ impl Canvas {
     }
 }
 
+/// Station positions (lat, lon) for a canvas.
+fn positions(stations: &[views::StationView]) -> Vec<(f64, f64)> {
+    stations.iter().map(|s| (s.lat, s.lon)).collect()
+}
+
 fn arrow(svg: &mut String, (x, y): (f64, f64), dx: f64, dy: f64, colour: &str) {
     let (x1, y1) = (x + dx, y + dy);
     let len = dx.hypot(dy);
@@ -140,11 +145,8 @@ fn nice_metres(target: f64) -> f64 {
 
 /// Fig. 2: traverses, stations, constraints and check points.
 pub fn network_map(net: &Network) -> String {
-    let pts: Vec<(f64, f64)> = views::stations(net)
-        .iter()
-        .map(|s| (s.lat, s.lon))
-        .collect();
-    let c = Canvas::new(&pts, 900.0);
+    let stations = views::stations(net);
+    let c = Canvas::new(&positions(&stations), 900.0);
     let mut svg = c.open(&format!("{}: traverses and control", net.name()));
     for t in net.traverses() {
         let colour = match t.direction {
@@ -158,7 +160,7 @@ pub fn network_map(net: &Network) -> String {
             t.id
         );
     }
-    for s in views::stations(net) {
+    for s in &stations {
         let (x, y) = c.xy(s.lat, s.lon);
         match s.control.as_ref().map(|c| c.role) {
             Some(ControlRole::Constraint) => {
@@ -214,11 +216,12 @@ pub fn vector_map(
     vectors: &[(String, f64, f64)],
     colour: &str,
 ) -> String {
-    let pts: Vec<(f64, f64)> = views::stations(net)
+    let stations = views::stations(net);
+    let c = Canvas::new(&positions(&stations), 900.0);
+    let at: std::collections::HashMap<&str, (f64, f64)> = stations
         .iter()
-        .map(|s| (s.lat, s.lon))
+        .map(|s| (s.station.as_str(), (s.lat, s.lon)))
         .collect();
-    let c = Canvas::new(&pts, 900.0);
     let mut svg = c.open(title);
     for t in net.traverses() {
         let _ = writeln!(
@@ -235,10 +238,10 @@ pub fn vector_map(
     let px_per_m = 70.0 / largest;
     let bar = nice_metres(largest / 2.0);
     for (station, dn, de) in vectors {
-        let Some(s) = views::station(net, station) else {
+        let Some(&(lat, lon)) = at.get(station.as_str()) else {
             continue;
         };
-        let p = c.xy(s.lat, s.lon);
+        let p = c.xy(lat, lon);
         let _ = writeln!(
             svg,
             "<circle cx=\"{:.1}\" cy=\"{:.1}\" r=\"3\" fill=\"black\"/><text x=\"{:.1}\" y=\"{:.1}\" font-size=\"9\">{station}</text>",

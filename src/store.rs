@@ -119,8 +119,6 @@ pub struct StoredNetwork {
 pub struct Store {
     conn: Arc<Mutex<Connection>>,
     path: PathBuf,
-    /// Opened on a read-only data directory: every write fails (503).
-    read_only: bool,
 }
 
 /// SQLite's `quick_check`: a damaged file is an error that names it.
@@ -194,7 +192,6 @@ impl Store {
         Ok(Self {
             conn: Arc::new(Mutex::new(conn)),
             path,
-            read_only: false,
         })
     }
 
@@ -227,13 +224,7 @@ impl Store {
         Ok(Self {
             conn: Arc::new(Mutex::new(conn)),
             path: path.to_path_buf(),
-            read_only: true,
         })
-    }
-
-    /// Whether this store takes no writes (its directory is read-only).
-    pub fn is_read_only(&self) -> bool {
-        self.read_only
     }
 
     /// Caps the database at about `bytes` (SQLite's `max_page_count`): past

@@ -30,6 +30,14 @@ fn start_as_nobody(bin: &std::path::Path, dir: &std::path::Path) -> (Child, Stri
     common::start_serve(setpriv, dir)
 }
 
+/// Every file of `dir` readable by all and writable by its owner (root) only.
+fn readable_only(dir: &std::path::Path) {
+    for e in std::fs::read_dir(dir).unwrap() {
+        std::fs::set_permissions(e.unwrap().path(), std::fs::Permissions::from_mode(0o644))
+            .unwrap();
+    }
+}
+
 fn get(url: &str) -> (u16, serde_json::Value) {
     let agent: ureq::Agent = ureq::Agent::config_builder()
         .http_status_as_error(false)
@@ -81,10 +89,7 @@ fn a_read_only_data_directory_serves_reads_and_refuses_writes_with_503() {
     let (_, before) = get(&format!("{url}/v1/networks/small/stations"));
     stop(child);
     std::fs::set_permissions(&dir, std::fs::Permissions::from_mode(0o755)).unwrap();
-    for e in std::fs::read_dir(&dir).unwrap() {
-        std::fs::set_permissions(e.unwrap().path(), std::fs::Permissions::from_mode(0o644))
-            .unwrap();
-    }
+    readable_only(&dir);
 
     let (child, url) = start_as_nobody(&bin, &dir);
     let (s, stations) = get(&format!("{url}/v1/networks/small/stations"));
@@ -117,10 +122,7 @@ fn a_read_only_data_directory_serves_reads_and_refuses_writes_with_503() {
     // read-only start must still show it.
     child.kill().unwrap();
     child.wait().unwrap();
-    for e in std::fs::read_dir(&dir).unwrap() {
-        std::fs::set_permissions(e.unwrap().path(), std::fs::Permissions::from_mode(0o644))
-            .unwrap();
-    }
+    readable_only(&dir);
     let (child, url) = start_as_nobody(&bin, &dir);
     let (s, stations) = get(&format!("{url}/v1/networks/small/stations"));
     assert_eq!(s, 200);
