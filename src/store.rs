@@ -294,7 +294,12 @@ impl Store {
     pub fn append(&self, network: &str, at: &str, entry: &JournalEntry) -> Result<i64, StoreError> {
         let text = serde_json::to_string(entry).expect("journal entries serialize");
         self.with(|c| {
-            let tx = c.transaction()?;
+            // IMMEDIATE takes the write lock up front, so another process
+            // holding it makes this wait out the busy timeout. A deferred
+            // transaction would read first and then fail at once on the
+            // upgrade to writing (SQLite cannot wait there without risking
+            // deadlock).
+            let tx = c.transaction_with_behavior(rusqlite::TransactionBehavior::Immediate)?;
             let last: Option<i64> = tx
                 .query_row(
                     "SELECT MAX(seq) FROM journal WHERE network = ?1",

@@ -428,7 +428,7 @@ async fn time_limit(
         Err(_) => ApiError::new(
             StatusCode::REQUEST_TIMEOUT,
             "timeout",
-            format!("the request took longer than {} s; a write may still complete, so look before repeating it", limit.as_secs()),
+            format!("the request took longer than {} s; a write may still complete, so look before repeating it", limit.as_secs_f64()),
         )
         .into_response(),
     }

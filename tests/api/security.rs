@@ -162,27 +162,40 @@ fn a_request_over_the_time_limit_is_408_and_a_running_write_still_completes() {
         c.traverses.clear();
         app.load(&c);
     }
-    // A limit of one nanosecond: a write that has to wait for its blocking
-    // task is over it at once.
     let app = TestApp::start_on(
         dir.path(),
         Limits {
-            request_timeout: std::time::Duration::from_nanos(1),
+            request_timeout: std::time::Duration::from_millis(300),
             ..Limits::default()
         },
     );
-    let a = app.post(
-        "/v1/networks/small/traverses",
-        &serde_json::to_value(&ds.traverses[0]).unwrap(),
-    );
+    // Another connection holds SQLite's write lock, so the write is provably
+    // still inside its journal append (waiting out the store's 5 s busy
+    // timeout) when the 300 ms limit passes, however fast the machine is.
+    let blocker = rusqlite::Connection::open(dir.path().join(isnet::store::DB_FILE)).unwrap();
+    blocker.execute_batch("BEGIN IMMEDIATE").unwrap();
+    let traverse = serde_json::to_value(&ds.traverses[0]).unwrap();
+    let a = app.post("/v1/networks/small/traverses", &traverse);
     assert_eq!((a.status, a.code()), (408, "timeout"), "{a:?}");
-    app.stop();
-    // The write itself ran to the end: it is stored, and a re-post is the
-    // idempotent 200 of the stored answer.
-    let app = TestApp::start(dir.path());
-    let again = app.post(
-        "/v1/networks/small/traverses",
-        &serde_json::to_value(&ds.traverses[0]).unwrap(),
+    assert_eq!(
+        app.get("/v1/networks/small/traverses/NS00-D").status,
+        404,
+        "nothing is published before it is durable"
     );
+    blocker.execute_batch("COMMIT").unwrap();
+    // The write runs to the end once the lock is free: it is published ...
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(20);
+    while app.get("/v1/networks/small/traverses/NS00-D").status != 200 {
+        assert!(
+            std::time::Instant::now() < deadline,
+            "the timed-out write never completed"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    app.stop();
+    // ... and stored: after a restart a re-post is the idempotent 200 of the
+    // stored answer.
+    let app = TestApp::start(dir.path());
+    let again = app.post("/v1/networks/small/traverses", &traverse);
     assert_eq!(again.status, 200, "{again:?}");
 }
