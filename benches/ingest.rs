@@ -1,33 +1,368 @@
-//! Ingest benchmark of the dense sequential engine (issue: performance and
-//! scale). Prints, per simulated survey size: parameters u, the per-traverse
-//! ingest time of the engine alone (p50, p99, and the median of the last 10
-//! traverses), the bare lower-triangle rank-k kernel for the same u and k,
-//! and the dense batch re-solve with all covariances.
+//! Scale benchmark (issue: performance and scale). For simulated area surveys
+//! of about 500 to 100,000 parameters it prints one Markdown table row per
+//! survey:
 //!
-//! Run: `cargo bench --bench ingest` (sizes: `ISNET_BENCH_SIZES=small,medium,large`).
+//! - per-traverse ingest p50 and p99 of each engine alone (dense up to 6,000
+//!   parameters, where its Q still fits comfortably; blocked always), and the
+//!   median of the last 10 traverses;
+//! - the bare lower-triangle rank-k kernel at the dense engine's u and k;
+//! - batch re-solves of the final network: dense with all covariances (up to
+//!   6,000 parameters), blocked with all covariances, and sparse (faer
+//!   Cholesky, AMD ordering) solution only;
+//! - over HTTP against the real `isnet serve` binary: per-traverse POST p50,
+//!   p99 and last-10 median, read p99 of `GET .../quality` and
+//!   `GET .../stations/{id}` from a reader polling during the ingestion, and
+//!   the server's peak RSS.
+//!
+//! Run: `cargo bench --bench ingest`. `ISNET_BENCH_SIZES` picks the sizes
+//! (default `500,2k,5k,20k,50k`; `100k` also exists); `ISNET_BENCH_HTTP=0`
+//! skips the HTTP part. Machine facts go to the first lines of the output.
 
 use faer::linalg::matmul::triangular::{BlockStructure, matmul};
 use faer::{Accum, Mat};
-use isnet::model::Traverse;
+use isnet::batch::Observed;
+use isnet::dataset::Dataset;
+use isnet::model::{ControlRole, Traverse};
+use isnet::network::Network;
 use isnet::simulate::{SurveyPlan, simulate};
-use isnet::solution::Solution;
+use isnet::solution::{Engine, Solution};
+use std::io::{BufRead, BufReader};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
-fn percentile(sorted: &[f64], p: f64) -> f64 {
-    sorted[((sorted.len() - 1) as f64 * p).round() as usize]
+/// Largest u at which the dense engine and the dense batch are run.
+const DENSE_UP_TO: usize = 6000;
+
+fn percentile(values: &[f64], p: f64) -> f64 {
+    let mut v = values.to_vec();
+    v.sort_by(f64::total_cmp);
+    v[((v.len() - 1) as f64 * p).round() as usize]
+}
+
+fn last10_median(values: &[f64]) -> f64 {
+    percentile(&values[values.len().saturating_sub(10)..], 0.5)
+}
+
+fn ms(start: Instant) -> f64 {
+    start.elapsed().as_secs_f64() * 1e3
+}
+
+/// Per-traverse times (ms) of one engine, and its final solution.
+fn ingest(ds: &Dataset, engine: Engine) -> (Vec<f64>, Solution, Vec<Traverse>, Network) {
+    let mut net = Network::with_engine("bench", ds.config.model, engine).unwrap();
+    for c in &ds.control {
+        net.put_control(&c.station, &c.body()).unwrap();
+    }
+    let traverses: Vec<Traverse> = ds
+        .traverses
+        .iter()
+        .map(|t| Traverse::from_input(t, |s| net.controls().contains_key(s)).unwrap())
+        .collect();
+    let mut solution = net.solution().clone();
+    let mut times = Vec::with_capacity(traverses.len());
+    for t in &traverses {
+        let start = Instant::now();
+        solution.add_traverse(net.model(), t).unwrap();
+        times.push(ms(start));
+    }
+    (times, solution, traverses, net)
+}
+
+/// What the HTTP run measured.
+struct Http {
+    post_p50: f64,
+    post_p99: f64,
+    post_last10: f64,
+    read_p99: f64,
+    reads: usize,
+    peak_rss_mib: f64,
+}
+
+fn peak_rss_mib(pid: u32) -> f64 {
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).unwrap_or_default();
+    status
+        .lines()
+        .find_map(|l| l.strip_prefix("VmHWM:"))
+        .and_then(|v| v.trim().trim_end_matches("kB").trim().parse::<f64>().ok())
+        .map_or(f64::NAN, |kb| kb / 1024.0)
+}
+
+fn http(ds: &Dataset) -> Http {
+    let dir = tempfile::tempdir().unwrap();
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_isnet"))
+        .args(["serve", "--listen", "127.0.0.1:0", "--data"])
+        .arg(dir.path())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let mut line = String::new();
+    BufReader::new(child.stdout.take().unwrap())
+        .read_line(&mut line)
+        .unwrap();
+    let url = line
+        .trim()
+        .strip_prefix("isnet listening on ")
+        .expect("the URL line")
+        .to_string();
+    let agent: ureq::Agent = ureq::Agent::config_builder()
+        .http_status_as_error(false)
+        .build()
+        .into();
+    let net = format!("{url}/v1/networks/{}", ds.network);
+    let status = agent
+        .put(&net)
+        .send_json(serde_json::json!({"model": ds.config.model}))
+        .unwrap()
+        .status();
+    assert_eq!(status, 201);
+    for c in &ds.control {
+        let r = agent
+            .put(&format!("{net}/control/{}", c.station))
+            .send_json(c.body())
+            .unwrap();
+        assert_eq!(r.status(), 201);
+    }
+    // A reader polls quality and one station at a time during the ingestion.
+    let done = Arc::new(AtomicBool::new(false));
+    let stations: Vec<String> = ds.traverses[0]
+        .points
+        .iter()
+        .map(|p| p.station.clone())
+        .collect();
+    let reader = {
+        let (done, agent, net) = (done.clone(), agent.clone(), net.clone());
+        std::thread::spawn(move || {
+            let mut times = Vec::new();
+            let mut k = 0;
+            while !done.load(Ordering::Relaxed) {
+                let path = if k % 2 == 0 {
+                    format!("{net}/quality")
+                } else {
+                    format!("{net}/stations/{}", stations[(k / 2) % stations.len()])
+                };
+                let start = Instant::now();
+                let mut r = agent.get(&path).call().unwrap();
+                let _ = r.body_mut().read_to_string();
+                times.push(ms(start));
+                // A dashboard's pace: at most 100 reads a second.
+                std::thread::sleep(std::time::Duration::from_millis(10));
+                // 404 until the first traverse brings the station.
+                assert!(matches!(r.status().as_u16(), 200 | 404), "{path}");
+                k += 1;
+            }
+            times
+        })
+    };
+    let mut posts = Vec::with_capacity(ds.traverses.len());
+    for t in &ds.traverses {
+        let body = serde_json::to_vec(t).unwrap();
+        let start = Instant::now();
+        let r = agent
+            .post(&format!("{net}/traverses"))
+            .header("content-type", "application/json")
+            .send(&body[..])
+            .unwrap();
+        posts.push(ms(start));
+        assert_eq!(r.status(), 201);
+    }
+    done.store(true, Ordering::Relaxed);
+    let reads = reader.join().unwrap();
+    let peak = peak_rss_mib(child.id());
+    let _ = child.kill();
+    let _ = child.wait();
+    Http {
+        post_p50: percentile(&posts, 0.5),
+        post_p99: percentile(&posts, 0.99),
+        post_last10: last10_median(&posts),
+        read_p99: if reads.is_empty() {
+            f64::NAN
+        } else {
+            percentile(&reads, 0.99)
+        },
+        reads: reads.len(),
+        peak_rss_mib: peak,
+    }
+}
+
+fn kernel_ms(u: usize, k: usize) -> f64 {
+    let mut q = Mat::<f64>::identity(u, u);
+    let w = Mat::<f64>::from_fn(k, u, |i, j| ((i * 31 + j * 17) % 97) as f64 * 1e-3);
+    let start = Instant::now();
+    matmul(
+        q.as_mut(),
+        BlockStructure::TriangularLower,
+        Accum::Add,
+        w.transpose(),
+        BlockStructure::Rectangular,
+        w.as_ref(),
+        BlockStructure::Rectangular,
+        -1.0,
+        faer::get_global_parallelism(),
+    );
+    ms(start)
+}
+
+fn fmt(v: Option<f64>) -> String {
+    v.map_or("-".into(), |v| {
+        if v >= 100.0 {
+            format!("{v:.0}")
+        } else if v >= 10.0 {
+            format!("{v:.1}")
+        } else {
+            format!("{v:.2}")
+        }
+    })
+}
+
+/// One curve of the plot: a label and (u, milliseconds) points.
+type Series = (&'static str, &'static str, Vec<(f64, f64)>);
+
+/// Least-squares slope of log t against log u: the growth exponent.
+fn exponent(points: &[(f64, f64)]) -> f64 {
+    let n = points.len() as f64;
+    let (sx, sy) = points
+        .iter()
+        .fold((0.0, 0.0), |(a, b), (u, t)| (a + u.ln(), b + t.ln()));
+    let (mx, my) = (sx / n, sy / n);
+    let (mut num, mut den) = (0.0, 0.0);
+    for (u, t) in points {
+        num += (u.ln() - mx) * (t.ln() - my);
+        den += (u.ln() - mx).powi(2);
+    }
+    num / den
+}
+
+/// A log-log SVG plot of time against u, one polyline per series.
+fn plot(series: &[Series], machine: &str) -> String {
+    let (w, h, left, right, top, bottom) = (760.0, 460.0, 70.0, 250.0, 30.0, 50.0);
+    let all: Vec<(f64, f64)> = series.iter().flat_map(|s| s.2.iter().copied()).collect();
+    let lx = |u: f64| u.log10();
+    let (x0, x1) = (
+        all.iter()
+            .map(|p| lx(p.0))
+            .fold(f64::INFINITY, f64::min)
+            .floor(),
+        all.iter()
+            .map(|p| lx(p.0))
+            .fold(f64::NEG_INFINITY, f64::max)
+            .ceil(),
+    );
+    let (y0, y1) = (
+        all.iter()
+            .map(|p| lx(p.1))
+            .fold(f64::INFINITY, f64::min)
+            .floor(),
+        all.iter()
+            .map(|p| lx(p.1))
+            .fold(f64::NEG_INFINITY, f64::max)
+            .ceil(),
+    );
+    let px = |u: f64| left + (lx(u) - x0) / (x1 - x0) * (w - left - right);
+    let py = |t: f64| h - bottom - (lx(t) - y0) / (y1 - y0) * (h - top - bottom);
+    let mut svg = format!(
+        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{w}" height="{h}" font-family="sans-serif" font-size="12">
+<rect width="100%" height="100%" fill="white"/>
+<text x="{left}" y="18" font-size="14">Per-traverse time against parameters u (log-log); {machine}</text>
+"#
+    );
+    for d in (x0 as i32)..=(x1 as i32) {
+        let x = px(10f64.powi(d));
+        svg += &format!(
+            "<line x1=\"{x}\" y1=\"{top}\" x2=\"{x}\" y2=\"{}\" stroke=\"#ddd\"/><text x=\"{x}\" y=\"{}\" text-anchor=\"middle\">1e{d}</text>\n",
+            h - bottom,
+            h - bottom + 16.0
+        );
+    }
+    for d in (y0 as i32)..=(y1 as i32) {
+        let y = py(10f64.powi(d));
+        svg += &format!(
+            "<line x1=\"{left}\" y1=\"{y}\" x2=\"{}\" y2=\"{y}\" stroke=\"#ddd\"/><text x=\"{}\" y=\"{}\" text-anchor=\"end\">1e{d} ms</text>\n",
+            w - right,
+            left - 6.0,
+            y + 4.0
+        );
+    }
+    svg += &format!(
+        "<text x=\"{}\" y=\"{}\" text-anchor=\"middle\">parameters u</text>\n",
+        (left + w - right) / 2.0,
+        h - 12.0
+    );
+    for (k, (label, colour, points)) in series.iter().enumerate() {
+        if points.is_empty() {
+            continue;
+        }
+        let line: Vec<String> = points
+            .iter()
+            .map(|&(u, t)| format!("{:.1},{:.1}", px(u), py(t)))
+            .collect();
+        svg += &format!(
+            "<polyline points=\"{}\" fill=\"none\" stroke=\"{colour}\" stroke-width=\"2\"/>\n",
+            line.join(" ")
+        );
+        for &(u, t) in points {
+            svg += &format!(
+                "<circle cx=\"{:.1}\" cy=\"{:.1}\" r=\"3\" fill=\"{colour}\"/>\n",
+                px(u),
+                py(t)
+            );
+        }
+        let y = top + 20.0 + 34.0 * k as f64;
+        let slope = if points.len() > 1 {
+            format!("growth u^{:.2}", exponent(points))
+        } else {
+            String::new()
+        };
+        svg += &format!(
+            "<line x1=\"{}\" y1=\"{y}\" x2=\"{}\" y2=\"{y}\" stroke=\"{colour}\" stroke-width=\"2\"/><text x=\"{}\" y=\"{}\">{label}</text><text x=\"{}\" y=\"{}\" fill=\"#555\">{slope}</text>\n",
+            w - right + 10.0,
+            w - right + 30.0,
+            w - right + 36.0,
+            y + 4.0,
+            w - right + 36.0,
+            y + 18.0
+        );
+    }
+    svg + "</svg>\n"
 }
 
 fn main() {
-    let sizes = std::env::var("ISNET_BENCH_SIZES").unwrap_or_else(|_| "small,medium,large".into());
-    println!(
-        "| survey | u | traverses | ingest p50 (ms) | ingest p99 (ms) | last-10 median (ms) | rank-k kernel (ms) | ingest / kernel | dense batch re-solve (s) |"
+    let sizes = std::env::var("ISNET_BENCH_SIZES").unwrap_or_else(|_| "500,2k,5k,20k,50k".into());
+    let with_http = std::env::var("ISNET_BENCH_HTTP").map_or(true, |v| v != "0");
+    let cpu = std::fs::read_to_string("/proc/cpuinfo")
+        .unwrap_or_default()
+        .lines()
+        .find_map(|l| {
+            l.strip_prefix("model name")
+                .map(|m| m.trim_start_matches([' ', '\t', ':']).to_string())
+        })
+        .unwrap_or_default();
+    let machine = format!(
+        "{cpu}, {} threads",
+        std::thread::available_parallelism().map_or(1, |n| n.get())
     );
-    println!("|---|---:|---:|---:|---:|---:|---:|---:|---:|");
+    println!("machine: {machine}");
+    let mut series: Vec<Series> = vec![
+        ("dense engine", "#d62728", Vec::new()),
+        ("blocked engine", "#1f77b4", Vec::new()),
+        ("POST over HTTP (auto)", "#2ca02c", Vec::new()),
+        ("sparse batch, solution only", "#ff7f0e", Vec::new()),
+        ("blocked batch, all cofactors", "#9467bd", Vec::new()),
+        ("dense batch, all cofactors", "#8c564b", Vec::new()),
+    ];
+    println!(
+        "| survey | u | u_J | runs | dense ingest p50 / p99 / last-10 (ms) | rank-k kernel (ms) | dense / kernel | blocked ingest p50 / p99 / last-10 (ms) | dense batch (ms) | blocked batch (ms) | sparse batch, solution only (ms) | HTTP POST p50 / p99 / last-10 (ms) | read p99 (ms, n) | peak RSS (MiB) |"
+    );
+    println!("|---|---:|---:|---:|---|---:|---:|---|---:|---:|---:|---|---|---:|");
     for size in sizes.split(',') {
         let (ns, ew, between) = match size {
-            "small" => (6, 5, 1),
-            "medium" => (12, 10, 2),
-            "large" => (25, 20, 2),
+            "500" => (8, 6, 1),
+            "2k" => (14, 12, 2),
+            "5k" => (25, 20, 2),
+            "20k" => (50, 40, 2),
+            "50k" => (78, 62, 2),
+            "100k" => (110, 88, 2),
             other => panic!("unknown size {other}"),
         };
         let plan = SurveyPlan {
@@ -39,69 +374,91 @@ fn main() {
             ..SurveyPlan::default()
         };
         let (ds, _) = simulate(&plan);
-        let mut net = isnet::network::Network::new("bench", ds.config.model).unwrap();
-        for c in &ds.control {
-            net.put_control(&c.station, &c.body()).unwrap();
-        }
-        let traverses: Vec<Traverse> = ds
-            .traverses
-            .iter()
-            .map(|t| Traverse::from_input(t, |s| net.controls().contains_key(s)).unwrap())
-            .collect();
-        let mut solution: Solution = net.solution().clone();
-        let mut times = Vec::new();
-        let mut last_rows = 0;
-        for t in &traverses {
-            let start = Instant::now();
-            solution.add_traverse(net.model(), t).unwrap();
-            times.push(start.elapsed().as_secs_f64() * 1e3);
-            last_rows = 2 * t.points.len();
-        }
-        let u = solution.parameter_count();
-        let tail: Vec<f64> = {
-            let mut v = times[times.len().saturating_sub(10)..].to_vec();
-            v.sort_by(f64::total_cmp);
-            v
-        };
-        let mut sorted = times.clone();
-        sorted.sort_by(f64::total_cmp);
-        // The bare kernel: Q -= W'W on the lower triangle, W of k x u.
-        let k = last_rows;
-        let mut q = Mat::<f64>::identity(u, u);
-        let w = Mat::<f64>::from_fn(k, u, |i, j| ((i * 31 + j * 17) % 97) as f64 * 1e-3);
-        let start = Instant::now();
-        matmul(
-            q.as_mut(),
-            BlockStructure::TriangularLower,
-            Accum::Add,
-            w.transpose(),
-            BlockStructure::Rectangular,
-            w.as_ref(),
-            BlockStructure::Rectangular,
-            -1.0,
-            faer::get_global_parallelism(),
-        );
-        let kernel = start.elapsed().as_secs_f64() * 1e3;
-        // Dense batch re-solve (normal equations, Cholesky, full inverse).
-        let items: Vec<isnet::batch::Observed> = net
+        let (blocked_times, blocked, traverses, net) = ingest(&ds, Engine::Blocked);
+        let u = blocked.parameter_count();
+        let u_j = blocked.junction_count();
+        let k = 2 * traverses.last().map_or(0, |t| t.points.len());
+        let dense = (u <= DENSE_UP_TO).then(|| ingest(&ds, Engine::Dense));
+        let kernel = dense.as_ref().map(|_| kernel_ms(u, k));
+        let items: Vec<Observed> = net
             .controls()
             .values()
-            .filter(|c| c.role == isnet::model::ControlRole::Constraint)
-            .map(isnet::batch::Observed::Constraint)
-            .chain(traverses.iter().map(isnet::batch::Observed::Traverse))
+            .filter(|c| c.role == ControlRole::Constraint)
+            .map(Observed::Constraint)
+            .chain(traverses.iter().map(Observed::Traverse))
             .collect();
+        let dense_batch = dense.as_ref().map(|(_, s, _, _)| {
+            let start = Instant::now();
+            isnet::batch::adjust(net.model(), &items, Some(s)).unwrap();
+            ms(start)
+        });
         let start = Instant::now();
-        let batch = isnet::batch::adjust(net.model(), &items, Some(&solution));
-        let resolve = start.elapsed().as_secs_f64();
-        assert!(batch.is_ok());
-        let median_tail = percentile(&tail, 0.5);
+        isnet::blocked::adjust(net.model(), &items, Some(&blocked)).unwrap();
+        let blocked_batch = ms(start);
+        let sparse: Vec<f64> = (0..3)
+            .map(|_| {
+                let start = Instant::now();
+                isnet::batch::sparse_step(net.model(), &items, &blocked).unwrap();
+                ms(start)
+            })
+            .collect();
+        let sparse = percentile(&sparse, 0.5);
+        let h = with_http.then(|| http(&ds));
+        let uf = u as f64;
+        if let Some((t, ..)) = &dense {
+            series[0].2.push((uf, last10_median(t)));
+        }
+        series[1].2.push((uf, last10_median(&blocked_times)));
+        if let Some(h) = &h {
+            series[2].2.push((uf, h.post_last10));
+        }
+        series[3].2.push((uf, sparse));
+        series[4].2.push((uf, blocked_batch));
+        if let Some(d) = dense_batch {
+            series[5].2.push((uf, d));
+        }
+        let triple = |t: &[f64]| {
+            format!(
+                "{} / {} / {}",
+                fmt(Some(percentile(t, 0.5))),
+                fmt(Some(percentile(t, 0.99))),
+                fmt(Some(last10_median(t)))
+            )
+        };
         println!(
-            "| {size} ({ns} x {ew} routes, {between} between) | {u} | {} | {:.2} | {:.2} | {:.2} | {kernel:.2} (k = {k}) | {:.2} | {resolve:.2} |",
+            "| {size}: {ns} x {ew} routes, {between} between | {u} | {u_j} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
             traverses.len(),
-            percentile(&sorted, 0.5),
-            percentile(&sorted, 0.99),
-            median_tail,
-            median_tail / kernel
+            dense.as_ref().map_or("-".into(), |(t, ..)| triple(t)),
+            kernel.map_or("-".into(), |kern| format!("{} (k = {k})", fmt(Some(kern)))),
+            match (&dense, kernel) {
+                (Some((t, ..)), Some(kern)) => fmt(Some(last10_median(t) / kern)),
+                _ => "-".into(),
+            },
+            triple(&blocked_times),
+            fmt(dense_batch),
+            fmt(Some(blocked_batch)),
+            fmt(Some(sparse)),
+            h.as_ref().map_or("-".into(), |h| format!(
+                "{} / {} / {}",
+                fmt(Some(h.post_p50)),
+                fmt(Some(h.post_p99)),
+                fmt(Some(h.post_last10))
+            )),
+            h.as_ref().map_or("-".into(), |h| format!(
+                "{} ({})",
+                fmt(Some(h.read_p99)),
+                h.reads
+            )),
+            h.as_ref().map_or("-".into(), |h| fmt(Some(h.peak_rss_mib))),
         );
+    }
+    for (label, _, points) in &series {
+        if points.len() > 1 {
+            println!("growth exponent of {label}: {:.2}", exponent(points));
+        }
+    }
+    if let Ok(path) = std::env::var("ISNET_BENCH_PLOT") {
+        std::fs::write(&path, plot(&series, &machine)).unwrap();
+        println!("plot written to {path}");
     }
 }

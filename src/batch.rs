@@ -159,6 +159,7 @@ pub fn adjust(
                 vtpv,
                 n1,
                 n2,
+                blocks: None,
             };
             return Ok((
                 solution,
@@ -195,4 +196,61 @@ fn normal_equations(rows: &[ObservationRow], u: usize) -> Result<(Mat<f64>, Mat<
         }
     }
     Ok((n, rhs))
+}
+
+/// One Gauss-Newton step of the batch adjustment at `start`, solved with a
+/// sparse Cholesky (faer, AMD fill-reducing ordering), solution only: what a
+/// re-solve of the network costs without any covariance. It is the baseline
+/// the sequential engines are measured against. Returns the corrections x
+/// (to the same X0 as `start`) after the step.
+///
+/// ```
+/// use isnet::batch::{adjust, sparse_step, Observed};
+/// use isnet::model::{ModelConfig, Traverse, TraverseInput};
+/// let input: TraverseInput = serde_json::from_str(r#"{"id": "T1", "points": [
+///   {"station": "A", "time": "1980-06-10T14:00:00Z", "lat": 49.0, "lon": -98.0},
+///   {"station": "B", "time": "1980-06-10T14:30:00Z", "lat": 49.2, "lon": -98.0}]}"#).unwrap();
+/// let t = Traverse::from_input(&input, |_| false).unwrap();
+/// let items = [Observed::Traverse(&t)];
+/// let (s, _) = adjust(&ModelConfig::default(), &items, None).unwrap();
+/// // At the converged solution the step stays put.
+/// let x = sparse_step(&ModelConfig::default(), &items, &s).unwrap();
+/// assert!((0..x.len()).all(|i| (x[i] - (s.value(i) - s.params().x0(i))).abs() < 1e-9));
+/// ```
+pub fn sparse_step(
+    model: &ModelConfig,
+    items: &[Observed<'_>],
+    start: &Solution,
+) -> Result<Vec<f64>> {
+    use faer::sparse::{SparseColMat, Triplet};
+    let u = start.params.len();
+    let (rows, _, _) = all_rows(model, items, &start.params, |i| start.value(i));
+    let mut triplets = Vec::with_capacity(rows.len() * 28);
+    let mut rhs = Mat::<f64>::zeros(u, 1);
+    for row in &rows {
+        if !(row.sigma.is_finite() && row.sigma > 0.0) {
+            return Err(AdjustmentError::NotFinite(format!(
+                "observation sigma {}",
+                row.sigma
+            )));
+        }
+        let w = 1.0 / (row.sigma * row.sigma);
+        for &(i, a) in &row.coefficients {
+            rhs[(i, 0)] += a * w * row.misclosure;
+            for &(j, b) in &row.coefficients {
+                if i >= j {
+                    triplets.push(Triplet::new(i, j, a * b * w));
+                }
+            }
+        }
+    }
+    let n = SparseColMat::<usize, f64>::try_new_from_triplets(u, u, &triplets)
+        .map_err(|_| AdjustmentError::NotFinite("sparse normal matrix".into()))?;
+    let llt = n
+        .sp_cholesky(Side::Lower)
+        .map_err(|_| AdjustmentError::NotPositiveDefinite {
+            context: "sparse batch normal matrix".into(),
+        })?;
+    let dx = llt.solve(&rhs);
+    Ok((0..u).map(|i| start.x[i] - dx[(i, 0)]).collect())
 }

@@ -30,6 +30,10 @@ pub enum Command {
         /// Print the sequential solution instead of the converged batch re-solve.
         #[arg(long)]
         sequential: bool,
+        /// Engine: `auto` (dense, then Helmert blocks from 1000 parameters),
+        /// `dense` or `blocked`.
+        #[arg(long, default_value = "auto")]
+        engine: crate::solution::Engine,
         /// Suppress the progress bar.
         #[arg(long, short)]
         quiet: bool,
@@ -80,6 +84,10 @@ pub enum Command {
         /// Require the token for reads too.
         #[arg(long)]
         protect_reads: bool,
+        /// Engine of the networks: `auto` (dense, then Helmert blocks from
+        /// 1000 parameters), `dense` or `blocked`.
+        #[arg(long, default_value = "auto")]
+        engine: crate::solution::Engine,
     },
     /// Post a data set to a running service: network, control, then the
     /// traverses in order. Re-running skips what the server already has.
@@ -267,6 +275,7 @@ pub fn run(cli: Cli) -> ExitCode {
         Command::Adjust {
             dataset,
             sequential,
+            engine,
             quiet,
         } => {
             let text = match std::fs::read_to_string(&dataset) {
@@ -279,7 +288,8 @@ pub fn run(cli: Cli) -> ExitCode {
             let result = Dataset::from_json(&text).and_then(|ds| {
                 let bar = progress_bar(ds.traverses.len() as u64, quiet);
                 bar.set_message("ingesting");
-                let mut net = ds.to_network(|done, _| bar.set_position(done as u64))?;
+                let mut net =
+                    ds.to_network_with(engine, |done, _| bar.set_position(done as u64))?;
                 bar.finish_and_clear();
                 if !sequential {
                     net.solve().map_err(DatasetError::from)?;
@@ -312,6 +322,7 @@ pub fn run(cli: Cli) -> ExitCode {
             max_store_mib,
             token_file,
             protect_reads,
+            engine,
         } => {
             crate::telemetry::init();
             let limits = crate::http::Limits {
@@ -320,6 +331,7 @@ pub fn run(cli: Cli) -> ExitCode {
                 max_networks,
                 request_timeout: std::time::Duration::from_secs(request_timeout_s),
                 max_pending_writes,
+                engine,
             };
             let token = match read_token(token_file.as_ref()) {
                 Ok(t) => t,

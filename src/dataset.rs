@@ -106,11 +106,17 @@ impl Dataset {
 
     /// Builds the network sequentially: control first, then the traverses in
     /// order. `progress(done, total)` is called after each traverse.
-    pub fn to_network(
+    pub fn to_network(&self, progress: impl FnMut(usize, usize)) -> Result<Network, DatasetError> {
+        self.to_network_with(crate::solution::Engine::Auto, progress)
+    }
+
+    /// [`Dataset::to_network`] with the engine given.
+    pub fn to_network_with(
         &self,
+        engine: crate::solution::Engine,
         mut progress: impl FnMut(usize, usize),
     ) -> Result<Network, DatasetError> {
-        let mut net = Network::new(&self.network, self.config.model)?;
+        let mut net = Network::with_engine(&self.network, self.config.model, engine)?;
         let mut seen = HashSet::new();
         for c in &self.control {
             if !seen.insert(c.station.as_str()) {

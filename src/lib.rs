@@ -21,6 +21,8 @@
 //! - [`solution`]: estimate, cofactor matrix and v'Pv bookkeeping.
 //! - [`sequential`]: the sequential (Uotila) update of a [`solution::Solution`].
 //! - [`batch`]: the batch Gauss-Newton adjustment.
+//! - [`blocked`]: Helmert blocking, the sequential and batch engines for
+//!   large networks (dense junction cofactors, inner station conditionals).
 //! - [`network`]: one network's control, traverses and solution, with
 //!   re-solves and rebuilds; the interface the service and the CLI use.
 //! - [`views`]: stations, traverses, residuals, quality and check points as
@@ -45,6 +47,7 @@
 //! client input.
 
 pub mod batch;
+pub mod blocked;
 pub mod cli;
 pub mod client;
 pub mod dataset;

@@ -9,10 +9,11 @@
 //! or leaves the network unchanged.
 
 use crate::batch::{self, Observed};
+use crate::blocked;
 use crate::error::{AdjustmentError, Result};
 use crate::model::{ControlInput, ControlPoint, ControlRole, ModelConfig, Traverse, TraverseInput};
 use crate::sequential::TraverseUpdate;
-use crate::solution::Solution;
+use crate::solution::{AUTO_BLOCKED_FROM, Engine, Solution};
 use crate::stats::Innovation;
 use chrono::{DateTime, Utc};
 use std::collections::{BTreeMap, HashMap};
@@ -81,13 +82,20 @@ pub struct Network {
     records: HashMap<String, TraverseRecord>,
     entries: Vec<Entry>,
     solution: Solution,
+    /// Which form the solution keeps its cofactors in, or when to switch.
+    engine: Engine,
     revision: u64,
     updated_at: DateTime<Utc>,
 }
 
 impl Network {
-    /// An empty network with a validated model.
+    /// An empty network with a validated model, its engine chosen by size.
     pub fn new(name: &str, model: ModelConfig) -> Result<Self> {
+        Self::with_engine(name, model, Engine::Auto)
+    }
+
+    /// An empty network with a validated model and the given engine.
+    pub fn with_engine(name: &str, model: ModelConfig, engine: Engine) -> Result<Self> {
         model.validate()?;
         Ok(Self {
             name: name.into(),
@@ -96,7 +104,8 @@ impl Network {
             traverses: HashMap::new(),
             records: HashMap::new(),
             entries: Vec::new(),
-            solution: Solution::default(),
+            solution: Solution::for_engine(engine),
+            engine,
             revision: 0,
             updated_at: Utc::now(),
         })
@@ -131,6 +140,11 @@ impl Network {
     /// ([`Network::set_updated_at`]), so that a replay can reproduce it.
     fn bump(&mut self) {
         self.revision += 1;
+    }
+
+    /// The engine setting.
+    pub fn engine(&self) -> Engine {
+        self.engine
     }
 
     /// The current solution.
@@ -230,6 +244,21 @@ impl Network {
         if self.traverses.contains_key(&traverse.id) {
             return Err(AdjustmentError::DuplicateTraverse(traverse.id.clone()));
         }
+        if self.engine == Engine::Auto
+            && !self.solution.is_blocked()
+            && self.solution.parameter_count() + 5 + 2 * traverse.points.len() >= AUTO_BLOCKED_FROM
+        {
+            // Large enough for Helmert blocking: replay into the blocked form
+            // once (the two forms hold the same solution).
+            let mut blocked = self.clone();
+            blocked.solution = Solution::blocked();
+            blocked.rebuild_with(
+                self.entries.clone(),
+                self.controls.clone(),
+                self.traverses.clone(),
+            )?;
+            *self = blocked;
+        }
         let update = self.solution.add_traverse(&self.model, &traverse)?;
         self.bump();
         let id = traverse.id.clone();
@@ -259,7 +288,7 @@ impl Network {
     pub fn solve(&mut self) -> Result<SolveReport> {
         let (solution, report) = {
             let items = self.observed(&self.entries);
-            batch::adjust(&self.model, &items, Some(&self.solution))?
+            resolve(&self.model, &items, &self.solution)?
         };
         let max_change_m = max_station_change_m(&self.solution, &solution);
         self.solution = solution;
@@ -276,6 +305,13 @@ impl Network {
     pub fn batch_reference(&self) -> Result<Solution> {
         let items = self.observed(&self.entries);
         batch::adjust(&self.model, &items, None).map(|(s, _)| s)
+    }
+
+    /// [`Network::batch_reference`] computed in blocked form, for networks
+    /// too large for a dense normal matrix.
+    pub fn blocked_reference(&self) -> Result<Solution> {
+        let items = self.observed(&self.entries);
+        blocked::adjust(&self.model, &items, None).map(|(s, _)| s)
     }
 
     fn entries_without(&self, entry: &Entry) -> Vec<Entry> {
@@ -298,7 +334,11 @@ impl Network {
         controls: BTreeMap<String, ControlPoint>,
         traverses: HashMap<String, Traverse>,
     ) -> Result<()> {
-        let mut solution = Solution::default();
+        let mut solution = Solution::for_engine(if self.solution.is_blocked() {
+            Engine::Blocked
+        } else {
+            Engine::Dense
+        });
         let mut records = HashMap::new();
         for (k, entry) in entries.iter().enumerate() {
             match entry {
@@ -315,7 +355,7 @@ impl Network {
                 }
                 Entry::Solve => {
                     let items = observed_items(&entries[..k], &controls, &traverses);
-                    solution = batch::adjust(&self.model, &items, Some(&solution))?.0;
+                    solution = resolve(&self.model, &items, &solution)?.0;
                 }
             }
         }
@@ -325,6 +365,19 @@ impl Network {
         self.controls = controls;
         self.traverses = traverses;
         Ok(())
+    }
+}
+
+/// The batch re-solve from `start`, in the form `start` keeps.
+fn resolve(
+    model: &ModelConfig,
+    items: &[Observed<'_>],
+    start: &Solution,
+) -> Result<(Solution, batch::BatchReport)> {
+    if start.is_blocked() {
+        blocked::adjust(model, items, Some(start))
+    } else {
+        batch::adjust(model, items, Some(start))
     }
 }
 

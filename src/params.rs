@@ -260,6 +260,49 @@ impl ParameterSet {
         self.x0[i] = value;
     }
 
+    /// Adds a station at approximate coordinates given in arcseconds (the
+    /// junction set of a blocked solution copying a station's X0).
+    pub(crate) fn push_station_at(&mut self, id: &str, lat: f64, lon: f64) -> usize {
+        let i = self.x0.len();
+        self.x0.push(lat);
+        self.x0.push(lon);
+        self.keys.push(ParamKey::Station(id.into(), Component::Lat));
+        self.keys.push(ParamKey::Station(id.into(), Component::Lon));
+        self.stations.insert(id.into(), i);
+        self.station_order.push(id.into());
+        i
+    }
+
+    /// Keeps, of the parameters from index `start` on, those with `keep` set
+    /// (one flag each, whole stations and traverses only), in their order.
+    pub(crate) fn retain_tail(&mut self, start: usize, keep: &[bool]) {
+        let keys = self.keys.split_off(start);
+        let x0 = self.x0.split_off(start);
+        self.stations.retain(|_, &mut i| i < start);
+        self.traverses.retain(|_, &mut i| i < start);
+        for ((key, x0), &k) in keys.into_iter().zip(x0).zip(keep) {
+            if !k {
+                continue;
+            }
+            let i = self.x0.len();
+            match &key {
+                ParamKey::Station(id, Component::Lat) => {
+                    self.stations.insert(id.clone(), i);
+                }
+                ParamKey::System(id, SystemParameter::ScaleLat) => {
+                    self.traverses.insert(id.clone(), i);
+                }
+                _ => {}
+            }
+            self.keys.push(key);
+            self.x0.push(x0);
+        }
+        let stations = &self.stations;
+        self.station_order.retain(|s| stations.contains_key(s));
+        let traverses = &self.traverses;
+        self.traverse_order.retain(|t| traverses.contains_key(t));
+    }
+
     /// Drops every parameter from index `n` on; `n` must fall between entries.
     pub(crate) fn truncate(&mut self, n: usize) {
         self.x0.truncate(n);

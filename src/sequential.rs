@@ -103,6 +103,20 @@ impl Solution {
         model: &ModelConfig,
         traverse: &Traverse,
     ) -> Result<TraverseUpdate> {
+        if self.blocks.is_some() {
+            self.add_traverse_blocked(model, traverse)
+        } else {
+            self.add_traverse_dense(model, traverse).map(|(up, _)| up)
+        }
+    }
+
+    /// The dense update of [`Solution::add_traverse`], which also returns the
+    /// observation rows it absorbed (at their final linearization point).
+    pub(crate) fn add_traverse_dense(
+        &mut self,
+        model: &ModelConfig,
+        traverse: &Traverse,
+    ) -> Result<(TraverseUpdate, Vec<ObservationRow>)> {
         if self.params.traverse(&traverse.id).is_some() {
             return Err(AdjustmentError::DuplicateTraverse(traverse.id.clone()));
         }
@@ -166,11 +180,14 @@ impl Solution {
             Ok(innovation) => {
                 self.n1 += rows.len();
                 self.n2 += 5;
-                Ok(TraverseUpdate {
-                    new_stations,
-                    observations: rows.len(),
-                    innovation,
-                })
+                Ok((
+                    TraverseUpdate {
+                        new_stations,
+                        observations: rows.len(),
+                        innovation,
+                    },
+                    rows,
+                ))
             }
             Err(e) => {
                 self.truncate(u_old);
@@ -184,6 +201,9 @@ impl Solution {
     /// traverse has reached yet enters as a parameter carrying the constraint
     /// as its prior. On error the solution is unchanged.
     pub fn add_constraint(&mut self, control: &ControlPoint) -> Result<Absorbed> {
+        if self.blocks.is_some() {
+            return self.add_constraint_blocked(control);
+        }
         match self.params.station(&control.station) {
             Some(i) => {
                 let rows = constraint_rows(control, i, |k| self.value(k));

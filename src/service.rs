@@ -51,6 +51,10 @@ pub struct ServedNetwork {
     pub posted: HashMap<String, Posted>,
     /// One entry per revision, oldest first.
     pub history: Vec<HistoryEntry>,
+    /// The quality summary of the current revision, computed once by the
+    /// write that made it: its largest |w| needs every residual's cofactor,
+    /// too much work to repeat for each read.
+    pub quality: std::sync::Arc<views::Quality>,
 }
 
 /// The answer to an accepted traverse (API.md, `POST .../traverses`).
@@ -75,8 +79,19 @@ pub struct TraverseAccepted {
 impl ServedNetwork {
     /// An empty network.
     pub fn new(name: &str, model: ModelConfig) -> Result<Self, AdjustmentError> {
+        Self::with_engine(name, model, crate::solution::Engine::Auto)
+    }
+
+    /// An empty network on the given engine.
+    pub fn with_engine(
+        name: &str,
+        model: ModelConfig,
+        engine: crate::solution::Engine,
+    ) -> Result<Self, AdjustmentError> {
+        let network = Network::with_engine(name, model, engine)?;
         Ok(Self {
-            network: Network::new(name, model)?,
+            quality: std::sync::Arc::new(views::quality(&network)),
+            network,
             posted: HashMap::new(),
             history: Vec::new(),
         })
@@ -86,9 +101,10 @@ impl ServedNetwork {
     pub fn replay(
         name: &str,
         model: ModelConfig,
+        engine: crate::solution::Engine,
         rows: &[JournalRow],
     ) -> Result<Self, (i64, AdjustmentError)> {
-        let mut s = Self::new(name, model).map_err(|e| (0, e))?;
+        let mut s = Self::with_engine(name, model, engine).map_err(|e| (0, e))?;
         for row in rows {
             if let Ok(at) = chrono::DateTime::parse_from_rfc3339(&row.at) {
                 s.network.set_updated_at(at.with_timezone(&chrono::Utc));
@@ -151,6 +167,7 @@ impl ServedNetwork {
     ) -> Result<serde_json::Value, AdjustmentError> {
         let id = traverse.id.clone();
         let record = self.network.add_validated_traverse(traverse)?.clone();
+        self.record(Some(id.clone()), Some(record.innovation));
         let result = match result {
             Some(r) => r,
             None => serde_json::to_value(TraverseAccepted {
@@ -160,7 +177,7 @@ impl ServedNetwork {
                 new_stations: record.new_stations.clone(),
                 observations: record.observations,
                 innovation: record.innovation,
-                quality: views::quality(&self.network),
+                quality: (*self.quality).clone(),
             })
             .expect("answers serialize"),
         };
@@ -171,7 +188,6 @@ impl ServedNetwork {
                 result: result.clone(),
             },
         );
-        self.record(Some(id), Some(record.innovation));
         Ok(result)
     }
 
@@ -181,8 +197,12 @@ impl ServedNetwork {
         for id in s.params().stations() {
             let i = s.params().station(id).expect("listed station");
             let (north, east) = crate::geodesy::metres_per_arcsec(s.value(i) / 3600.0);
-            max_sigma = max_sigma.max(s.sigma(i) * north).max(s.sigma(i + 1) * east);
+            let q = s.station_cofactor(i);
+            max_sigma = max_sigma
+                .max(q[0][0].max(0.0).sqrt() * north)
+                .max(q[1][1].max(0.0).sqrt() * east);
         }
+        self.quality = std::sync::Arc::new(views::quality(&self.network));
         self.history.push(HistoryEntry {
             revision: self.network.revision(),
             traverse,

@@ -5,14 +5,53 @@
 //! ([`crate::batch`]) computes it from every observation at once. Views and
 //! statistics ([`crate::views`]) only read it.
 //!
-//! Only the lower triangle of the cofactor matrix `Q` is kept current: the
-//! rank-k update of the sequential engine writes nothing else.
+//! A solution keeps its cofactors in one of two forms ([`Engine`]):
+//!
+//! - **dense**: the whole cofactor matrix `Q`, of which only the lower
+//!   triangle is kept current (the rank-k update of the sequential engine
+//!   writes nothing else);
+//! - **blocked** ([`crate::blocked`]): Helmert blocking, a dense `Q` over the
+//!   junction parameters and each inner station's conditional given them.
+//!
+//! Both answer every cofactor exactly; [`Solution::cofactor`] hides which.
 
+use crate::blocked::Blocks;
 use crate::params::ParameterSet;
 use faer::Mat;
+use serde::{Deserialize, Serialize};
+
+/// Which form a network's solution keeps its cofactors in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Engine {
+    /// Dense below [`AUTO_BLOCKED_FROM`] parameters, blocked from there on.
+    #[default]
+    Auto,
+    /// Always the dense `Q` (cost per traverse grows as u^2).
+    Dense,
+    /// Always Helmert blocking (cost per traverse grows as the square of the
+    /// junction count, a few per cent of u in an area survey).
+    Blocked,
+}
+
+/// Parameter count from which [`Engine::Auto`] turns to the blocked form:
+/// where the benchmark (`docs/performance.md`) shows it ahead.
+pub const AUTO_BLOCKED_FROM: usize = 1000;
+
+impl std::str::FromStr for Engine {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "auto" => Ok(Engine::Auto),
+            "dense" => Ok(Engine::Dense),
+            "blocked" => Ok(Engine::Blocked),
+            _ => Err(format!("unknown engine `{s}` (auto, dense or blocked)")),
+        }
+    }
+}
 
 /// Estimate, cofactor matrix and the v'Pv bookkeeping of one network.
-#[derive(Debug, Clone)]
+#[derive(Debug)]
 pub struct Solution {
     /// The unknowns, their names and fixed approximate values X0.
     pub(crate) params: ParameterSet,
@@ -29,6 +68,8 @@ pub struct Solution {
     pub(crate) n1: usize,
     /// Number of prior observations (5 per traverse, 2 per constraint).
     pub(crate) n2: usize,
+    /// The blocked form, when the solution keeps one (then `q` is empty).
+    pub(crate) blocks: Option<Box<Blocks>>,
 }
 
 impl Default for Solution {
@@ -41,11 +82,71 @@ impl Default for Solution {
             vtpv: 0.0,
             n1: 0,
             n2: 0,
+            blocks: None,
+        }
+    }
+}
+
+impl Clone for Solution {
+    /// Copies the lower triangle of `Q` column by column into a matrix with
+    /// the same reserved capacity. (faer's own clone copies element by
+    /// element into an exact fit, so the next growth would reallocate and
+    /// copy the whole matrix again: that cost a service, which clones the
+    /// solution on every write, a full copy of `Q` per promoted station.)
+    fn clone(&self) -> Self {
+        let n = self.q.nrows();
+        let cap = self.capacity.max(n);
+        let mut q = Mat::<f64>::zeros(0, 0);
+        q.reserve(cap, cap);
+        q.resize_with(n, n, |_, _| 0.0);
+        for j in 0..n {
+            q.col_mut(j)
+                .subrows_mut(j, n - j)
+                .copy_from(self.q.col(j).subrows(j, n - j));
+        }
+        Self {
+            params: self.params.clone(),
+            x: self.x.clone(),
+            q,
+            capacity: cap,
+            vtpv: self.vtpv,
+            n1: self.n1,
+            n2: self.n2,
+            blocks: self.blocks.clone(),
         }
     }
 }
 
 impl Solution {
+    /// An empty solution that keeps its cofactors in Helmert blocks.
+    pub fn blocked() -> Self {
+        Self {
+            blocks: Some(Box::default()),
+            ..Self::default()
+        }
+    }
+
+    /// An empty solution of the form `engine` starts in.
+    pub fn for_engine(engine: Engine) -> Self {
+        match engine {
+            Engine::Blocked => Self::blocked(),
+            Engine::Auto | Engine::Dense => Self::default(),
+        }
+    }
+
+    /// Whether the cofactors are kept in Helmert blocks.
+    pub fn is_blocked(&self) -> bool {
+        self.blocks.is_some()
+    }
+
+    /// Number of junction parameters of a blocked solution (all of them
+    /// when dense).
+    pub fn junction_count(&self) -> usize {
+        self.blocks
+            .as_ref()
+            .map_or(self.params.len(), |b| b.junctions.params.len())
+    }
+
     /// The parameters in index order.
     pub fn params(&self) -> &ParameterSet {
         &self.params
@@ -63,7 +164,9 @@ impl Solution {
 
     /// Element (i, j) of the cofactor matrix.
     pub fn cofactor(&self, i: usize, j: usize) -> f64 {
-        if i >= j {
+        if let Some(b) = &self.blocks {
+            b.cofactor(i, j)
+        } else if i >= j {
             self.q[(i, j)]
         } else {
             self.q[(j, i)]
@@ -101,8 +204,32 @@ impl Solution {
         (dof > 0).then(|| self.vtpv / dof as f64)
     }
 
+    /// The 2 x 2 cofactor block of the station whose latitude is index `i`.
+    pub fn station_cofactor(&self, i: usize) -> [[f64; 2]; 2] {
+        if let Some(b) = &self.blocks {
+            return b.station_cofactor(i);
+        }
+        let off = self.cofactor(i, i + 1);
+        [
+            [self.cofactor(i, i), off],
+            [off, self.cofactor(i + 1, i + 1)],
+        ]
+    }
+
+    /// Quadratic forms a Q a' of sparse rows, one per row: faster than
+    /// [`Solution::quadratic_form`] row by row for a blocked solution.
+    pub fn quadratic_forms(&self, rows: &[&[(usize, f64)]]) -> Vec<f64> {
+        match &self.blocks {
+            Some(b) => b.quadratic_forms(rows),
+            None => rows.iter().map(|r| self.quadratic_form(r)).collect(),
+        }
+    }
+
     /// Quadratic form a Q a' of a sparse row.
     pub fn quadratic_form(&self, row: &[(usize, f64)]) -> f64 {
+        if let Some(b) = &self.blocks {
+            return b.quadratic_forms(&[row])[0];
+        }
         let mut s = 0.0;
         for &(i, ai) in row {
             for &(j, aj) in row {
@@ -122,6 +249,32 @@ impl Solution {
         }
         self.q.resize_with(n, n, |_, _| 0.0);
         self.x.resize(n, 0.0);
+    }
+
+    /// Keeps, of the parameters from index `start` on, those with `keep` set,
+    /// in order: `Q`, `x` and the parameter set shrink together. Only the
+    /// rows from `start` on move, so the cost is O(start) per kept index.
+    pub(crate) fn retain_tail(&mut self, start: usize, keep: &[bool]) {
+        let kept: Vec<usize> = (0..keep.len())
+            .filter(|&k| keep[k])
+            .map(|k| start + k)
+            .collect();
+        for (r, &old) in kept.iter().enumerate() {
+            let new = start + r;
+            if new != old {
+                for c in 0..start {
+                    self.q[(new, c)] = self.q[(old, c)];
+                }
+            }
+            for (rc, &oldc) in kept[..=r].iter().enumerate() {
+                self.q[(new, start + rc)] = self.q[(old, oldc)];
+            }
+            self.x[new] = self.x[old];
+        }
+        let n = start + kept.len();
+        self.q.truncate(n, n);
+        self.x.truncate(n);
+        self.params.retain_tail(start, keep);
     }
 
     /// Drops every parameter from index `n` on (rollback of a failed update).

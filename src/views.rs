@@ -326,10 +326,13 @@ pub fn residuals(net: &Network, id: &str) -> Option<Vec<Residual>> {
     let t = net.traverse(id)?;
     let s = net.solution();
     let rows = traverse_rows(net.model(), t, s.params(), |i| s.value(i));
+    let coefficients: Vec<&[(usize, f64)]> =
+        rows.iter().map(|r| r.coefficients.as_slice()).collect();
+    let aqa = s.quadratic_forms(&coefficients);
     let tested = |k: usize| {
         let row = &rows[k];
         let var = row.sigma * row.sigma;
-        let qvv = var - s.quadratic_form(&row.coefficients);
+        let qvv = var - aqa[k];
         let r = qvv / var;
         let w = (r >= MIN_REDUNDANCY).then(|| row.misclosure / qvv.sqrt());
         (row.misclosure, w, r.max(0.0))

@@ -70,6 +70,9 @@ pub struct Limits {
     /// Most writes that may wait for one network's writer; past that a write
     /// is answered 503 with `Retry-After` instead of piling up.
     pub max_pending_writes: usize,
+    /// The engine of every network the server creates or replays (not a
+    /// limit, but a server-wide setting that travels with them).
+    pub engine: crate::solution::Engine,
 }
 
 impl Default for Limits {
@@ -80,6 +83,7 @@ impl Default for Limits {
             max_networks: 1_000,
             request_timeout: Duration::from_secs(120),
             max_pending_writes: 64,
+            engine: crate::solution::Engine::Auto,
         }
     }
 }
@@ -169,13 +173,12 @@ impl AppState {
         for stored in store.networks()? {
             let started = std::time::Instant::now();
             let rows = store.journal(&stored.name)?;
-            let state = ServedNetwork::replay(&stored.name, stored.model, &rows).map_err(
-                |(seq, error)| StartError::Replay {
+            let state = ServedNetwork::replay(&stored.name, stored.model, limits.engine, &rows)
+                .map_err(|(seq, error)| StartError::Replay {
                     network: stored.name.clone(),
                     seq,
                     error,
-                },
-            )?;
+                })?;
             tracing::info!(
                 network = %stored.name,
                 entries = rows.len(),
@@ -314,7 +317,7 @@ impl AppState {
                 ),
             ));
         }
-        let state = ServedNetwork::new(name, model)?;
+        let state = ServedNetwork::with_engine(name, model, self.limits().engine)?;
         let shared = self.shared.clone();
         let owned = name.to_string();
         tokio::task::spawn_blocking(move || {

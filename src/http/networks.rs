@@ -2,7 +2,7 @@
 
 use super::{ApiError, AppJson, AppPath, AppState, check_path_id, tagged};
 use crate::model::ModelConfig;
-use crate::views::{self, Quality};
+use crate::views::Quality;
 use axum::extract::State;
 use axum::http::{HeaderMap, StatusCode};
 use axum::response::{IntoResponse, Response};
@@ -65,7 +65,7 @@ async fn put(
     let view = NetworkView {
         network: network.clone(),
         model: *snap.network.model(),
-        quality: views::quality(&snap.network),
+        quality: (*snap.quality).clone(),
     };
     let status = if created {
         StatusCode::CREATED
@@ -93,7 +93,7 @@ async fn show(
     Ok(tagged(&headers, &snap, || NetworkView {
         network: network.clone(),
         model: *snap.network.model(),
-        quality: views::quality(&snap.network),
+        quality: (*snap.quality).clone(),
     }))
 }
 

@@ -117,7 +117,7 @@ async fn quality(
     headers: HeaderMap,
 ) -> Result<Response, ApiError> {
     let snap = state.snapshot(&network)?;
-    Ok(tagged(&headers, &snap, || views::quality(&snap.network)))
+    Ok(tagged(&headers, &snap, || (*snap.quality).clone()))
 }
 
 #[tracing::instrument(skip(state, headers))]
@@ -151,7 +151,7 @@ async fn solve(
         .write(&network, move |s| {
             let report = s.solve()?;
             let answer = json!({
-                "quality": views::quality(&s.network),
+                "quality": &*s.quality,
                 "max_change_m": report.max_change_m,
                 "iterations": report.iterations,
             });
