@@ -82,11 +82,17 @@ struct Conditional {
 }
 
 impl Conditional {
-    fn new(info: [[f64; 2]; 2], coupling: Vec<(usize, [f64; 2])>, context: &str) -> Result<Self> {
+    /// The conditional of information `info` and coupling `coupling`; `name`
+    /// names the station's latitude, and is called only for the error.
+    fn new(
+        info: [[f64; 2]; 2],
+        coupling: Vec<(usize, [f64; 2])>,
+        name: impl FnOnce() -> String,
+    ) -> Result<Self> {
         let det = info[0][0] * info[1][1] - info[0][1] * info[1][0];
         if !(det.is_finite() && det > 0.0 && info[0][0] > 0.0) {
             return Err(AdjustmentError::NotPositiveDefinite {
-                context: format!("conditional information of station `{context}`"),
+                context: format!("conditional information of `{}`", name()),
             });
         }
         let cof = [
@@ -310,7 +316,10 @@ impl Blocks {
     /// with its exact cofactors: `Q_iJ = -G_i Q_JJ`, `Q_ii = N_ii^-1 + G_i
     /// Q_JJ G_i'`. Its conditional stays until [`Blocks::settle`].
     fn promote(&mut self, lat: usize, id: &str, x0: [f64; 2], x: [f64; 2]) {
-        let c = self.conditional(lat).clone();
+        let c = self
+            .inner
+            .get(&lat)
+            .expect("every inner station has a conditional");
         let jn = &mut self.junctions;
         let n = jn.params.len();
         let mut p = vec![[0.0f64; 2]; n]; // Q_JJ G_i'
@@ -418,11 +427,8 @@ impl Blocks {
                 .into_iter()
                 .map(|(j, Pair(v))| (kept_at.get(&j).copied().unwrap_or(j), v))
                 .collect();
-            let id = match params.key(lat) {
-                ParamKey::Station(id, _) => id.as_str(),
-                ParamKey::System(id, _) => id.as_str(),
-            };
-            conditionals.push((lat, Conditional::new(info, coupling, id)?));
+            let c = Conditional::new(info, coupling, || params.key(lat).name())?;
+            conditionals.push((lat, c));
         }
         // Estimates: the demoted from the joint update, the untouched inner
         // stations along their gains, the junctions as they are.
@@ -430,8 +436,9 @@ impl Blocks {
             x[lat + c] = jn.x[j];
         }
         let d: Vec<f64> = (0..h0).map(|k| jn.x[k] - before[k]).collect();
+        let replaced: HashSet<usize> = conditionals.iter().map(|(lat, _)| *lat).collect();
         for (&lat, c) in &self.inner {
-            if acc_contains(&conditionals, lat) {
+            if replaced.contains(&lat) {
                 continue;
             }
             let (mut d0, mut d1) = (0.0, 0.0);
@@ -462,10 +469,6 @@ impl Blocks {
         }
         Ok(())
     }
-}
-
-fn acc_contains(conditionals: &[(usize, Conditional)], lat: usize) -> bool {
-    conditionals.iter().any(|(l, _)| *l == lat)
 }
 
 /// Global index of a junction solution's parameter.
@@ -558,7 +561,7 @@ impl Solution {
                 [control.sigma_lat_arcsec.powi(-2), 0.0],
                 [0.0, control.sigma_lon_arcsec.powi(-2)],
             ];
-            let c = Conditional::new(info, Vec::new(), &control.station)?;
+            let c = Conditional::new(info, Vec::new(), || params.key(lat).name())?;
             b.inner.insert(lat, c);
             b.place.push(Place::Inner { lat, component: 0 });
             b.place.push(Place::Inner { lat, component: 1 });
@@ -650,7 +653,7 @@ pub fn adjust(
         let value = |i: usize| params.x0(i) + x[i];
         let (rows, n1, n2) = all_rows(model, items, &params, value);
         let system = Normal::assemble(&rows, &place, h)?;
-        let (schur, rhs, stations) = system.eliminate_inner()?;
+        let (schur, rhs, stations) = system.eliminate_inner(&params)?;
         let llt = schur
             .llt(Side::Lower)
             .map_err(|_| AdjustmentError::NotPositiveDefinite {
@@ -807,6 +810,7 @@ impl Normal {
     #[allow(clippy::type_complexity)]
     fn eliminate_inner(
         self,
+        params: &ParameterSet,
     ) -> Result<(Mat<f64>, Mat<f64>, HashMap<usize, (Conditional, [f64; 2])>)> {
         let Normal {
             mut jj,
@@ -817,7 +821,7 @@ impl Normal {
         for (lat, ((info, coupling), r)) in stations {
             let coupling: Vec<(usize, [f64; 2])> =
                 coupling.into_iter().map(|(k, Pair(v))| (k, v)).collect();
-            let c = Conditional::new(info, coupling, &format!("#{lat}"))?;
+            let c = Conditional::new(info, coupling, || params.key(lat).name())?;
             let y = [
                 c.cof[0][0] * r[0] + c.cof[0][1] * r[1],
                 c.cof[1][0] * r[0] + c.cof[1][1] * r[1],
