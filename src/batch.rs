@@ -147,9 +147,7 @@ pub fn adjust(
         if last_step < CONVERGENCE {
             // Residuals and v'Pv at the converged estimate; Q from the last
             // normal matrix, whose linearization point differs by < CONVERGENCE.
-            let value = |i: usize| params.x0(i) + x[i];
-            let (rows, _, _) = all_rows(model, items, &params, value);
-            let vtpv = rows.iter().map(|r| (r.misclosure / r.sigma).powi(2)).sum();
+            let vtpv = vtpv_at(model, items, &params, &x);
             let q = llt.inverse();
             let solution = Solution {
                 params,
@@ -176,25 +174,55 @@ pub fn adjust(
     })
 }
 
+/// v'Pv of every observation at the corrections `x` to the X0 of `params`.
+pub(crate) fn vtpv_at(
+    model: &ModelConfig,
+    items: &[Observed<'_>],
+    params: &ParameterSet,
+    x: &[f64],
+) -> f64 {
+    let (rows, _, _) = all_rows(model, items, params, |i| params.x0(i) + x[i]);
+    rows.iter().map(|r| (r.misclosure / r.sigma).powi(2)).sum()
+}
+
+/// The weight 1/sigma^2 of a row; a sigma that is not a positive number is
+/// refused.
+pub(crate) fn weight(row: &ObservationRow) -> Result<f64> {
+    if row.sigma.is_finite() && row.sigma > 0.0 {
+        Ok(1.0 / (row.sigma * row.sigma))
+    } else {
+        Err(AdjustmentError::NotFinite(format!(
+            "observation sigma {}",
+            row.sigma
+        )))
+    }
+}
+
+/// The normal equations of `rows`, entry by entry: every product of A'PA as
+/// `entry(i, j, value)` (both triangles, duplicates not summed), A'P L summed
+/// into the u x 1 `rhs`.
+fn normal_entries(
+    rows: &[ObservationRow],
+    rhs: &mut Mat<f64>,
+    mut entry: impl FnMut(usize, usize, f64),
+) -> Result<()> {
+    for row in rows {
+        let w = weight(row)?;
+        for &(i, a) in &row.coefficients {
+            rhs[(i, 0)] += a * w * row.misclosure;
+            for &(j, b) in &row.coefficients {
+                entry(i, j, a * b * w);
+            }
+        }
+    }
+    Ok(())
+}
+
 /// Normal matrix A'PA + P2 and right-hand side A'P L of whitened rows.
 fn normal_equations(rows: &[ObservationRow], u: usize) -> Result<(Mat<f64>, Mat<f64>)> {
     let mut n = Mat::<f64>::zeros(u, u);
     let mut rhs = Mat::<f64>::zeros(u, 1);
-    for row in rows {
-        if !(row.sigma.is_finite() && row.sigma > 0.0) {
-            return Err(AdjustmentError::NotFinite(format!(
-                "observation sigma {}",
-                row.sigma
-            )));
-        }
-        let w = 1.0 / (row.sigma * row.sigma);
-        for &(i, a) in &row.coefficients {
-            rhs[(i, 0)] += a * w * row.misclosure;
-            for &(j, b) in &row.coefficients {
-                n[(i, j)] += a * b * w;
-            }
-        }
-    }
+    normal_entries(rows, &mut rhs, |i, j, v| n[(i, j)] += v)?;
     Ok((n, rhs))
 }
 
@@ -227,23 +255,11 @@ pub fn sparse_step(
     let (rows, _, _) = all_rows(model, items, &start.params, |i| start.value(i));
     let mut triplets = Vec::with_capacity(rows.len() * 28);
     let mut rhs = Mat::<f64>::zeros(u, 1);
-    for row in &rows {
-        if !(row.sigma.is_finite() && row.sigma > 0.0) {
-            return Err(AdjustmentError::NotFinite(format!(
-                "observation sigma {}",
-                row.sigma
-            )));
+    normal_entries(&rows, &mut rhs, |i, j, v| {
+        if i >= j {
+            triplets.push(Triplet::new(i, j, v));
         }
-        let w = 1.0 / (row.sigma * row.sigma);
-        for &(i, a) in &row.coefficients {
-            rhs[(i, 0)] += a * w * row.misclosure;
-            for &(j, b) in &row.coefficients {
-                if i >= j {
-                    triplets.push(Triplet::new(i, j, a * b * w));
-                }
-            }
-        }
-    }
+    })?;
     let n = SparseColMat::<usize, f64>::try_new_from_triplets(u, u, &triplets)
         .map_err(|_| AdjustmentError::NotFinite("sparse normal matrix".into()))?;
     let llt = n

@@ -32,7 +32,7 @@
 //! of u^2; u_J is the five parameters of each traverse plus two per origin,
 //! a few per cent of u in an area survey.
 
-use crate::batch::{BatchReport, CONVERGENCE, MAX_ITERATIONS, Observed, all_rows};
+use crate::batch::{BatchReport, CONVERGENCE, MAX_ITERATIONS, Observed, all_rows, vtpv_at, weight};
 use crate::error::{AdjustmentError, Result};
 use crate::model::{ControlPoint, ModelConfig, Traverse};
 use crate::observation::{ObservationRow, constraint_rows};
@@ -683,9 +683,7 @@ pub fn adjust(
             step(*lat + 1, c.cof[1][0] * v[0] + c.cof[1][1] * v[1])?;
         }
         if last_step < CONVERGENCE {
-            let value = |i: usize| params.x0(i) + x[i];
-            let (rows, _, _) = all_rows(model, items, &params, value);
-            let vtpv = rows.iter().map(|r| (r.misclosure / r.sigma).powi(2)).sum();
+            let vtpv = vtpv_at(model, items, &params, &x);
             let mut jparams = ParameterSet::default();
             for &g in &global_of {
                 match params.key(g) {
@@ -759,13 +757,7 @@ impl Normal {
         };
         let mut junction: Vec<(usize, f64)> = Vec::with_capacity(8);
         for row in rows {
-            if !(row.sigma.is_finite() && row.sigma > 0.0) {
-                return Err(AdjustmentError::NotFinite(format!(
-                    "observation sigma {}",
-                    row.sigma
-                )));
-            }
-            let w = 1.0 / (row.sigma * row.sigma);
+            let w = weight(row)?;
             junction.clear();
             let mut a = [0.0; 2];
             let mut station = None;
