@@ -250,14 +250,12 @@ impl Network {
         {
             // Large enough for Helmert blocking: replay into the blocked form
             // once (the two forms hold the same solution).
-            let mut blocked = self.clone();
-            blocked.solution = Solution::blocked();
-            blocked.rebuild_with(
+            self.rebuild_in(
+                Engine::Blocked,
                 self.entries.clone(),
                 self.controls.clone(),
                 self.traverses.clone(),
             )?;
-            *self = blocked;
         }
         let update = self.solution.add_traverse(&self.model, &traverse)?;
         self.bump();
@@ -334,11 +332,23 @@ impl Network {
         controls: BTreeMap<String, ControlPoint>,
         traverses: HashMap<String, Traverse>,
     ) -> Result<()> {
-        let mut solution = Solution::for_engine(if self.solution.is_blocked() {
+        let form = if self.solution.is_blocked() {
             Engine::Blocked
         } else {
             Engine::Dense
-        });
+        };
+        self.rebuild_in(form, entries, controls, traverses)
+    }
+
+    /// [`Network::rebuild_with`] into a solution of the form `form`.
+    fn rebuild_in(
+        &mut self,
+        form: Engine,
+        entries: Vec<Entry>,
+        controls: BTreeMap<String, ControlPoint>,
+        traverses: HashMap<String, Traverse>,
+    ) -> Result<()> {
+        let mut solution = Solution::for_engine(form);
         let mut records = HashMap::new();
         for (k, entry) in entries.iter().enumerate() {
             match entry {
