@@ -276,11 +276,14 @@ fn station_view(net: &Network, id: &str, traverses: Vec<String>) -> Option<Stati
     let lat = s.value(i) / 3600.0;
     let lon = s.value(i + 1) / 3600.0;
     let (north, east) = metres_per_arcsec(lat);
-    let (sl, sn) = (s.sigma(i), s.sigma(i + 1));
+    // The 2 x 2 block at once: a blocked solution computes all three entries
+    // in one pass over the station's gains, not one pass each.
+    let q = s.station_cofactor(i);
+    let (sl, sn) = (q[0][0].max(0.0).sqrt(), q[1][1].max(0.0).sqrt());
     let ellipse = ErrorEllipse::from_covariance(
-        s.cofactor(i, i) * north * north,
-        s.cofactor(i + 1, i + 1) * east * east,
-        s.cofactor(i, i + 1) * north * east,
+        q[0][0] * north * north,
+        q[1][1] * east * east,
+        q[0][1] * north * east,
     );
     Some(StationView {
         station: id.into(),
