@@ -18,6 +18,9 @@
 //! (default `500,2k,5k,20k,50k`; `100k` also exists); `ISNET_BENCH_HTTP=0`
 //! skips the HTTP part. Machine facts go to the first lines of the output.
 
+#[path = "../tests/common/mod.rs"]
+mod common;
+
 use faer::linalg::matmul::triangular::{BlockStructure, matmul};
 use faer::{Accum, Mat};
 use isnet::batch::Observed;
@@ -26,7 +29,6 @@ use isnet::model::{ControlRole, Traverse};
 use isnet::network::Network;
 use isnet::simulate::{SurveyPlan, simulate};
 use isnet::solution::{Engine, Solution};
-use std::io::{BufRead, BufReader};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
@@ -90,22 +92,7 @@ fn peak_rss_mib(pid: u32) -> f64 {
 
 fn http(ds: &Dataset) -> Http {
     let dir = tempfile::tempdir().unwrap();
-    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_isnet"))
-        .args(["serve", "--listen", "127.0.0.1:0", "--data"])
-        .arg(dir.path())
-        .stdout(std::process::Stdio::piped())
-        .stderr(std::process::Stdio::null())
-        .spawn()
-        .unwrap();
-    let mut line = String::new();
-    BufReader::new(child.stdout.take().unwrap())
-        .read_line(&mut line)
-        .unwrap();
-    let url = line
-        .trim()
-        .strip_prefix("isnet listening on ")
-        .expect("the URL line")
-        .to_string();
+    let (mut child, url) = common::start_binary(dir.path());
     let agent: ureq::Agent = ureq::Agent::config_builder()
         .http_status_as_error(false)
         .build()

@@ -2,9 +2,9 @@
 //! data: they hold the same least-squares solution, so they agree to the
 //! roundoff of their different arithmetic.
 
+mod common;
+
 use isnet::dataset::Dataset;
-use isnet::model::ControlRole;
-use isnet::network::Network;
 use isnet::simulate::{SurveyPlan, simulate};
 use isnet::solution::{Engine, Solution};
 use proptest::prelude::*;
@@ -113,51 +113,6 @@ fn auto_turns_blocked_at_its_threshold_and_keeps_the_solution() {
     assert_agree(auto.solution(), dense.solution(), "auto against dense");
 }
 
-/// Builds a network of `ds` with `engine`, the traverses in `order`, each
-/// constraint before everything or after the last traverse reaching it, then
-/// deletes traverse `delete` (a rebuild) when asked.
-fn build(
-    ds: &Dataset,
-    engine: Engine,
-    order: &[usize],
-    late: &[bool],
-    delete: Option<usize>,
-) -> Network {
-    let mut net = Network::with_engine(&ds.network, ds.config.model, engine).unwrap();
-    for c in ds.control.iter().filter(|c| c.role == ControlRole::Check) {
-        net.put_control(&c.station, &c.body()).unwrap();
-    }
-    let constraints: Vec<_> = ds
-        .control
-        .iter()
-        .filter(|c| c.role == ControlRole::Constraint)
-        .collect();
-    for (k, c) in constraints.iter().enumerate() {
-        if !late[k % late.len()] {
-            net.put_control(&c.station, &c.body()).unwrap();
-        }
-    }
-    for (n, &t) in order.iter().enumerate() {
-        net.add_traverse(&ds.traverses[t]).unwrap();
-        for (k, c) in constraints.iter().enumerate() {
-            let reached = |u: &usize| {
-                ds.traverses[*u]
-                    .points
-                    .iter()
-                    .any(|p| p.station == c.station)
-            };
-            if late[k % late.len()] && reached(&t) && !order[n + 1..].iter().any(reached) {
-                net.put_control(&c.station, &c.body()).unwrap();
-            }
-        }
-    }
-    if let Some(k) = delete {
-        let id = ds.traverses[order[k % order.len()]].id.clone();
-        net.delete_traverse(&id).unwrap();
-    }
-    net
-}
-
 proptest! {
     #![proptest_config(ProptestConfig { cases: 48, .. ProptestConfig::default() })]
 
@@ -181,8 +136,13 @@ proptest! {
         let (ds, _) = simulate(&plan);
         let mut order: Vec<usize> = (0..ds.traverses.len()).collect();
         order.sort_by_key(|&k| shuffle[k % shuffle.len()]);
-        let mut dense = build(&ds, Engine::Dense, &order, &late, delete);
-        let mut blocked = build(&ds, Engine::Blocked, &order, &late, delete);
+        let mut dense = common::build(&ds, Engine::Dense, &order, &late);
+        let mut blocked = common::build(&ds, Engine::Blocked, &order, &late);
+        if let Some(k) = delete {
+            let id = &ds.traverses[order[k % order.len()]].id;
+            dense.delete_traverse(id).unwrap();
+            blocked.delete_traverse(id).unwrap();
+        }
         assert_agree(blocked.solution(), dense.solution(), "sequential");
         dense.solve().unwrap();
         blocked.solve().unwrap();

@@ -1,11 +1,16 @@
-//! Shared helpers of the integration tests: comparisons of two solutions of
-//! the same network by name, with the tolerances of DESIGN.md section 5.
+//! Shared helpers of the integration tests (and of the benchmark, which
+//! includes this file): comparisons of two solutions of the same network by
+//! name with the tolerances of DESIGN.md section 5, a network built in a
+//! given order, and the real server started on a free port.
 
 #![allow(dead_code)]
 
+use isnet::dataset::Dataset;
 use isnet::geodesy::metres_per_arcsec;
+use isnet::model::ControlRole;
+use isnet::network::Network;
 use isnet::params::ParamKey;
-use isnet::solution::Solution;
+use isnet::solution::{Engine, Solution};
 
 /// Largest differences between two solutions of one network.
 #[derive(Debug, Default)]
@@ -125,4 +130,46 @@ pub fn start_serve(
         .expect("the URL line")
         .to_string();
     (child, url)
+}
+
+/// Builds a network from a simulated survey on `engine`, entering the
+/// traverses in the order `order` and putting each constraint either before everything or
+/// right after the last traverse that reaches it (`late[k]`).
+pub fn build(ds: &Dataset, engine: Engine, order: &[usize], late: &[bool]) -> Network {
+    let mut net = Network::with_engine(&ds.network, ds.config.model, engine).unwrap();
+    // Check records first, so that they cannot influence anything but origins
+    // (which the simulator writes out explicitly anyway).
+    for c in ds.control.iter().filter(|c| c.role == ControlRole::Check) {
+        net.put_control(&c.station, &c.body()).unwrap();
+    }
+    let constraints: Vec<_> = ds
+        .control
+        .iter()
+        .filter(|c| c.role == ControlRole::Constraint)
+        .collect();
+    for (k, c) in constraints.iter().enumerate() {
+        if !late[k % late.len()] {
+            net.put_control(&c.station, &c.body()).unwrap();
+        }
+    }
+    let mut pending: Vec<usize> = (0..constraints.len())
+        .filter(|&k| late[k % late.len()])
+        .collect();
+    for (n, &t) in order.iter().enumerate() {
+        net.add_traverse(&ds.traverses[t]).unwrap();
+        // A late constraint goes in once no later traverse reaches its station.
+        pending.retain(|&k| {
+            let station = &constraints[k].station;
+            let reached_later = order[n + 1..]
+                .iter()
+                .any(|&u| ds.traverses[u].points.iter().any(|p| &p.station == station));
+            if reached_later {
+                true
+            } else {
+                net.put_control(station, &constraints[k].body()).unwrap();
+                false
+            }
+        });
+    }
+    net
 }
