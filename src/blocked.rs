@@ -42,6 +42,7 @@ use crate::solution::Solution;
 use faer::linalg::solvers::{DenseSolveCore, Solve};
 use faer::{Mat, Side};
 use std::collections::{HashMap, HashSet};
+use std::sync::Arc;
 
 /// Where a parameter of a blocked solution lives.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -63,8 +64,10 @@ pub struct Blocks {
     place: Vec<Place>,
     /// Global index of each junction parameter.
     global_of: Vec<usize>,
-    /// Conditional of each inner station, by the global index of its latitude.
-    inner: HashMap<usize, Conditional>,
+    /// Conditional of each inner station, by the global index of its
+    /// latitude; shared, so that cloning a solution (the service does, per
+    /// write) copies no station's coupling and gain.
+    inner: HashMap<usize, Arc<Conditional>>,
 }
 
 /// An inner station's conditional given the junctions.
@@ -465,7 +468,7 @@ impl Blocks {
             x[g] = self.junctions.x[p];
         }
         for (lat, c) in conditionals {
-            self.inner.insert(lat, c);
+            self.inner.insert(lat, Arc::new(c));
         }
         Ok(())
     }
@@ -562,7 +565,7 @@ impl Solution {
                 [0.0, control.sigma_lon_arcsec.powi(-2)],
             ];
             let c = Conditional::new(info, Vec::new(), || params.key(lat).name())?;
-            b.inner.insert(lat, c);
+            b.inner.insert(lat, Arc::new(c));
             b.place.push(Place::Inner { lat, component: 0 });
             b.place.push(Place::Inner { lat, component: 1 });
             self.n2 += 2;
@@ -711,7 +714,10 @@ pub fn adjust(
                 junctions,
                 place,
                 global_of,
-                inner: stations.into_iter().map(|(lat, (c, _))| (lat, c)).collect(),
+                inner: stations
+                    .into_iter()
+                    .map(|(lat, (c, _))| (lat, Arc::new(c)))
+                    .collect(),
             };
             let solution = Solution {
                 params,

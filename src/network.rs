@@ -17,6 +17,7 @@ use crate::solution::{AUTO_BLOCKED_FROM, Engine, Solution};
 use crate::stats::Innovation;
 use chrono::{DateTime, Utc};
 use std::collections::{BTreeMap, HashMap};
+use std::sync::Arc;
 
 /// One entry of the replay list.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -78,8 +79,11 @@ pub struct Network {
     name: String,
     model: ModelConfig,
     controls: BTreeMap<String, ControlPoint>,
-    traverses: HashMap<String, Traverse>,
-    records: HashMap<String, TraverseRecord>,
+    /// Shared, so that the service's copy-on-write clone of a network per
+    /// write does not copy every traverse's points.
+    traverses: HashMap<String, Arc<Traverse>>,
+    /// Shared for the same reason.
+    records: HashMap<String, Arc<TraverseRecord>>,
     entries: Vec<Entry>,
     solution: Solution,
     /// Which form the solution keeps its cofactors in, or when to switch.
@@ -159,18 +163,18 @@ impl Network {
 
     /// A traverse by id.
     pub fn traverse(&self, id: &str) -> Option<&Traverse> {
-        self.traverses.get(id)
+        self.traverses.get(id).map(Arc::as_ref)
     }
 
     /// What the network remembers of a traverse's arrival.
     pub fn record(&self, id: &str) -> Option<&TraverseRecord> {
-        self.records.get(id)
+        self.records.get(id).map(Arc::as_ref)
     }
 
     /// Traverses in order of arrival.
     pub fn traverses(&self) -> impl Iterator<Item = &Traverse> {
         self.entries.iter().filter_map(|e| match e {
-            Entry::Traverse(id) => self.traverses.get(id),
+            Entry::Traverse(id) => self.traverses.get(id).map(Arc::as_ref),
             _ => None,
         })
     }
@@ -260,10 +264,12 @@ impl Network {
         let update = self.solution.add_traverse(&self.model, &traverse)?;
         self.bump();
         let id = traverse.id.clone();
-        self.records
-            .insert(id.clone(), TraverseRecord::new(self.revision, update));
+        self.records.insert(
+            id.clone(),
+            Arc::new(TraverseRecord::new(self.revision, update)),
+        );
         self.entries.push(Entry::Traverse(id.clone()));
-        self.traverses.insert(id.clone(), traverse);
+        self.traverses.insert(id.clone(), Arc::new(traverse));
         Ok(&self.records[&id])
     }
 
@@ -330,7 +336,7 @@ impl Network {
         &mut self,
         entries: Vec<Entry>,
         controls: BTreeMap<String, ControlPoint>,
-        traverses: HashMap<String, Traverse>,
+        traverses: HashMap<String, Arc<Traverse>>,
     ) -> Result<()> {
         let form = if self.solution.is_blocked() {
             Engine::Blocked
@@ -346,7 +352,7 @@ impl Network {
         form: Engine,
         entries: Vec<Entry>,
         controls: BTreeMap<String, ControlPoint>,
-        traverses: HashMap<String, Traverse>,
+        traverses: HashMap<String, Arc<Traverse>>,
     ) -> Result<()> {
         let mut solution = Solution::for_engine(form);
         let mut records = HashMap::new();
@@ -361,7 +367,7 @@ impl Network {
                         .records
                         .get(id)
                         .map_or(self.revision + 1, |r| r.revision);
-                    records.insert(id.clone(), TraverseRecord::new(revision, update));
+                    records.insert(id.clone(), Arc::new(TraverseRecord::new(revision, update)));
                 }
                 Entry::Solve => {
                     let items = observed_items(&entries[..k], &controls, &traverses);
@@ -394,7 +400,7 @@ fn resolve(
 fn observed_items<'a>(
     entries: &[Entry],
     controls: &'a BTreeMap<String, ControlPoint>,
-    traverses: &'a HashMap<String, Traverse>,
+    traverses: &'a HashMap<String, Arc<Traverse>>,
 ) -> Vec<Observed<'a>> {
     entries
         .iter()

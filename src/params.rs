@@ -9,6 +9,7 @@
 
 use serde::{Deserialize, Serialize};
 use std::collections::HashMap;
+use std::sync::Arc;
 
 /// Internal units of a scale factor or misalignment per dimensionless unit.
 pub const PPM: f64 = 1e6;
@@ -101,9 +102,9 @@ impl Component {
 #[derive(Debug, Clone, PartialEq, Eq, Hash)]
 pub enum ParamKey {
     /// A coordinate of a station.
-    Station(String, Component),
+    Station(Arc<str>, Component),
     /// A system parameter of a traverse.
-    System(String, SystemParameter),
+    System(Arc<str>, SystemParameter),
 }
 
 impl ParamKey {
@@ -167,13 +168,13 @@ pub struct ParameterSet {
     /// Owner of each index, for naming.
     keys: Vec<ParamKey>,
     /// Station id to the index of its latitude (longitude follows).
-    stations: HashMap<String, usize>,
+    stations: HashMap<Arc<str>, usize>,
     /// Traverse id to the index of its first system parameter.
-    traverses: HashMap<String, usize>,
+    traverses: HashMap<Arc<str>, usize>,
     /// Station ids in order of entry.
-    station_order: Vec<String>,
+    station_order: Vec<Arc<str>>,
     /// Traverse ids in order of entry.
-    traverse_order: Vec<String>,
+    traverse_order: Vec<Arc<str>>,
 }
 
 impl ParameterSet {
@@ -219,12 +220,12 @@ impl ParameterSet {
     }
 
     /// Station ids in order of entry.
-    pub fn stations(&self) -> &[String] {
+    pub fn stations(&self) -> &[Arc<str>] {
         &self.station_order
     }
 
     /// Traverse ids in order of entry.
-    pub fn traverses(&self) -> &[String] {
+    pub fn traverses(&self) -> &[Arc<str>] {
         &self.traverse_order
     }
 
@@ -234,22 +235,26 @@ impl ParameterSet {
         let i = self.x0.len();
         self.x0.push(lat_deg * 3600.0);
         self.x0.push(lon_deg * 3600.0);
-        self.keys.push(ParamKey::Station(id.into(), Component::Lat));
-        self.keys.push(ParamKey::Station(id.into(), Component::Lon));
-        self.stations.insert(id.into(), i);
-        self.station_order.push(id.into());
+        let id: Arc<str> = id.into();
+        self.keys
+            .push(ParamKey::Station(id.clone(), Component::Lat));
+        self.keys
+            .push(ParamKey::Station(id.clone(), Component::Lon));
+        self.stations.insert(id.clone(), i);
+        self.station_order.push(id);
         i
     }
 
     /// Adds a traverse's five system parameters at zero; returns the first index.
     pub fn push_traverse(&mut self, id: &str) -> usize {
         let i = self.x0.len();
+        let id: Arc<str> = id.into();
         for p in SystemParameter::ALL {
             self.x0.push(0.0);
-            self.keys.push(ParamKey::System(id.into(), p));
+            self.keys.push(ParamKey::System(id.clone(), p));
         }
-        self.traverses.insert(id.into(), i);
-        self.traverse_order.push(id.into());
+        self.traverses.insert(id.clone(), i);
+        self.traverse_order.push(id);
         i
     }
 }
@@ -266,10 +271,13 @@ impl ParameterSet {
         let i = self.x0.len();
         self.x0.push(lat);
         self.x0.push(lon);
-        self.keys.push(ParamKey::Station(id.into(), Component::Lat));
-        self.keys.push(ParamKey::Station(id.into(), Component::Lon));
-        self.stations.insert(id.into(), i);
-        self.station_order.push(id.into());
+        let id: Arc<str> = id.into();
+        self.keys
+            .push(ParamKey::Station(id.clone(), Component::Lat));
+        self.keys
+            .push(ParamKey::Station(id.clone(), Component::Lon));
+        self.stations.insert(id.clone(), i);
+        self.station_order.push(id);
         i
     }
 

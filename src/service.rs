@@ -13,8 +13,10 @@ use crate::network::{Change, Network, SolveReport};
 use crate::stats::Innovation;
 use crate::store::{JournalEntry, JournalRow};
 use crate::views;
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::collections::HashMap;
+use std::sync::Arc;
 
 /// One revision of a network, as the history lists it.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -47,14 +49,15 @@ pub struct Posted {
 pub struct ServedNetwork {
     /// The network and its solution.
     pub network: Network,
-    /// Accepted traverse bodies and answers, by id.
-    pub posted: HashMap<String, Posted>,
+    /// Accepted traverse bodies and answers, by id; shared, so that the
+    /// copy-on-write clone per write does not copy them.
+    pub posted: HashMap<String, Arc<Posted>>,
     /// One entry per revision, oldest first.
     pub history: Vec<HistoryEntry>,
     /// The quality summary of the current revision, computed once by the
     /// write that made it: its largest |w| needs every residual's cofactor,
     /// too much work to repeat for each read.
-    pub quality: std::sync::Arc<views::Quality>,
+    pub quality: Arc<views::Quality>,
 }
 
 /// The answer to an accepted traverse (API.md, `POST .../traverses`).
@@ -90,7 +93,7 @@ impl ServedNetwork {
     ) -> Result<Self, AdjustmentError> {
         let network = Network::with_engine(name, model, engine)?;
         Ok(Self {
-            quality: std::sync::Arc::new(views::quality(&network)),
+            quality: Arc::new(views::quality(&network)),
             network,
             posted: HashMap::new(),
             history: Vec::new(),
@@ -183,26 +186,30 @@ impl ServedNetwork {
         };
         self.posted.insert(
             id.clone(),
-            Posted {
+            Arc::new(Posted {
                 input,
                 result: result.clone(),
-            },
+            }),
         );
         Ok(result)
     }
 
     fn record(&mut self, traverse: Option<String>, innovation: Option<Innovation>) {
         let s = self.network.solution();
-        let mut max_sigma: f64 = 0.0;
-        for id in s.params().stations() {
-            let i = s.params().station(id).expect("listed station");
-            let (north, east) = crate::geodesy::metres_per_arcsec(s.value(i) / 3600.0);
-            let q = s.station_cofactor(i);
-            max_sigma = max_sigma
-                .max(q[0][0].max(0.0).sqrt() * north)
-                .max(q[1][1].max(0.0).sqrt() * east);
-        }
-        self.quality = std::sync::Arc::new(views::quality(&self.network));
+        // Each station's sigma needs its cofactor block: in parallel (the
+        // largest is the same in any order).
+        let max_sigma = s
+            .params()
+            .stations()
+            .par_iter()
+            .map(|id| {
+                let i = s.params().station(id).expect("listed station");
+                let (north, east) = crate::geodesy::metres_per_arcsec(s.value(i) / 3600.0);
+                let q = s.station_cofactor(i);
+                (q[0][0].max(0.0).sqrt() * north).max(q[1][1].max(0.0).sqrt() * east)
+            })
+            .reduce(|| 0.0, f64::max);
+        self.quality = Arc::new(views::quality(&self.network));
         self.history.push(HistoryEntry {
             revision: self.network.revision(),
             traverse,

@@ -7,11 +7,12 @@
 //! of curvature at the station's adjusted latitude.
 
 use crate::geodesy::{ErrorEllipse, metres_per_arcsec};
-use crate::model::{ControlRole, Direction, Origin};
+use crate::model::{ControlRole, Direction, Origin, Traverse};
 use crate::network::Network;
-use crate::observation::traverse_rows;
+use crate::observation::{ObservationRow, traverse_rows};
 use crate::params::{Component, PPM, ParamKey, SystemParameter};
 use crate::stats::{GlobalTest, Innovation, MIN_REDUNDANCY, W_CRITICAL};
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::collections::HashMap;
 
@@ -320,7 +321,48 @@ pub fn stations(net: &Network) -> Vec<StationView> {
         .params()
         .stations()
         .iter()
-        .filter_map(|id| station_view(net, id, map.remove(id.as_str()).unwrap_or_default()))
+        .filter_map(|id| station_view(net, id, map.remove(&**id).unwrap_or_default()))
+        .collect()
+}
+
+/// One observation row tested at the current estimate.
+#[derive(Debug, Clone, Copy)]
+struct TestedRow {
+    /// Residual (misclosure at the estimate), arcseconds.
+    v: f64,
+    /// w = v / sigma_v; `None` where the redundancy is below
+    /// [`MIN_REDUNDANCY`] and the observation controls nothing.
+    w: Option<f64>,
+    /// Redundancy number r = q_vv / q_ll.
+    r: f64,
+}
+
+impl TestedRow {
+    /// The test of `row` given its `a Q a'`: the one place
+    /// `q_vv = q_ll - a Q a'` is formed.
+    fn new(row: &ObservationRow, aqa: f64) -> Self {
+        let var = row.sigma * row.sigma;
+        let qvv = var - aqa;
+        let r = qvv / var;
+        Self {
+            v: row.misclosure,
+            w: (r >= MIN_REDUNDANCY).then(|| row.misclosure / qvv.sqrt()),
+            r: r.max(0.0),
+        }
+    }
+}
+
+/// The rows of a traverse (2j latitude, 2j+1 longitude of point j) tested
+/// at the current estimate.
+fn tested_rows(net: &Network, t: &Traverse) -> Vec<TestedRow> {
+    let s = net.solution();
+    let rows = traverse_rows(net.model(), t, s.params(), |i| s.value(i));
+    let coefficients: Vec<&[(usize, f64)]> =
+        rows.iter().map(|r| r.coefficients.as_slice()).collect();
+    let aqa = s.quadratic_forms(&coefficients);
+    rows.iter()
+        .zip(aqa)
+        .map(|(row, aqa)| TestedRow::new(row, aqa))
         .collect()
 }
 
@@ -328,25 +370,13 @@ pub fn stations(net: &Network) -> Vec<StationView> {
 pub fn residuals(net: &Network, id: &str) -> Option<Vec<Residual>> {
     let t = net.traverse(id)?;
     let s = net.solution();
-    let rows = traverse_rows(net.model(), t, s.params(), |i| s.value(i));
-    let coefficients: Vec<&[(usize, f64)]> =
-        rows.iter().map(|r| r.coefficients.as_slice()).collect();
-    let aqa = s.quadratic_forms(&coefficients);
-    let tested = |k: usize| {
-        let row = &rows[k];
-        let var = row.sigma * row.sigma;
-        let qvv = var - aqa[k];
-        let r = qvv / var;
-        let w = (r >= MIN_REDUNDANCY).then(|| row.misclosure / qvv.sqrt());
-        (row.misclosure, w, r.max(0.0))
-    };
+    let tested = tested_rows(net, t);
     Some(
         t.points
             .iter()
-            .enumerate()
-            .map(|(j, p)| {
-                let (v_lat, w_lat, r_lat) = tested(2 * j);
-                let (v_lon, w_lon, r_lon) = tested(2 * j + 1);
+            .zip(tested.chunks_exact(2))
+            .map(|(p, pair)| {
+                let (lat, lon) = (pair[0], pair[1]);
                 let i = s
                     .params()
                     .station(&p.station)
@@ -355,16 +385,16 @@ pub fn residuals(net: &Network, id: &str) -> Option<Vec<Residual>> {
                 Residual {
                     station: p.station.clone(),
                     time: p.time.clone(),
-                    v_lat_arcsec: v_lat,
-                    v_lon_arcsec: v_lon,
-                    v_north_m: v_lat * north,
-                    v_east_m: v_lon * east,
-                    w_lat,
-                    w_lon,
-                    r_lat,
-                    r_lon,
-                    flagged_lat: w_lat.is_some_and(|w| w.abs() > W_CRITICAL),
-                    flagged_lon: w_lon.is_some_and(|w| w.abs() > W_CRITICAL),
+                    v_lat_arcsec: lat.v,
+                    v_lon_arcsec: lon.v,
+                    v_north_m: lat.v * north,
+                    v_east_m: lon.v * east,
+                    w_lat: lat.w,
+                    w_lon: lon.w,
+                    r_lat: lat.r,
+                    r_lon: lon.r,
+                    flagged_lat: lat.w.is_some_and(|w| w.abs() > W_CRITICAL),
+                    flagged_lon: lon.w.is_some_and(|w| w.abs() > W_CRITICAL),
                 }
             })
             .collect(),
@@ -434,20 +464,38 @@ pub fn traverse_summaries(net: &Network) -> Vec<TraverseSummary> {
 /// The quality summary.
 pub fn quality(net: &Network) -> Quality {
     let s = net.solution();
-    let mut max_abs_w: Option<MaxAbsW> = None;
-    for t in net.traverses() {
-        for r in residuals(net, &t.id).unwrap_or_default() {
-            for (w, component) in [(r.w_lat, Component::Lat), (r.w_lon, Component::Lon)] {
-                let Some(w) = w else { continue };
-                if max_abs_w.as_ref().is_none_or(|m| w.abs() > m.value) {
-                    max_abs_w = Some(MaxAbsW {
-                        value: w.abs(),
-                        traverse: t.id.clone(),
-                        station: r.station.clone(),
-                        component,
-                    });
+    // Every residual's w needs its cofactor: the traverses are tested in
+    // parallel, and the largest |w| is then taken in entry order, so that a
+    // tie goes to the earlier traverse and row as it would sequentially.
+    let traverses: Vec<&Traverse> = net.traverses().collect();
+    let largest: Vec<Option<(f64, usize)>> = traverses
+        .par_iter()
+        .map(|t| {
+            let mut best: Option<(f64, usize)> = None;
+            for (k, row) in tested_rows(net, t).iter().enumerate() {
+                if let Some(w) = row.w
+                    && best.is_none_or(|(m, _)| w.abs() > m)
+                {
+                    best = Some((w.abs(), k));
                 }
             }
+            best
+        })
+        .collect();
+    let mut max_abs_w: Option<MaxAbsW> = None;
+    for (t, best) in traverses.iter().zip(largest) {
+        let Some((value, k)) = best else { continue };
+        if max_abs_w.as_ref().is_none_or(|m| value > m.value) {
+            max_abs_w = Some(MaxAbsW {
+                value,
+                traverse: t.id.clone(),
+                station: t.points[k / 2].station.clone(),
+                component: if k % 2 == 0 {
+                    Component::Lat
+                } else {
+                    Component::Lon
+                },
+            });
         }
     }
     Quality {

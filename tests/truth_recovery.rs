@@ -17,7 +17,7 @@ fn whitened_station_errors(s: &Solution, truth: &Truth) -> Vec<f64> {
     let mut err = Vec::new();
     for id in s.params().stations() {
         let i = s.params().station(id).unwrap();
-        let t = truth.stations[id];
+        let t = truth.stations[&**id];
         idx.extend([i, i + 1]);
         err.extend([s.value(i) - t.lat * 3600.0, s.value(i + 1) - t.lon * 3600.0]);
     }
@@ -63,7 +63,7 @@ fn errors_and_sigma0_follow_the_stochastic_model_over_60_networks() {
         n_z += z.len();
         for id in s.params().stations() {
             let i = s.params().station(id).unwrap();
-            let t = truth.stations[id];
+            let t = truth.stations[&**id];
             plain_sum += ((s.value(i) - t.lat * 3600.0) / s.sigma(i)).powi(2);
         }
         sum_vtpv += s.vtpv();
