@@ -38,6 +38,8 @@
 //!   how journal entries apply to it.
 //! - [`http`]: the REST service of API.md: router, handlers, errors, state.
 //! - [`telemetry`]: logging and request tracing.
+//! - [`heap`]: glibc heap tuning, so that freed cofactor matrices go back
+//!   to the system.
 //! - [`serve`]: `isnet serve`: start-up, listening, graceful shutdown.
 //! - [`client`]: `isnet post`, the field client.
 //! - [`cli`]: the `isnet` command line.
@@ -54,6 +56,7 @@ pub mod dataset;
 pub mod diagnostics;
 pub mod error;
 pub mod geodesy;
+pub mod heap;
 pub mod http;
 pub mod model;
 pub mod network;

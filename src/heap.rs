@@ -1,0 +1,22 @@
+//! Heap tuning for a long-running process on glibc.
+//!
+//! glibc serves an allocation above its mmap threshold with a mapping of its
+//! own, given back to the system when freed. The threshold is dynamic: once
+//! such a block is freed it rises to that block's size, up to 32 MiB. The
+//! service allocates a junction cofactor matrix of tens of MiB on every write
+//! (the copy-on-write clone of the solution) and frees the one before; with
+//! the raised threshold these come from the heap instead, where a matrix a
+//! little larger than the last cannot reuse its hole. The resident set of a
+//! server that had taken a 21,620-parameter survey grew to 844 MiB that way,
+//! against 111 MiB with the threshold fixed.
+
+/// Fixes glibc's mmap threshold at 1 MiB, which also turns its dynamic
+/// adjustment off. Does nothing on other C libraries.
+pub fn release_large_blocks() {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    // SAFETY: mallopt takes plain integers and only changes the allocator's
+    // parameters, under glibc's own arena locks.
+    unsafe {
+        libc::mallopt(libc::M_MMAP_THRESHOLD, 1 << 20);
+    }
+}
