@@ -80,6 +80,26 @@ fn par_for(flops: f64) -> Par {
     }
 }
 
+/// The lower triangle of the innovation cofactor `I + G C'`, where
+/// `G = C Q_TT` (so the product is symmetric and its upper half is not
+/// formed): the r x r matrix whose Cholesky factor whitens the innovation.
+fn innovation_cofactor(g: faer::MatRef<'_, f64>, c: faer::MatRef<'_, f64>) -> Mat<f64> {
+    let r = g.nrows();
+    let mut m = Mat::<f64>::identity(r, r);
+    tri_matmul(
+        m.as_mut(),
+        BlockStructure::TriangularLower,
+        Accum::Add,
+        g,
+        BlockStructure::Rectangular,
+        c.transpose(),
+        BlockStructure::Rectangular,
+        1.0,
+        par_for((r * r * g.ncols()) as f64),
+    );
+    m
+}
+
 impl Solution {
     /// Adds a traverse (DESIGN.md section 5, steps 1 to 6). On error the
     /// solution is unchanged.
@@ -374,16 +394,7 @@ impl Solution {
                 self.cofactor(block.touched[a], block.touched[b])
             });
             let g = c * &q_tt; // r x t
-            let mut mm = Mat::<f64>::identity(r, r);
-            matmul(
-                mm.as_mut(),
-                Accum::Add,
-                g.as_ref(),
-                c.transpose(),
-                1.0,
-                Par::Seq,
-            );
-            let llt = mm
+            let llt = innovation_cofactor(g.as_ref(), c)
                 .llt(Side::Lower)
                 .map_err(|_| AdjustmentError::NotPositiveDefinite {
                     context: format!("innovation matrix of `{context}`"),
@@ -444,20 +455,11 @@ impl Solution {
                 for (k, &i) in touched.iter().enumerate() {
                     g_t.col_mut(k).copy_from(g.col(i));
                 }
-                let mut mm = Mat::<f64>::identity(r, r);
-                matmul(
-                    mm.as_mut(),
-                    Accum::Add,
-                    g_t.as_ref(),
-                    c.transpose(),
-                    1.0,
-                    Par::Seq,
-                );
-                let llt =
-                    mm.llt(Side::Lower)
-                        .map_err(|_| AdjustmentError::NotPositiveDefinite {
-                            context: format!("innovation matrix of `{context}`"),
-                        })?;
+                let llt = innovation_cofactor(g_t.as_ref(), c)
+                    .llt(Side::Lower)
+                    .map_err(|_| AdjustmentError::NotPositiveDefinite {
+                        context: format!("innovation matrix of `{context}`"),
+                    })?;
                 let l = llt.L();
                 let mut z = l_b.to_owned().as_mat().to_owned();
                 solve_lower_triangular_in_place(l, z.as_mut(), Par::Seq);
