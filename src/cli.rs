@@ -61,19 +61,19 @@ pub enum Command {
         #[arg(long, default_value = "./isnet-data")]
         data: PathBuf,
         /// Largest request body, bytes.
-        #[arg(long, default_value_t = crate::http::Limits::default().body_bytes)]
+        #[arg(long, default_value_t = crate::http::Settings::default().body_bytes)]
         max_body_bytes: usize,
         /// Most points in one traverse.
-        #[arg(long, default_value_t = crate::http::Limits::default().max_points)]
+        #[arg(long, default_value_t = crate::http::Settings::default().max_points)]
         max_points: usize,
         /// Most networks on the server.
-        #[arg(long, default_value_t = crate::http::Limits::default().max_networks)]
+        #[arg(long, default_value_t = crate::http::Settings::default().max_networks)]
         max_networks: usize,
         /// Longest time a request may take, seconds.
-        #[arg(long, default_value_t = crate::http::Limits::default().request_timeout.as_secs())]
+        #[arg(long, default_value_t = crate::http::Settings::default().request_timeout.as_secs())]
         request_timeout_s: u64,
         /// Most writes that may wait for one network before 503.
-        #[arg(long, default_value_t = crate::http::Limits::default().max_pending_writes)]
+        #[arg(long, default_value_t = crate::http::Settings::default().max_pending_writes)]
         max_pending_writes: usize,
         /// Largest size of the store, MiB (writes past it get 503).
         #[arg(long)]
@@ -326,7 +326,7 @@ pub fn run(cli: Cli) -> ExitCode {
             engine,
         } => {
             crate::telemetry::init();
-            let limits = crate::http::Limits {
+            let settings = crate::http::Settings {
                 body_bytes: max_body_bytes,
                 max_points,
                 max_networks,
@@ -346,7 +346,7 @@ pub fn run(cli: Cli) -> ExitCode {
                 token,
                 protect_reads,
             };
-            match crate::serve::run(listen, &data, limits, access, max_store_mib) {
+            match crate::serve::run(listen, &data, settings, access, max_store_mib) {
                 Ok(()) => ExitCode::SUCCESS,
                 Err(e) => {
                     eprintln!("isnet: {e}");

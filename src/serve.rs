@@ -1,7 +1,7 @@
 //! `isnet serve`: open the store, replay it, listen, shut down gracefully.
 
 use crate::http::auth::Access;
-use crate::http::{AppState, Limits, StartError, app};
+use crate::http::{AppState, Settings, StartError, app};
 use crate::store::Store;
 use std::net::SocketAddr;
 use std::path::Path;
@@ -12,15 +12,15 @@ use tokio::net::TcpListener;
 pub const DRAIN_TIMEOUT: Duration = Duration::from_secs(10);
 
 /// Opens the store in `data` and loads every network (blocking), open to all.
-pub fn open_state(data: &Path, limits: Limits) -> Result<AppState, StartError> {
-    open_state_with(data, limits, Access::default(), None)
+pub fn open_state(data: &Path, settings: Settings) -> Result<AppState, StartError> {
+    open_state_with(data, settings, Access::default(), None)
 }
 
 /// Opens the store in `data`, capped at `max_store_bytes` if given, and
 /// loads every network with `access` in force (blocking).
 pub fn open_state_with(
     data: &Path,
-    limits: Limits,
+    settings: Settings,
     access: Access,
     max_store_bytes: Option<u64>,
 ) -> Result<AppState, StartError> {
@@ -29,7 +29,7 @@ pub fn open_state_with(
         store.limit_size(bytes)?;
     }
     tracing::info!(path = %store.path().display(), protected = access.token.is_some(), "store opened");
-    AppState::load_with(store, limits, access)
+    AppState::load_with(store, settings, access)
 }
 
 /// Serves `state` on `listener` until `shutdown` resolves, then drains
@@ -87,7 +87,7 @@ pub async fn shutdown_signal() {
 pub fn run(
     listen: SocketAddr,
     data: &Path,
-    limits: Limits,
+    settings: Settings,
     access: Access,
     max_store_mib: Option<u64>,
 ) -> Result<(), String> {
@@ -98,7 +98,7 @@ pub fn run(
     runtime.block_on(async {
         let data = data.to_path_buf();
         let state = tokio::task::spawn_blocking(move || {
-            open_state_with(&data, limits, access, max_store_mib.map(|m| m << 20))
+            open_state_with(&data, settings, access, max_store_mib.map(|m| m << 20))
         })
         .await
         .map_err(|e| e.to_string())?

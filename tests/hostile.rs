@@ -4,7 +4,7 @@
 
 use axum::body::Body;
 use axum::http::{Method, Request};
-use isnet::http::{AppState, Limits, ROUTES, app};
+use isnet::http::{AppState, ROUTES, Settings, app};
 use isnet::store::Store;
 use proptest::prelude::*;
 use serde_json::{Value, json};
@@ -31,13 +31,13 @@ fn world() -> &'static World {
             .enable_all()
             .build()
             .unwrap();
-        let limits = Limits {
+        let settings = Settings {
             body_bytes: 256 << 10,
             max_points: 500,
             max_networks: 40,
-            ..Limits::default()
+            ..Settings::default()
         };
-        let state = AppState::load(Store::open(dir.path()).unwrap(), limits).unwrap();
+        let state = AppState::load(Store::open(dir.path()).unwrap(), settings).unwrap();
         let router = app(state);
         let ds = isnet::dataset::Dataset::from_json(SMALL).unwrap();
         rt.block_on(async {

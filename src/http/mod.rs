@@ -2,7 +2,7 @@
 //!
 //! [`app`] builds the one router that `isnet serve` and the tests run. State
 //! is an [`AppState`]: a shallow clone of shared handles (store, networks,
-//! limits). Each network has one writer at a time; a write clones the
+//! settings). Each network has one writer at a time; a write clones the
 //! current state, applies the change on a blocking thread, commits its journal
 //! entry to SQLite and only then publishes the new state, so readers never
 //! wait for an update and never see a half-applied one, and nothing
@@ -56,9 +56,10 @@ pub const ROUTES: &[(&str, &str)] = &[
     ("POST", "/v1/networks/{network}/solve"),
 ];
 
-/// Limits on what a client may send.
+/// Server-wide settings: the limits on what a client may send, and the
+/// engine every network is served on.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Limits {
+pub struct Settings {
     /// Largest request body, bytes.
     pub body_bytes: usize,
     /// Most points in one traverse.
@@ -70,12 +71,11 @@ pub struct Limits {
     /// Most writes that may wait for one network's writer; past that a write
     /// is answered 503 with `Retry-After` instead of piling up.
     pub max_pending_writes: usize,
-    /// The engine of every network the server creates or replays (not a
-    /// limit, but a server-wide setting that travels with them).
+    /// The engine of every network the server creates or replays.
     pub engine: crate::solution::Engine,
 }
 
-impl Default for Limits {
+impl Default for Settings {
     fn default() -> Self {
         Self {
             body_bytes: 4 << 20,
@@ -127,7 +127,7 @@ struct Shared {
     networks: RwLock<BTreeMap<String, Arc<NetworkHandle>>>,
     /// Serializes network creation against the network limit.
     create: Arc<tokio::sync::Mutex<()>>,
-    limits: Limits,
+    settings: Settings,
     access: auth::Access,
 }
 
@@ -159,26 +159,26 @@ pub enum StartError {
 impl AppState {
     /// Loads every network of the store by replaying its journal, with the
     /// service open to all. Blocking.
-    pub fn load(store: Store, limits: Limits) -> Result<Self, StartError> {
-        Self::load_with(store, limits, auth::Access::default())
+    pub fn load(store: Store, settings: Settings) -> Result<Self, StartError> {
+        Self::load_with(store, settings, auth::Access::default())
     }
 
     /// Loads every network of the store, with `access` in force. Blocking.
     pub fn load_with(
         store: Store,
-        limits: Limits,
+        settings: Settings,
         access: auth::Access,
     ) -> Result<Self, StartError> {
         let mut networks = BTreeMap::new();
         for stored in store.networks()? {
             let started = std::time::Instant::now();
             let rows = store.journal(&stored.name)?;
-            let state = ServedNetwork::replay(&stored.name, stored.model, limits.engine, &rows)
+            let state = ServedNetwork::replay(&stored.name, stored.model, settings.engine, &rows)
                 .map_err(|(seq, error)| StartError::Replay {
-                    network: stored.name.clone(),
-                    seq,
-                    error,
-                })?;
+                network: stored.name.clone(),
+                seq,
+                error,
+            })?;
             tracing::info!(
                 network = %stored.name,
                 entries = rows.len(),
@@ -193,15 +193,15 @@ impl AppState {
                 store,
                 networks: RwLock::new(networks),
                 create: Arc::new(tokio::sync::Mutex::new(())),
-                limits,
+                settings,
                 access,
             }),
         })
     }
 
-    /// The limits in force.
-    pub fn limits(&self) -> &Limits {
-        &self.shared.limits
+    /// The settings in force.
+    pub fn settings(&self) -> &Settings {
+        &self.shared.settings
     }
 
     /// Who may do what.
@@ -257,7 +257,7 @@ impl AppState {
             + 'static,
     {
         let handle = self.network(name)?;
-        let queued = Pending::enter(handle.clone(), self.shared.limits.max_pending_writes)?;
+        let queued = Pending::enter(handle.clone(), self.shared.settings.max_pending_writes)?;
         let writer = handle.write.clone().lock_owned().await;
         let store = self.shared.store.clone();
         let network = name.to_string();
@@ -307,17 +307,17 @@ impl AppState {
             .read()
             .unwrap_or_else(|p| p.into_inner())
             .len();
-        if count >= self.shared.limits.max_networks {
+        if count >= self.shared.settings.max_networks {
             return Err(ApiError::new(
                 StatusCode::UNPROCESSABLE_ENTITY,
                 "too_many_networks",
                 format!(
                     "this server holds at most {} networks",
-                    self.shared.limits.max_networks
+                    self.shared.settings.max_networks
                 ),
             ));
         }
-        let state = ServedNetwork::with_engine(name, model, self.limits().engine)?;
+        let state = ServedNetwork::with_engine(name, model, self.settings().engine)?;
         let shared = self.shared.clone();
         let owned = name.to_string();
         tokio::task::spawn_blocking(move || {
@@ -425,7 +425,7 @@ async fn time_limit(
     req: axum::extract::Request,
     next: axum::middleware::Next,
 ) -> Response {
-    let limit = state.limits().request_timeout;
+    let limit = state.settings().request_timeout;
     match tokio::time::timeout(limit, next.run(req)).await {
         Ok(resp) => resp,
         Err(_) => ApiError::new(
@@ -440,7 +440,7 @@ async fn time_limit(
 /// The service's router: every resource module's routes, the error-shaped
 /// fallbacks, the body limit, the request timeout and request tracing.
 pub fn app(state: AppState) -> Router {
-    let limits = *state.limits();
+    let settings = *state.settings();
     Router::new()
         .merge(dashboard::router())
         .merge(networks::router())
@@ -449,7 +449,7 @@ pub fn app(state: AppState) -> Router {
         .merge(solution::router())
         .fallback(route_not_found)
         .method_not_allowed_fallback(method_not_allowed)
-        .layer(DefaultBodyLimit::max(limits.body_bytes))
+        .layer(DefaultBodyLimit::max(settings.body_bytes))
         .layer(axum::middleware::from_fn_with_state(
             state.clone(),
             time_limit,

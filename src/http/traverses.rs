@@ -38,7 +38,7 @@ async fn post(
     AppPath(network): AppPath<String>,
     AppJson(body): AppJson<TraverseInput>,
 ) -> Result<Response, ApiError> {
-    let max = state.limits().max_points;
+    let max = state.settings().max_points;
     if body.points.len() > max {
         return Err(ApiError::new(
             StatusCode::PAYLOAD_TOO_LARGE,

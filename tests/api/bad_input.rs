@@ -1,7 +1,7 @@
 //! Bad input gets a 4xx with API.md's error JSON, and changes nothing.
 
 use crate::helpers::TestApp;
-use isnet::http::Limits;
+use isnet::http::Settings;
 use serde_json::json;
 
 fn traverse_with(points: serde_json::Value) -> String {
@@ -19,12 +19,12 @@ fn point(station: &str, time: &str, lat: f64, lon: f64) -> serde_json::Value {
 #[test]
 fn bad_requests_are_4xx_in_the_error_shape_and_change_nothing() {
     let dir = tempfile::tempdir().unwrap();
-    let limits = Limits {
+    let settings = Settings {
         body_bytes: 64 << 10,
         max_points: 500,
-        ..Limits::default()
+        ..Settings::default()
     };
-    let app = TestApp::start_on(dir.path(), limits);
+    let app = TestApp::start_on(dir.path(), settings);
     assert_eq!(app.put("/v1/networks/t", &json!({})).status, 201);
     let good = json!({"id": "T1", "points": [
         point("A", "1980-06-10T14:00:00Z", 49.0, -98.0),

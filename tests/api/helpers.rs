@@ -1,7 +1,7 @@
 //! Typed helpers: the real app on port 0 with a temporary data directory,
 //! and a small blocking HTTP client.
 
-use isnet::http::Limits;
+use isnet::http::Settings;
 use serde_json::Value;
 use std::net::SocketAddr;
 use std::path::Path;
@@ -31,14 +31,14 @@ impl Answer {
 
 impl TestApp {
     /// Starts the app on `data` (created if needed).
-    pub fn start_on(data: &Path, limits: Limits) -> Self {
-        Self::start_with(data, limits, isnet::http::auth::Access::default(), None)
+    pub fn start_on(data: &Path, settings: Settings) -> Self {
+        Self::start_with(data, settings, isnet::http::auth::Access::default(), None)
     }
 
     /// Starts the app with access rules and an optional store size cap.
     pub fn start_with(
         data: &Path,
-        limits: Limits,
+        settings: Settings,
         access: isnet::http::auth::Access,
         max_store_bytes: Option<u64>,
     ) -> Self {
@@ -52,7 +52,7 @@ impl TestApp {
                 .build()
                 .unwrap();
             rt.block_on(async move {
-                let state = isnet::serve::open_state_with(&dir, limits, access, max_store_bytes)
+                let state = isnet::serve::open_state_with(&dir, settings, access, max_store_bytes)
                     .expect("store opens");
                 let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
                 tx_addr.send(listener.local_addr().unwrap()).unwrap();
@@ -76,9 +76,9 @@ impl TestApp {
         }
     }
 
-    /// Starts the app with default limits.
+    /// Starts the app with default settings.
     pub fn start(data: &Path) -> Self {
-        Self::start_on(data, Limits::default())
+        Self::start_on(data, Settings::default())
     }
 
     /// Stops the server and waits for it.

@@ -2,7 +2,7 @@
 
 use axum::body::Body;
 use axum::http::{Method, Request, StatusCode};
-use isnet::http::{AppState, Limits, ROUTES, app};
+use isnet::http::{AppState, ROUTES, Settings, app};
 use isnet::store::Store;
 use std::collections::BTreeSet;
 use tower::ServiceExt;
@@ -54,7 +54,7 @@ async fn the_spec_and_the_router_list_the_same_routes() {
     );
 
     let dir = tempfile::tempdir().unwrap();
-    let state = AppState::load(Store::open(dir.path()).unwrap(), Limits::default()).unwrap();
+    let state = AppState::load(Store::open(dir.path()).unwrap(), Settings::default()).unwrap();
     let router = app(state);
     let paths: BTreeSet<&str> = ROUTES.iter().map(|(_, p)| *p).collect();
     for path in paths {

@@ -73,7 +73,7 @@ fn readers_never_see_a_half_applied_traverse() {
 fn a_damaged_store_refuses_to_start_with_a_clear_message() {
     let dir = tempfile::tempdir().unwrap();
     std::fs::write(dir.path().join(isnet::store::DB_FILE), vec![0x5a; 8192]).unwrap();
-    let err = isnet::serve::open_state(dir.path(), isnet::http::Limits::default())
+    let err = isnet::serve::open_state(dir.path(), isnet::http::Settings::default())
         .unwrap_err()
         .to_string();
     assert!(err.contains(isnet::store::DB_FILE), "{err}");

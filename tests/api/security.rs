@@ -2,7 +2,7 @@
 
 use crate::helpers::TestApp;
 use isnet::dataset::Dataset;
-use isnet::http::Limits;
+use isnet::http::Settings;
 use isnet::http::auth::Access;
 use serde_json::json;
 
@@ -16,7 +16,7 @@ fn writes_need_the_token_and_reads_stay_open_unless_protected() {
         token: Some("s3cret-token".into()),
         protect_reads: false,
     };
-    let app = TestApp::start_with(dir.path(), Limits::default(), access, None);
+    let app = TestApp::start_with(dir.path(), Settings::default(), access, None);
     let a = app.put("/v1/networks/n", &json!({}));
     assert_eq!((a.status, a.code()), (401, "unauthorized"));
     let a = app.with_token("PUT", "/v1/networks/n", "s3cret-tokem", Some(&json!({})));
@@ -39,7 +39,7 @@ fn writes_need_the_token_and_reads_stay_open_unless_protected() {
         token: Some("s3cret-token".into()),
         protect_reads: true,
     };
-    let app = TestApp::start_with(dir.path(), Limits::default(), access, None);
+    let app = TestApp::start_with(dir.path(), Settings::default(), access, None);
     assert_eq!(app.get("/v1/networks/n/quality").status, 401);
     assert_eq!(
         app.with_token("GET", "/v1/networks/n/quality", "s3cret-token", None)
@@ -63,9 +63,9 @@ fn a_full_write_queue_answers_503_with_retry_after_and_changes_nothing() {
     let dir = tempfile::tempdir().unwrap();
     let app = TestApp::start_on(
         dir.path(),
-        Limits {
+        Settings {
             max_pending_writes: 0,
-            ..Limits::default()
+            ..Settings::default()
         },
     );
     assert_eq!(app.put("/v1/networks/n", &json!({})).status, 201);
@@ -84,7 +84,7 @@ fn a_full_store_refuses_writes_with_503_keeps_reads_and_loses_nothing() {
     // (each journal entry of a traverse is about 4 KiB).
     let app = TestApp::start_with(
         dir.path(),
-        Limits::default(),
+        Settings::default(),
         Access::default(),
         Some(64 << 10),
     );
@@ -141,9 +141,9 @@ fn the_network_limit_is_a_clear_4xx() {
     let dir = tempfile::tempdir().unwrap();
     let app = TestApp::start_on(
         dir.path(),
-        Limits {
+        Settings {
             max_networks: 1,
-            ..Limits::default()
+            ..Settings::default()
         },
     );
     assert_eq!(app.put("/v1/networks/one", &json!({})).status, 201);
@@ -164,9 +164,9 @@ fn a_request_over_the_time_limit_is_408_and_a_running_write_still_completes() {
     }
     let app = TestApp::start_on(
         dir.path(),
-        Limits {
+        Settings {
             request_timeout: std::time::Duration::from_millis(300),
-            ..Limits::default()
+            ..Settings::default()
         },
     );
     // Another connection holds SQLite's write lock, so the write is provably
