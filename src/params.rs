@@ -232,17 +232,7 @@ impl ParameterSet {
     /// Adds a station at approximate coordinates (decimal degrees); returns the
     /// index of its latitude.
     pub fn push_station(&mut self, id: &str, lat_deg: f64, lon_deg: f64) -> usize {
-        let i = self.x0.len();
-        self.x0.push(lat_deg * 3600.0);
-        self.x0.push(lon_deg * 3600.0);
-        let id: Arc<str> = id.into();
-        self.keys
-            .push(ParamKey::Station(id.clone(), Component::Lat));
-        self.keys
-            .push(ParamKey::Station(id.clone(), Component::Lon));
-        self.stations.insert(id.clone(), i);
-        self.station_order.push(id);
-        i
+        self.push_station_at(id, lat_deg * 3600.0, lon_deg * 3600.0)
     }
 
     /// Adds a traverse's five system parameters at zero; returns the first index.
@@ -265,8 +255,8 @@ impl ParameterSet {
         self.x0[i] = value;
     }
 
-    /// Adds a station at approximate coordinates given in arcseconds (the
-    /// junction set of a blocked solution copying a station's X0).
+    /// Adds a station at approximate coordinates given in arcseconds (as the
+    /// junction set of a blocked solution copies a station's X0).
     pub(crate) fn push_station_at(&mut self, id: &str, lat: f64, lon: f64) -> usize {
         let i = self.x0.len();
         self.x0.push(lat);
