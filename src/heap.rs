@@ -8,14 +8,16 @@
 //! the raised threshold these come from the heap instead, where a matrix a
 //! little larger than the last cannot reuse its hole. The resident set of a
 //! server that had taken a 21,620-parameter survey grew to 844 MiB that way,
-//! against 111 MiB with the threshold fixed.
+//! against 114 MiB with the threshold fixed.
 
 /// Fixes glibc's mmap threshold at 1 MiB, which also turns its dynamic
 /// adjustment off. Does nothing on other C libraries.
 pub fn release_large_blocks() {
     #[cfg(all(target_os = "linux", target_env = "gnu"))]
     // SAFETY: mallopt takes plain integers and only changes the allocator's
-    // parameters, under glibc's own arena locks.
+    // parameters. It is called first thing in `cli::run`, before any thread
+    // (tokio's, rayon's) exists, so nothing allocates concurrently. A
+    // failure (0) leaves glibc's defaults, which are still correct.
     unsafe {
         libc::mallopt(libc::M_MMAP_THRESHOLD, 1 << 20);
     }

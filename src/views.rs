@@ -328,6 +328,10 @@ pub fn stations(net: &Network) -> Vec<StationView> {
 /// One observation row tested at the current estimate.
 #[derive(Debug, Clone, Copy)]
 struct TestedRow {
+    /// Index of the point in its traverse.
+    point: usize,
+    /// Which coordinate the row observes.
+    component: Component,
     /// Residual (misclosure at the estimate), arcseconds.
     v: f64,
     /// w = v / sigma_v; `None` where the redundancy is below
@@ -345,6 +349,8 @@ impl TestedRow {
         let qvv = var - aqa;
         let r = qvv / var;
         Self {
+            point: row.point,
+            component: row.component,
             v: row.misclosure,
             w: (r >= MIN_REDUNDANCY).then(|| row.misclosure / qvv.sqrt()),
             r: r.max(0.0),
@@ -371,6 +377,11 @@ pub fn residuals(net: &Network, id: &str) -> Option<Vec<Residual>> {
     let t = net.traverse(id)?;
     let s = net.solution();
     let tested = tested_rows(net, t);
+    debug_assert_eq!(
+        tested.len(),
+        2 * t.points.len(),
+        "a lat and a lon row a point"
+    );
     Some(
         t.points
             .iter()
@@ -468,15 +479,15 @@ pub fn quality(net: &Network) -> Quality {
     // parallel, and the largest |w| is then taken in entry order, so that a
     // tie goes to the earlier traverse and row as it would sequentially.
     let traverses: Vec<&Traverse> = net.traverses().collect();
-    let largest: Vec<Option<(f64, usize)>> = traverses
+    let largest: Vec<Option<(f64, TestedRow)>> = traverses
         .par_iter()
         .map(|t| {
-            let mut best: Option<(f64, usize)> = None;
-            for (k, row) in tested_rows(net, t).iter().enumerate() {
+            let mut best: Option<(f64, TestedRow)> = None;
+            for row in tested_rows(net, t) {
                 if let Some(w) = row.w
                     && best.is_none_or(|(m, _)| w.abs() > m)
                 {
-                    best = Some((w.abs(), k));
+                    best = Some((w.abs(), row));
                 }
             }
             best
@@ -484,17 +495,13 @@ pub fn quality(net: &Network) -> Quality {
         .collect();
     let mut max_abs_w: Option<MaxAbsW> = None;
     for (t, best) in traverses.iter().zip(largest) {
-        let Some((value, k)) = best else { continue };
+        let Some((value, row)) = best else { continue };
         if max_abs_w.as_ref().is_none_or(|m| value > m.value) {
             max_abs_w = Some(MaxAbsW {
                 value,
                 traverse: t.id.clone(),
-                station: t.points[k / 2].station.clone(),
-                component: if k % 2 == 0 {
-                    Component::Lat
-                } else {
-                    Component::Lon
-                },
+                station: t.points[row.point].station.clone(),
+                component: row.component,
             });
         }
     }

@@ -56,8 +56,8 @@ pub const ROUTES: &[(&str, &str)] = &[
     ("POST", "/v1/networks/{network}/solve"),
 ];
 
-/// Server-wide settings: the limits on what a client may send, and the
-/// engine every network is served on.
+/// Server-wide settings: request and resource limits, and the engine every
+/// network is served on.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Settings {
     /// Largest request body, bytes.
@@ -173,12 +173,14 @@ impl AppState {
         for stored in store.networks()? {
             let started = std::time::Instant::now();
             let rows = store.journal(&stored.name)?;
-            let state = ServedNetwork::replay(&stored.name, stored.model, settings.engine, &rows)
-                .map_err(|(seq, error)| StartError::Replay {
-                network: stored.name.clone(),
-                seq,
-                error,
-            })?;
+            let engine = settings.engine;
+            let state = ServedNetwork::replay(&stored.name, stored.model, engine, &rows).map_err(
+                |(seq, error)| StartError::Replay {
+                    network: stored.name.clone(),
+                    seq,
+                    error,
+                },
+            )?;
             tracing::info!(
                 network = %stored.name,
                 entries = rows.len(),
