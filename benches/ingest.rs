@@ -93,10 +93,7 @@ fn peak_rss_mib(pid: u32) -> f64 {
 fn http(ds: &Dataset) -> Http {
     let dir = tempfile::tempdir().unwrap();
     let (mut child, url) = common::start_binary(dir.path());
-    let agent: ureq::Agent = ureq::Agent::config_builder()
-        .http_status_as_error(false)
-        .build()
-        .into();
+    let agent = common::agent();
     let net = format!("{url}/v1/networks/{}", ds.network);
     let status = agent
         .put(&net)
@@ -226,26 +223,16 @@ fn plot(series: &[Series], machine: &str) -> String {
     let (w, h, left, right, top, bottom) = (760.0, 460.0, 70.0, 250.0, 30.0, 50.0);
     let all: Vec<(f64, f64)> = series.iter().flat_map(|s| s.2.iter().copied()).collect();
     let lx = |u: f64| u.log10();
-    let (x0, x1) = (
-        all.iter()
-            .map(|p| lx(p.0))
-            .fold(f64::INFINITY, f64::min)
-            .floor(),
-        all.iter()
-            .map(|p| lx(p.0))
-            .fold(f64::NEG_INFINITY, f64::max)
-            .ceil(),
-    );
-    let (y0, y1) = (
-        all.iter()
-            .map(|p| lx(p.1))
-            .fold(f64::INFINITY, f64::min)
-            .floor(),
-        all.iter()
-            .map(|p| lx(p.1))
-            .fold(f64::NEG_INFINITY, f64::max)
-            .ceil(),
-    );
+    // Whole decades around the data on each axis.
+    let decades = |coord: fn(&(f64, f64)) -> f64| {
+        let logs = all.iter().map(|p| lx(coord(p)));
+        (
+            logs.clone().fold(f64::INFINITY, f64::min).floor(),
+            logs.fold(f64::NEG_INFINITY, f64::max).ceil(),
+        )
+    };
+    let (x0, x1) = decades(|p| p.0);
+    let (y0, y1) = decades(|p| p.1);
     let px = |u: f64| left + (lx(u) - x0) / (x1 - x0) * (w - left - right);
     let py = |t: f64| h - bottom - (lx(t) - y0) / (y1 - y0) * (h - top - bottom);
     let mut svg = format!(

@@ -80,10 +80,7 @@ fn simulate_reproduces_the_committed_fixture() {
 fn serve_prints_its_url_and_stops_cleanly_on_sigterm() {
     let dir = tempfile::tempdir().unwrap();
     let (mut child, url) = common::start_binary(dir.path());
-    let agent: ureq::Agent = ureq::Agent::config_builder()
-        .http_status_as_error(false)
-        .build()
-        .into();
+    let agent = common::agent();
     let mut resp = agent.get(&format!("{url}/v1/networks")).call().unwrap();
     assert_eq!(resp.status().as_u16(), 200);
     assert_eq!(resp.body_mut().read_to_string().unwrap(), "[]");

@@ -39,19 +39,13 @@ fn readable_only(dir: &std::path::Path) {
 }
 
 fn get(url: &str) -> (u16, serde_json::Value) {
-    let agent: ureq::Agent = ureq::Agent::config_builder()
-        .http_status_as_error(false)
-        .build()
-        .into();
+    let agent = common::agent();
     let mut r = agent.get(url).call().unwrap();
     (r.status().as_u16(), r.body_mut().read_json().unwrap())
 }
 
 fn post(url: &str, body: &serde_json::Value) -> (u16, serde_json::Value) {
-    let agent: ureq::Agent = ureq::Agent::config_builder()
-        .http_status_as_error(false)
-        .build()
-        .into();
+    let agent = common::agent();
     let mut r = agent.post(url).send_json(body).unwrap();
     (r.status().as_u16(), r.body_mut().read_json().unwrap())
 }

@@ -100,6 +100,15 @@ pub fn assert_resolved_matches_batch(solved: &Solution, batch: &Solution, what: 
     assert!((solved.vtpv() - batch.vtpv()).abs() <= 1e-9 * batch.vtpv().max(1.0));
 }
 
+/// An HTTP client that returns 4xx and 5xx answers instead of failing on
+/// them, so that tests can assert on their status and body.
+pub fn agent() -> ureq::Agent {
+    ureq::Agent::config_builder()
+        .http_status_as_error(false)
+        .build()
+        .into()
+}
+
 /// Starts the real `isnet serve` binary on `dir` at a free loopback port and
 /// returns the child and the URL it printed.
 pub fn start_binary(dir: &std::path::Path) -> (std::process::Child, String) {
