@@ -518,6 +518,31 @@ components:
         observations: {type: integer}
         innovation: {$ref: '#/components/schemas/Innovation'}
         quality: {$ref: '#/components/schemas/Quality'}
+        linearization: {$ref: '#/components/schemas/Linearization'}
+    Linearization:
+      description: >-
+        How the traverse was linearized (DESIGN.md 5a): its own
+        re-linearization at its local solution before the update, and the
+        network's relinearization after it, which keeps the sequential
+        solution on the converged batch one. Absent from answers stored by
+        versions before it existed.
+      type: object
+      required: [traverse, network]
+      properties:
+        traverse:
+          type: object
+          required: [iterations, converged]
+          properties:
+            iterations: {type: integer, description: Linearization points tried}
+            converged: {type: boolean, description: False when it stopped at its iteration limit}
+        network:
+          type: object
+          required: [steps, converged, first_step_m, last_step_m]
+          properties:
+            steps: {type: integer, description: Gauss-Newton steps after the update}
+            converged: {type: boolean, description: False when it stopped at its step limit}
+            first_step_m: {type: number, description: 'Largest change of a station or adjusted observation made by the first step, metres'}
+            last_step_m: {type: number, description: The same for the last step}
     TraverseSummary:
       type: object
       required: [id, direction, origin, added_revision, points, stations, observations, new_stations, innovation]

@@ -73,26 +73,39 @@ pub fn all_rows(
     let mut rows = Vec::new();
     let (mut n1, mut n2) = (0, 0);
     for item in items {
-        match item {
-            Observed::Constraint(c) => {
-                let i = params.station(&c.station).expect("constrained station");
-                rows.extend(constraint_rows(c, i, value));
-                n2 += 2;
-            }
-            Observed::Traverse(t) => {
-                let r = traverse_rows(model, t, params, value);
-                n1 += r.len();
-                rows.extend(r);
-                rows.extend(system_prior_rows(
-                    model,
-                    params.traverse(&t.id).expect("traverse"),
-                    value,
-                ));
-                n2 += 5;
-            }
-        }
+        let (r, k1, k2) = item_rows(model, item, params, value);
+        rows.extend(r);
+        n1 += k1;
+        n2 += k2;
     }
     (rows, n1, n2)
+}
+
+/// The observation rows of one item at `value`: a constraint's two, or a
+/// traverse's own followed by its five system priors; with the item's
+/// traverse and prior row counts.
+pub fn item_rows(
+    model: &ModelConfig,
+    item: &Observed<'_>,
+    params: &ParameterSet,
+    value: impl Fn(usize) -> f64 + Copy,
+) -> (Vec<ObservationRow>, usize, usize) {
+    match item {
+        Observed::Constraint(c) => {
+            let i = params.station(&c.station).expect("constrained station");
+            (constraint_rows(c, i, value).to_vec(), 0, 2)
+        }
+        Observed::Traverse(t) => {
+            let mut rows = traverse_rows(model, t, params, value);
+            let n1 = rows.len();
+            rows.extend(system_prior_rows(
+                model,
+                params.traverse(&t.id).expect("traverse"),
+                value,
+            ));
+            (rows, n1, 5)
+        }
+    }
 }
 
 /// Adjusts `items` from `start` (its parameters and estimate; the initial

@@ -234,6 +234,40 @@ impl Blocks {
         }
     }
 
+    /// `Q g` of the full cofactor matrix, global indices: with
+    /// `h = g_J - sum_i G_i' g_i`, `(Q g)_J = Q_JJ h` and
+    /// `(Q g)_i = N_ii^-1 g_i - G_i (Q g)_J` (the recurrence of the module
+    /// docs applied to a vector), O(u_J^2 + u).
+    pub(crate) fn cofactor_product(&self, g: &[f64]) -> Vec<f64> {
+        let mut h: Vec<f64> = self.global_of.iter().map(|&i| g[i]).collect();
+        for (&lat, c) in &self.inner {
+            for &(k, gk) in &c.gain {
+                h[k] -= gk[0] * g[lat] + gk[1] * g[lat + 1];
+            }
+        }
+        let qh = self.junctions.cofactor_product(&h);
+        let mut y = vec![0.0; g.len()];
+        for (&i, &v) in self.global_of.iter().zip(&qh) {
+            y[i] = v;
+        }
+        for (&lat, c) in &self.inner {
+            let gi = [g[lat], g[lat + 1]];
+            for a in 0..2 {
+                let own = c.cof[a][0] * gi[0] + c.cof[a][1] * gi[1];
+                let carried: f64 = c.gain.iter().map(|&(k, gk)| gk[a] * qh[k]).sum();
+                y[lat + a] = own - carried;
+            }
+        }
+        y
+    }
+
+    /// Sets the junction solution's estimate from the global corrections.
+    pub(crate) fn set_estimate(&mut self, x: &[f64]) {
+        for (p, &g) in self.global_of.iter().enumerate() {
+            self.junctions.x[p] = x[g];
+        }
+    }
+
     /// a Q a' of sparse rows: each row's inner stations' own part plus a
     /// quadratic form in `Q_JJ` of the row carried over to the junctions
     /// (`z = a_J - G' a_i`). Consecutive rows over the same junctions (the

@@ -88,6 +88,13 @@ pub enum Command {
         /// 1000 parameters), `dense` or `blocked`.
         #[arg(long, default_value = "auto")]
         engine: crate::solution::Engine,
+        /// Millimetres: after every change, each network is relinearized
+        /// (DESIGN.md 5a) until a step moves no station and no adjusted
+        /// observation by more than this; what remains is this times the
+        /// step's contraction (1e-4 or less), so the default keeps the
+        /// solution within micrometres of the batch one.
+        #[arg(long, default_value_t = crate::relinearization::DEFAULT_TOLERANCE_M * 1e3, value_parser = positive_mm)]
+        relinearization_tolerance_mm: f64,
     },
     /// Post a data set to a running service: network, control, then the
     /// traverses in order. Re-running skips what the server already has.
@@ -264,6 +271,14 @@ fn progress_bar(total: u64, quiet: bool) -> ProgressBar {
     bar
 }
 
+/// A positive, finite number of millimetres.
+fn positive_mm(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(v) if v.is_finite() && v > 0.0 => Ok(v),
+        _ => Err(format!("`{s}` is not a positive number of millimetres")),
+    }
+}
+
 fn write_json(path: &PathBuf, value: &impl serde::Serialize) -> Result<(), String> {
     let text = serde_json::to_string_pretty(value).map_err(|e| e.to_string())?;
     std::fs::write(path, text + "\n").map_err(|e| format!("cannot write {}: {e}", path.display()))
@@ -324,6 +339,7 @@ pub fn run(cli: Cli) -> ExitCode {
             token_file,
             protect_reads,
             engine,
+            relinearization_tolerance_mm,
         } => {
             crate::telemetry::init();
             let settings = crate::http::Settings {
@@ -333,6 +349,7 @@ pub fn run(cli: Cli) -> ExitCode {
                 request_timeout: std::time::Duration::from_secs(request_timeout_s),
                 max_pending_writes,
                 engine,
+                relinearization_tolerance_m: relinearization_tolerance_mm * 1e-3,
             };
             let token = match read_token(token_file.as_ref()) {
                 Ok(t) => t,

@@ -21,6 +21,8 @@
 //! - [`solution`]: estimate, cofactor matrix and v'Pv bookkeeping.
 //! - [`sequential`]: the sequential (Uotila) update of a [`solution::Solution`].
 //! - [`batch`]: the batch Gauss-Newton adjustment.
+//! - [`relinearization`]: after each update, Gauss-Newton steps with the
+//!   solution's cofactors that keep the estimate on the batch solution.
 //! - [`blocked`]: Helmert blocking, the sequential and batch engines for
 //!   large networks (dense junction cofactors, inner station conditionals).
 //! - [`network`]: one network's control, traverses and solution, with
@@ -62,6 +64,7 @@ pub mod model;
 pub mod network;
 pub mod observation;
 pub mod params;
+pub mod relinearization;
 pub mod report;
 pub mod sequential;
 pub mod serve;

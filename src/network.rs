@@ -12,7 +12,8 @@ use crate::batch::{self, Observed};
 use crate::blocked;
 use crate::error::{AdjustmentError, Result};
 use crate::model::{ControlInput, ControlPoint, ControlRole, ModelConfig, Traverse, TraverseInput};
-use crate::sequential::TraverseUpdate;
+use crate::relinearization::{DEFAULT_TOLERANCE_M, Relinearization};
+use crate::sequential::{LocalLinearization, TraverseUpdate};
 use crate::solution::{AUTO_BLOCKED_FROM, Engine, Solution};
 use crate::stats::Innovation;
 use chrono::{DateTime, Utc};
@@ -41,16 +42,23 @@ pub struct TraverseRecord {
     pub observations: usize,
     /// Its innovation test on arrival (recomputed by a rebuild).
     pub innovation: Innovation,
+    /// How its own re-linearization before the update went.
+    pub local: LocalLinearization,
+    /// How the network's relinearization after the update went.
+    pub relinearization: Relinearization,
 }
 
 impl TraverseRecord {
-    /// The record of a sequential update accepted at `revision`.
-    fn new(revision: u64, update: TraverseUpdate) -> Self {
+    /// The record of a sequential update accepted at `revision` and the
+    /// relinearization that followed it.
+    fn new(revision: u64, update: TraverseUpdate, relinearization: Relinearization) -> Self {
         Self {
             revision,
             new_stations: update.new_stations,
             observations: update.observations,
             innovation: Innovation::new(update.innovation.vtpv, update.innovation.dof),
+            local: update.local,
+            relinearization,
         }
     }
 }
@@ -73,6 +81,26 @@ pub enum Change {
     Applied,
 }
 
+/// How a network computes: the form its solution keeps its cofactors in and
+/// where the relinearization after each change stops.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Solver {
+    /// The form of the cofactors, or when to switch.
+    pub engine: Engine,
+    /// Step size, metres, at which the relinearization after each change
+    /// stops ([`crate::relinearization`]); positive and finite.
+    pub tolerance_m: f64,
+}
+
+impl Default for Solver {
+    fn default() -> Self {
+        Self {
+            engine: Engine::Auto,
+            tolerance_m: DEFAULT_TOLERANCE_M,
+        }
+    }
+}
+
 /// A network of inertial traverses and control, with its solution.
 #[derive(Debug, Clone)]
 pub struct Network {
@@ -88,6 +116,9 @@ pub struct Network {
     solution: Solution,
     /// Which form the solution keeps its cofactors in, or when to switch.
     engine: Engine,
+    /// Step size, metres, at which the relinearization after each change
+    /// stops ([`crate::relinearization`]).
+    tolerance_m: f64,
     revision: u64,
     updated_at: DateTime<Utc>,
 }
@@ -100,7 +131,29 @@ impl Network {
 
     /// An empty network with a validated model and the given engine.
     pub fn with_engine(name: &str, model: ModelConfig, engine: Engine) -> Result<Self> {
+        Self::with_solver(
+            name,
+            model,
+            Solver {
+                engine,
+                ..Solver::default()
+            },
+        )
+    }
+
+    /// An empty network with a validated model and the given solver.
+    pub fn with_solver(name: &str, model: ModelConfig, solver: Solver) -> Result<Self> {
         model.validate()?;
+        let Solver {
+            engine,
+            tolerance_m,
+        } = solver;
+        if !(tolerance_m.is_finite() && tolerance_m > 0.0) {
+            return Err(AdjustmentError::InvalidModel {
+                field: "relinearization_tolerance_m".into(),
+                reason: format!("{tolerance_m} is not a positive number of metres"),
+            });
+        }
         Ok(Self {
             name: name.into(),
             model,
@@ -110,6 +163,7 @@ impl Network {
             entries: Vec::new(),
             solution: Solution::for_engine(engine),
             engine,
+            tolerance_m,
             revision: 0,
             updated_at: Utc::now(),
         })
@@ -149,6 +203,11 @@ impl Network {
     /// The engine setting.
     pub fn engine(&self) -> Engine {
         self.engine
+    }
+
+    /// The relinearization tolerance, metres.
+    pub fn relinearization_tolerance(&self) -> f64 {
+        self.tolerance_m
     }
 
     /// The current solution.
@@ -213,6 +272,10 @@ impl Network {
                 self.entries.push(Entry::Constraint(station.into()));
             }
             self.controls.insert(station.into(), control);
+            if is_constraint {
+                let r = self.relinearize();
+                warn_unconverged(&self.name, station, &r);
+            }
         }
         self.bump();
         Ok(Change::Applied)
@@ -262,14 +325,16 @@ impl Network {
             )?;
         }
         let update = self.solution.add_traverse(&self.model, &traverse)?;
-        self.bump();
         let id = traverse.id.clone();
-        self.records.insert(
-            id.clone(),
-            Arc::new(TraverseRecord::new(self.revision, update)),
-        );
         self.entries.push(Entry::Traverse(id.clone()));
         self.traverses.insert(id.clone(), Arc::new(traverse));
+        let relinearization = self.relinearize();
+        warn_unconverged(&self.name, &id, &relinearization);
+        self.bump();
+        self.records.insert(
+            id.clone(),
+            Arc::new(TraverseRecord::new(self.revision, update, relinearization)),
+        );
         Ok(&self.records[&id])
     }
 
@@ -318,6 +383,13 @@ impl Network {
         blocked::adjust(&self.model, &items, None).map(|(s, _)| s)
     }
 
+    /// Relinearizes the solution over everything the network holds.
+    fn relinearize(&mut self) -> Relinearization {
+        let items = observed_items(&self.entries, &self.controls, &self.traverses);
+        self.solution
+            .relinearize(&self.model, &items, self.tolerance_m)
+    }
+
     fn entries_without(&self, entry: &Entry) -> Vec<Entry> {
         self.entries
             .iter()
@@ -356,18 +428,30 @@ impl Network {
     ) -> Result<()> {
         let mut solution = Solution::for_engine(form);
         let mut records = HashMap::new();
+        // Each change is relinearized as it was when it arrived, so that a
+        // rebuilt network is the one that never had the removed item, down
+        // to its traverses' innovation tests.
         for (k, entry) in entries.iter().enumerate() {
+            let relinearize = |solution: &mut Solution| {
+                let items = observed_items(&entries[..=k], &controls, &traverses);
+                solution.relinearize(&self.model, &items, self.tolerance_m)
+            };
             match entry {
                 Entry::Constraint(station) => {
                     solution.add_constraint(&controls[station])?;
+                    relinearize(&mut solution);
                 }
                 Entry::Traverse(id) => {
                     let update = solution.add_traverse(&self.model, &traverses[id])?;
+                    let relinearization = relinearize(&mut solution);
                     let revision = self
                         .records
                         .get(id)
                         .map_or(self.revision + 1, |r| r.revision);
-                    records.insert(id.clone(), Arc::new(TraverseRecord::new(revision, update)));
+                    records.insert(
+                        id.clone(),
+                        Arc::new(TraverseRecord::new(revision, update, relinearization)),
+                    );
                 }
                 Entry::Solve => {
                     let items = observed_items(&entries[..k], &controls, &traverses);
@@ -381,6 +465,20 @@ impl Network {
         self.controls = controls;
         self.traverses = traverses;
         Ok(())
+    }
+}
+
+/// Logs a relinearization that stopped at its step limit: the estimate is
+/// then further from the batch solution than the tolerance promises.
+fn warn_unconverged(network: &str, change: &str, r: &Relinearization) {
+    if !r.converged {
+        tracing::warn!(
+            network,
+            change,
+            steps = r.steps,
+            last_step_m = r.last_step_m,
+            "relinearization stopped at its step limit"
+        );
     }
 }
 

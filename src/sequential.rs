@@ -64,6 +64,20 @@ pub struct TraverseUpdate {
     pub observations: usize,
     /// The innovation of the traverse on arrival.
     pub innovation: Absorbed,
+    /// How the traverse's own re-linearization before the update went.
+    pub local: LocalLinearization,
+}
+
+/// The re-linearization of an arriving traverse at its local solution.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+pub struct LocalLinearization {
+    /// Linearization points tried after the first.
+    pub iterations: usize,
+    /// Whether the predicted next change fell below
+    /// [`RELINEARIZATION_TOLERANCE`] (false: stopped at
+    /// [`MAX_RELINEARIZATIONS`], and the network's relinearization after
+    /// the update finishes the work).
+    pub converged: bool,
 }
 
 /// Most re-linearizations of an arriving traverse.
@@ -166,6 +180,8 @@ impl Solution {
         // the second-order error of a single linearization goes away.
         let mut offset: HashMap<usize, f64> = HashMap::new();
         let mut rows = self.rows_at(model, traverse, first_new, &offset);
+        let mut local = LocalLinearization::default();
+        let mut previous_change = f64::INFINITY;
         for _ in 0..MAX_RELINEARIZATIONS {
             let block = match self.eliminate(&rows, first_new, &traverse.id) {
                 Ok(b) => b,
@@ -192,9 +208,29 @@ impl Solution {
                 change = change.max(d.abs());
             }
             rows = self.rows_at(model, traverse, first_new, &offset);
-            if change < RELINEARIZATION_TOLERANCE {
+            local.iterations += 1;
+            // Convergence is linear once the point is close (the changes seen
+            // go 165, 0.82, 1.9e-4, 1e-6, 4.7e-10), so the next change is
+            // predicted as this one times the last ratio: stop when that is
+            // below the tolerance, instead of taking one more step to see it.
+            let predicted = if previous_change.is_finite() {
+                change * (change / previous_change).min(1.0)
+            } else {
+                f64::INFINITY
+            };
+            previous_change = change;
+            if change < RELINEARIZATION_TOLERANCE || predicted < RELINEARIZATION_TOLERANCE {
+                local.converged = true;
                 break;
             }
+        }
+        if !local.converged {
+            tracing::warn!(
+                traverse = %traverse.id,
+                iterations = local.iterations,
+                last_change = previous_change,
+                "the traverse's local re-linearization stopped at its iteration limit"
+            );
         }
         match self.absorb(&rows, first_new, &traverse.id) {
             Ok(innovation) => {
@@ -205,6 +241,7 @@ impl Solution {
                         new_stations,
                         observations: rows.len(),
                         innovation,
+                        local,
                     },
                     rows,
                 ))

@@ -9,7 +9,7 @@
 
 use crate::error::AdjustmentError;
 use crate::model::{ModelConfig, Traverse, TraverseInput};
-use crate::network::{Change, Network, SolveReport};
+use crate::network::{Change, Network, SolveReport, Solver};
 use crate::stats::Innovation;
 use crate::store::{JournalEntry, JournalRow};
 use crate::views;
@@ -77,21 +77,34 @@ pub struct TraverseAccepted {
     pub innovation: Innovation,
     /// Quality after it.
     pub quality: views::Quality,
+    /// How it was linearized (DESIGN.md 5a); absent (and so default) in
+    /// answers stored before it existed.
+    #[serde(default)]
+    pub linearization: Linearization,
+}
+
+/// How an accepted traverse was linearized (DESIGN.md 5a).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct Linearization {
+    /// Its own re-linearization at its local solution, before the update.
+    pub traverse: crate::sequential::LocalLinearization,
+    /// The network's relinearization after the update.
+    pub network: crate::relinearization::Relinearization,
 }
 
 impl ServedNetwork {
     /// An empty network.
     pub fn new(name: &str, model: ModelConfig) -> Result<Self, AdjustmentError> {
-        Self::with_engine(name, model, crate::solution::Engine::Auto)
+        Self::with_solver(name, model, Solver::default())
     }
 
-    /// An empty network on the given engine.
-    pub fn with_engine(
+    /// An empty network on the given solver.
+    pub fn with_solver(
         name: &str,
         model: ModelConfig,
-        engine: crate::solution::Engine,
+        solver: Solver,
     ) -> Result<Self, AdjustmentError> {
-        let network = Network::with_engine(name, model, engine)?;
+        let network = Network::with_solver(name, model, solver)?;
         Ok(Self {
             quality: Arc::new(views::quality(&network)),
             network,
@@ -104,10 +117,10 @@ impl ServedNetwork {
     pub fn replay(
         name: &str,
         model: ModelConfig,
-        engine: crate::solution::Engine,
+        solver: Solver,
         rows: &[JournalRow],
     ) -> Result<Self, (i64, AdjustmentError)> {
-        let mut s = Self::with_engine(name, model, engine).map_err(|e| (0, e))?;
+        let mut s = Self::with_solver(name, model, solver).map_err(|e| (0, e))?;
         for row in rows {
             if let Ok(at) = chrono::DateTime::parse_from_rfc3339(&row.at) {
                 s.network.set_updated_at(at.with_timezone(&chrono::Utc));
@@ -181,6 +194,10 @@ impl ServedNetwork {
                 observations: record.observations,
                 innovation: record.innovation,
                 quality: (*self.quality).clone(),
+                linearization: Linearization {
+                    traverse: record.local,
+                    network: record.relinearization,
+                },
             })
             .expect("answers serialize"),
         };

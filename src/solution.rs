@@ -239,6 +239,55 @@ impl Solution {
         s
     }
 
+    /// The product `Q g` of the full cofactor matrix with a vector, in
+    /// O(u^2) dense (from the lower triangle) and O(u_J^2 + u) blocked.
+    ///
+    /// ```
+    /// use isnet::model::{ModelConfig, Traverse, TraverseInput};
+    /// use isnet::solution::Solution;
+    /// let input: TraverseInput = serde_json::from_str(r#"{"id": "T1", "points": [
+    ///   {"station": "A", "time": "1980-06-10T14:00:00Z", "lat": 49.0, "lon": -98.0},
+    ///   {"station": "B", "time": "1980-06-10T14:30:00Z", "lat": 49.2, "lon": -98.0}]}"#).unwrap();
+    /// let t = Traverse::from_input(&input, |_| false).unwrap();
+    /// let mut s = Solution::default();
+    /// s.add_traverse(&ModelConfig::default(), &t).unwrap();
+    /// let u = s.parameter_count();
+    /// let g: Vec<f64> = (0..u).map(|i| (i as f64).sin()).collect();
+    /// let qg = s.cofactor_product(&g);
+    /// for i in 0..u {
+    ///     let direct: f64 = (0..u).map(|j| s.cofactor(i, j) * g[j]).sum();
+    ///     // Same sums in another order: rounding only.
+    ///     assert!((qg[i] - direct).abs() <= 1e-12 * direct.abs().max(1e-6));
+    /// }
+    /// ```
+    pub fn cofactor_product(&self, g: &[f64]) -> Vec<f64> {
+        if let Some(b) = &self.blocks {
+            return b.cofactor_product(g);
+        }
+        let n = self.q.nrows();
+        let mut y = vec![0.0; n];
+        for j in 0..n {
+            let col = &self.q.col_as_slice(j)[j..];
+            let gj = g[j];
+            let mut s = col[0] * gj;
+            for (k, &q) in col.iter().enumerate().skip(1) {
+                y[j + k] += q * gj;
+                s += q * g[j + k];
+            }
+            y[j] += s;
+        }
+        y
+    }
+
+    /// Replaces the corrections x (to the same X0), keeping every form's
+    /// copy of the estimate in step.
+    pub(crate) fn set_estimate(&mut self, x: Vec<f64>) {
+        if let Some(b) = &mut self.blocks {
+            b.set_estimate(&x);
+        }
+        self.x = x;
+    }
+
     /// Grows `q` and `x` to `n` parameters, new entries zero. Reserves ahead so
     /// that a sequence of small growths costs amortized O(u^2) in all.
     pub(crate) fn grow(&mut self, n: usize) {

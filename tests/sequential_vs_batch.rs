@@ -40,8 +40,10 @@ fn shapes() -> impl Strategy<Value = Shape> {
     )
 }
 
-/// A random survey of `shape`, entered as the shape says.
-fn random_network(shape: &Shape, reverse: bool) -> Network {
+/// A random survey of `shape` on `engine`, entered as the shape says, held to
+/// the converged batch solution after every change; then the traverses
+/// `deletes` picks are removed one by one, and held again after each.
+fn check_every_revision(shape: &Shape, reverse: bool, engine: Engine, deletes: &[usize]) {
     let (seed, (ns, ew, between), speed, constraint_every, shuffle, late) = shape;
     let plan = SurveyPlan {
         ns_routes: *ns,
@@ -56,41 +58,87 @@ fn random_network(shape: &Shape, reverse: bool) -> Network {
     let (ds, _) = simulate(&plan);
     let mut order: Vec<usize> = (0..ds.traverses.len()).collect();
     order.sort_by_key(|&k| shuffle[k % shuffle.len()]);
-    common::build(&ds, Engine::Auto, &order, late)
+    let check = |net: &Network, change: &str| {
+        let batch = net.batch_reference().unwrap();
+        assert_sequential_matches_batch(
+            net.solution(),
+            &batch,
+            &format!("{shape:?}, {engine:?}, after {change}"),
+        );
+    };
+    let mut net = common::build_checked(&ds, engine, &order, late, check);
+    for &k in deletes {
+        if net.traverse_count() < 2 {
+            break;
+        }
+        let id = net
+            .traverses()
+            .nth(k % net.traverse_count())
+            .unwrap()
+            .id
+            .clone();
+        net.delete_traverse(&id).unwrap();
+        check(&net, &format!("deleting {id}"));
+    }
+    let batch = net.batch_reference().unwrap();
+    net.solve().unwrap();
+    assert_resolved_matches_batch(net.solution(), &batch, "after solve");
+}
+
+fn engine(blocked: bool) -> Engine {
+    if blocked {
+        Engine::Blocked
+    } else {
+        Engine::Auto
+    }
+}
+
+/// The survey on which the sequential solution once ended 1.06 cm from the
+/// batch one (issue 11; the single-linearization engine), kept as a
+/// regression case on both engines.
+#[test]
+fn regression_survey_of_issue_11_equals_batch_at_every_revision() {
+    let shape: Shape = (
+        180261,
+        (2, 3, 2),
+        60.0,
+        4,
+        vec![
+            1461687465, 1461687465, 1461687465, 1461687465, 0, 0, 0, 0, 1461687465, 0, 0, 0, 0, 0,
+            0, 5906727, 2768967426, 1959710011, 4242206074, 1426045240, 1216546702, 1067539677,
+            2513191850, 3800109626,
+        ],
+        vec![true],
+    );
+    for blocked in [false, true] {
+        check_every_revision(&shape, true, engine(blocked), &[3, 1]);
+    }
 }
 
 proptest! {
     #![proptest_config(ProptestConfig { cases: 128, .. ProptestConfig::default() })]
 
-    /// Area surveys as the paper runs them: every route direct and reverse.
-    /// DESIGN.md's tolerances hold as they stand.
+    /// Area surveys as the paper runs them: every route direct and reverse,
+    /// in random order, constraints early or late, on either engine, with
+    /// random deletions: DESIGN.md's bounds after every change.
     #[test]
-    fn random_area_surveys_sequential_equals_batch(shape in shapes()) {
-        let net = random_network(&shape, true);
-        let batch = net.batch_reference().unwrap();
-        assert_sequential_matches_batch(net.solution(), &batch, "random area survey");
-        let mut solved = net.clone();
-        solved.solve().unwrap();
-        assert_resolved_matches_batch(solved.solution(), &batch, "random area survey after solve");
+    fn random_area_surveys_equal_batch_at_every_revision(
+        shape in shapes(),
+        blocked in any::<bool>(),
+        deletes in prop::collection::vec(0usize..24, 0..3),
+    ) {
+        check_every_revision(&shape, true, engine(blocked), &deletes);
     }
 
     /// Direct runs only, in random order: the weakest networks (station sigmas
     /// up to 10 m), where a traverse often arrives with nothing to tie it and
-    /// its stations move by metres afterwards. The linearization difference
-    /// then reaches about 1.3 cm (seen: 1.25 cm at sigma 10 m, 0.12 % of
-    /// sigma), so the absolute bound is 2 cm here; the relative bound of
-    /// DESIGN.md (0.5 % of sigma) and all the others hold unchanged.
+    /// its stations move by metres afterwards. The same bounds hold.
     #[test]
-    fn random_weak_networks_sequential_equals_batch(shape in shapes()) {
-        let net = random_network(&shape, false);
-        let batch = net.batch_reference().unwrap();
-        let g = common::agreement(net.solution(), &batch);
-        prop_assert!(g.max_coord_m < 0.02, "coordinates differ by {:.4} m", g.max_coord_m);
-        prop_assert!(g.max_coord_sigma < 0.005, "coordinates differ by {:.5} sigma", g.max_coord_sigma);
-        prop_assert!(g.max_sigma_rel < 0.002, "sigmas differ by {:.5}", g.max_sigma_rel);
-        prop_assert_eq!(net.solution().dof(), batch.dof());
-        let mut solved = net.clone();
-        solved.solve().unwrap();
-        assert_resolved_matches_batch(solved.solution(), &batch, "random weak network after solve");
+    fn random_weak_networks_equal_batch_at_every_revision(
+        shape in shapes(),
+        blocked in any::<bool>(),
+        deletes in prop::collection::vec(0usize..24, 0..3),
+    ) {
+        check_every_revision(&shape, false, engine(blocked), &deletes);
     }
 }

@@ -73,6 +73,19 @@ pub struct Settings {
     pub max_pending_writes: usize,
     /// The engine of every network the server creates or replays.
     pub engine: crate::solution::Engine,
+    /// Step size, metres, at which each network's relinearization after a
+    /// change stops (DESIGN.md 5a; [`crate::relinearization`]).
+    pub relinearization_tolerance_m: f64,
+}
+
+impl Settings {
+    /// The solver of every network the server creates or replays.
+    pub fn solver(&self) -> crate::network::Solver {
+        crate::network::Solver {
+            engine: self.engine,
+            tolerance_m: self.relinearization_tolerance_m,
+        }
+    }
 }
 
 impl Default for Settings {
@@ -84,6 +97,7 @@ impl Default for Settings {
             request_timeout: Duration::from_secs(120),
             max_pending_writes: 64,
             engine: crate::solution::Engine::Auto,
+            relinearization_tolerance_m: crate::relinearization::DEFAULT_TOLERANCE_M,
         }
     }
 }
@@ -173,8 +187,8 @@ impl AppState {
         for stored in store.networks()? {
             let started = std::time::Instant::now();
             let rows = store.journal(&stored.name)?;
-            let engine = settings.engine;
-            let state = ServedNetwork::replay(&stored.name, stored.model, engine, &rows).map_err(
+            let solver = settings.solver();
+            let state = ServedNetwork::replay(&stored.name, stored.model, solver, &rows).map_err(
                 |(seq, error)| StartError::Replay {
                     network: stored.name.clone(),
                     seq,
@@ -319,7 +333,7 @@ impl AppState {
                 ),
             ));
         }
-        let state = ServedNetwork::with_engine(name, model, self.settings().engine)?;
+        let state = ServedNetwork::with_solver(name, model, self.settings().solver())?;
         let shared = self.shared.clone();
         let owned = name.to_string();
         tokio::task::spawn_blocking(move || {

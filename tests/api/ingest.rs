@@ -48,7 +48,9 @@ fn posted_traverses_match_the_batch_solution_and_survive_a_restart() {
     app.load(&ds);
     let base = "/v1/networks/manitoba-like";
 
-    // Sequentially: DESIGN.md section 5's tolerances (1 cm, 0.5 % sigma, 0.2 %).
+    // Sequentially: DESIGN.md section 5's bounds after every change (1 mm
+    // and 0.1 % of sigma, sigmas within 0.1 %), kept by the relinearization
+    // that every answer reports.
     let q = app.get(&format!("{base}/quality"));
     assert_eq!(q.status, 200);
     assert_eq!(q.body["dof"].as_i64().unwrap(), batch.dof());
@@ -56,8 +58,25 @@ fn posted_traverses_match_the_batch_solution_and_survive_a_restart() {
     assert!((s2 - batch.sigma0_squared().unwrap()).abs() < 1e-3 * s2);
     let (dm, ds_, dr) = compare(&app.get(&format!("{base}/stations")).body, &batch);
     assert!(
-        dm < 0.01 && ds_ < 0.005 && dr < 0.002,
+        dm < 1e-3 && ds_ < 1e-3 && dr < 1e-3,
         "sequential: {dm} m, {ds_} sigma, {dr} rel"
+    );
+    // Re-posting the last traverse answers its stored 201 answer, which says
+    // how it was linearized: both loops converged, and the network's last
+    // step was under the default tolerance (0.1 mm).
+    let last = ds.traverses.last().unwrap();
+    let again = app.post(
+        &format!("{base}/traverses"),
+        &serde_json::to_value(last).unwrap(),
+    );
+    assert_eq!(again.status, 200, "{again:?}");
+    let lin = &again.body["linearization"];
+    assert_eq!(lin["traverse"]["converged"], true, "{lin}");
+    assert_eq!(lin["network"]["converged"], true, "{lin}");
+    assert!(lin["network"]["steps"].as_u64().unwrap() >= 1, "{lin}");
+    assert!(
+        lin["network"]["last_step_m"].as_f64().unwrap() < 1e-4,
+        "{lin}"
     );
 
     // Answers before the restart.

@@ -52,24 +52,24 @@ pub fn agreement(a: &Solution, b: &Solution) -> Agreement {
 }
 
 /// Asserts the agreement of a sequential solution with the converged batch
-/// solution that DESIGN.md section 5 promises: coordinates within 1 cm and
-/// 0.5 % of their sigma (the only difference is the linearization point of
-/// each traverse), sigmas within 0.2 %, dof exactly, sigma0^2 within 0.1 %.
+/// solution that DESIGN.md section 5 promises after every accepted change:
+/// coordinates within 1 mm and 0.1 % of their sigma, sigmas within 0.1 %,
+/// dof exactly, sigma0^2 within 0.1 %.
 pub fn assert_sequential_matches_batch(seq: &Solution, batch: &Solution, what: &str) {
     let g = agreement(seq, batch);
     assert!(
-        g.max_coord_m < 0.01,
-        "{what}: coordinates differ by {:.4} m",
+        g.max_coord_m < 1e-3,
+        "{what}: coordinates differ by {:.3e} m",
         g.max_coord_m
     );
     assert!(
-        g.max_coord_sigma < 0.005,
-        "{what}: coordinates differ by {:.5} sigma",
+        g.max_coord_sigma < 1e-3,
+        "{what}: coordinates differ by {:.3e} sigma",
         g.max_coord_sigma
     );
     assert!(
-        g.max_sigma_rel < 0.002,
-        "{what}: sigmas differ by {:.5} relative",
+        g.max_sigma_rel < 1e-3,
+        "{what}: sigmas differ by {:.3e} relative",
         g.max_sigma_rel
     );
     assert_eq!(seq.dof(), batch.dof(), "{what}: dof");
@@ -145,6 +145,19 @@ pub fn start_serve(
 /// traverses in the order `order` and putting each constraint either before everything or
 /// right after the last traverse that reaches it (`late[k]`).
 pub fn build(ds: &Dataset, engine: Engine, order: &[usize], late: &[bool]) -> Network {
+    build_checked(ds, engine, order, late, |_, _| {})
+}
+
+/// [`build`], calling `after(network, change)` after every accepted change
+/// (each control record and each traverse), so that a test can hold the
+/// solution to its bounds at every revision, not only at the end.
+pub fn build_checked(
+    ds: &Dataset,
+    engine: Engine,
+    order: &[usize],
+    late: &[bool],
+    mut after: impl FnMut(&Network, &str),
+) -> Network {
     let mut net = Network::with_engine(&ds.network, ds.config.model, engine).unwrap();
     // Check records first, so that they cannot influence anything but origins
     // (which the simulator writes out explicitly anyway).
@@ -159,6 +172,7 @@ pub fn build(ds: &Dataset, engine: Engine, order: &[usize], late: &[bool]) -> Ne
     for (k, c) in constraints.iter().enumerate() {
         if !late[k % late.len()] {
             net.put_control(&c.station, &c.body()).unwrap();
+            after(&net, &format!("constraint {}", c.station));
         }
     }
     let mut pending: Vec<usize> = (0..constraints.len())
@@ -166,6 +180,7 @@ pub fn build(ds: &Dataset, engine: Engine, order: &[usize], late: &[bool]) -> Ne
         .collect();
     for (n, &t) in order.iter().enumerate() {
         net.add_traverse(&ds.traverses[t]).unwrap();
+        after(&net, &format!("traverse {}", ds.traverses[t].id));
         // A late constraint goes in once no later traverse reaches its station.
         pending.retain(|&k| {
             let station = &constraints[k].station;
@@ -176,6 +191,7 @@ pub fn build(ds: &Dataset, engine: Engine, order: &[usize], late: &[bool]) -> Ne
                 true
             } else {
                 net.put_control(station, &constraints[k].body()).unwrap();
+                after(&net, &format!("late constraint {station}"));
                 false
             }
         });

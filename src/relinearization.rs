@@ -1,0 +1,193 @@
+//! Relinearization while ingesting (DESIGN.md section 5a): after every
+//! sequential update, the estimate is moved onto the converged batch
+//! solution of the same observations.
+//!
+//! The model is bilinear, so rows linearized at one estimate and used at
+//! another carry a second-order error, (S - S_lin)((phi_j - phi_s) -
+//! (phi_j - phi_s)_lin) and the like. Summed over a stream of traverses
+//! this left the sequential solution up to 1.1 cm from the batch one on
+//! random area surveys. DESIGN.md 5a proposes replacing the rows of every
+//! traverse whose product bound exceeds a threshold (a downdate and an
+//! update per traverse). We do something cheaper that reaches the same
+//! fixed point exactly:
+//!
+//! ```text
+//! g = A(X)' P e(X)            every row at the current estimate X
+//! dx = Q g,  X <- X - dx,     v'Pv <- e'Pe - g' Q g
+//! ```
+//!
+//! repeated until the step moves no station and no adjusted observation by
+//! more than a tolerance (metres). The gradient `g` is that of the batch
+//! objective itself, so the only fixed point is the batch solution; `Q` is
+//! the solution's cofactor matrix, the inverse of a normal matrix whose rows
+//! were linearized where each traverse arrived, and serves as the
+//! (quasi-Newton) metric. It differs from the batch `N^-1` only in that
+//! linearization point: design coefficients such as `phi_j - phi_s` move by
+//! metres in hundreds of kilometres, `1 + S` by parts per million, so each
+//! step shrinks the remaining error by that relative difference (1e-4 or
+//! less). One step usually suffices; a second confirms.
+//!
+//! `Q` itself is kept as it is: the sigmas it gives differ from the batch
+//! ones by the same relative 1e-4 or less, inside the 0.1 % DESIGN.md
+//! section 5 allows (the tests hold it). `POST .../solve` replaces it by the
+//! batch inverse.
+//!
+//! The cost per write is one evaluation of every row (O(n)) and one product
+//! `Q g`: O(u^2) in the dense form, O(u_J^2 + u) in the blocked one (see
+//! [`crate::blocked`]), against O(u^2 k) and O(u_J^2 k) for the update.
+
+use crate::batch::{Observed, item_rows};
+use crate::geodesy::metres_per_arcsec;
+use crate::model::ModelConfig;
+use crate::observation::ObservationRow;
+use crate::params::ParamKey;
+use crate::solution::Solution;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+/// Default tolerance, metres: a step that moves no station and no adjusted
+/// observation by more than this is the last one. The error left after it is
+/// that step times the contraction (1e-4 or less), far inside DESIGN.md's
+/// 1 mm.
+pub const DEFAULT_TOLERANCE_M: f64 = 1e-4;
+
+/// Most correction steps after one update. Each divides the remaining error
+/// by 1e4 or more, so hitting this limit means something is badly wrong (a
+/// network whose linearization point moved by kilometres); it is reported,
+/// never silent.
+pub const MAX_STEPS: usize = 8;
+
+/// North or east metres per arcsecond never exceed this (GRS80, at the
+/// poles), so it bounds the metres of an adjusted observation's change.
+const METRES_PER_ARCSEC_MAX: f64 = 31.0;
+
+/// What relinearizing the network after a change did.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct Relinearization {
+    /// Correction steps taken.
+    pub steps: usize,
+    /// Whether the last step was below the tolerance (false: stopped at
+    /// [`MAX_STEPS`]).
+    pub converged: bool,
+    /// Size of the first step, metres: how far the sequential update alone
+    /// was from the batch solution.
+    pub first_step_m: f64,
+    /// Size of the last step, metres.
+    pub last_step_m: f64,
+}
+
+impl Solution {
+    /// Moves the estimate onto the batch solution of `items` (everything the
+    /// solution holds, in order of entry) by Gauss-Newton steps with the
+    /// solution's own cofactors as the metric (module docs), and sets v'Pv to
+    /// that of every observation there. A step that is not finite (it cannot
+    /// be, for rows the solution has absorbed) ends the iteration where it
+    /// was, reported as not converged.
+    ///
+    /// ```
+    /// use isnet::batch::{adjust, Observed};
+    /// use isnet::model::{ModelConfig, Traverse, TraverseInput};
+    /// use isnet::solution::Solution;
+    /// let input: TraverseInput = serde_json::from_str(r#"{"id": "T1", "points": [
+    ///   {"station": "A", "time": "1980-06-10T14:00:00Z", "lat": 49.0, "lon": -98.0},
+    ///   {"station": "B", "time": "1980-06-10T14:30:00Z", "lat": 49.2, "lon": -98.0},
+    ///   {"station": "A", "time": "1980-06-10T15:00:00Z", "lat": 49.00001, "lon": -98.0}]}"#).unwrap();
+    /// let t = Traverse::from_input(&input, |_| false).unwrap();
+    /// let model = ModelConfig::default();
+    /// let mut s = Solution::default();
+    /// s.add_traverse(&model, &t).unwrap();
+    /// let items = [Observed::Traverse(&t)];
+    /// let r = s.relinearize(&model, &items, 1e-4);
+    /// assert!(r.converged);
+    /// let (batch, _) = adjust(&model, &items, None).unwrap();
+    /// // Same estimate as the converged batch, to far below a micrometre
+    /// // (1e-7" is 3 micrometres).
+    /// assert!((0..s.parameter_count()).all(|i| (s.value(i) - batch.value(i)).abs() < 1e-7));
+    /// assert!((s.vtpv() - batch.vtpv()).abs() < 1e-9 * batch.vtpv().max(1.0));
+    /// ```
+    pub fn relinearize(
+        &mut self,
+        model: &ModelConfig,
+        items: &[Observed<'_>],
+        tolerance_m: f64,
+    ) -> Relinearization {
+        let u = self.params.len();
+        let mut x = self.x.clone();
+        let mut report = Relinearization::default();
+        let mut vtpv = self.vtpv;
+        for _ in 0..MAX_STEPS {
+            // Rows item by item in parallel (building them is most of a
+            // step's time), summed in item order so the result does not
+            // depend on the thread count.
+            let params = &self.params;
+            let x_now = &x;
+            let rows: Vec<Vec<ObservationRow>> = items
+                .par_iter()
+                .map(|item| item_rows(model, item, params, |i| params.x0(i) + x_now[i]).0)
+                .collect();
+            let mut g = vec![0.0; u];
+            let mut epe = 0.0;
+            for row in rows.iter().flatten() {
+                // Every row was absorbed, so its sigma is a positive number.
+                let w = 1.0 / (row.sigma * row.sigma);
+                epe += w * row.misclosure * row.misclosure;
+                for &(i, a) in &row.coefficients {
+                    g[i] += a * w * row.misclosure;
+                }
+            }
+            let dx = self.cofactor_product(&g);
+            if dx.iter().any(|d| !d.is_finite()) {
+                break;
+            }
+            let gqg: f64 = g.iter().zip(&dx).map(|(a, b)| a * b).sum();
+            for (xi, di) in x.iter_mut().zip(&dx) {
+                *xi -= di;
+            }
+            // The objective is quadratic to the order the step neglects, so
+            // v'Pv after the step is e'Pe minus the decrease g'Qg.
+            vtpv = (epe - gqg).max(0.0);
+            let step = self.step_metres(&rows, &dx, &x);
+            if report.steps == 0 {
+                report.first_step_m = step;
+            }
+            report.steps += 1;
+            report.last_step_m = step;
+            if step < tolerance_m {
+                report.converged = true;
+                break;
+            }
+        }
+        self.set_estimate(x);
+        self.vtpv = vtpv;
+        report
+    }
+
+    /// The largest change, metres, that the step `dx` makes to a station
+    /// (at the estimate `x`) or to an adjusted observation (rows in
+    /// arcseconds; the system parameters' prior rows are not positions).
+    fn step_metres(&self, rows: &[Vec<ObservationRow>], dx: &[f64], x: &[f64]) -> f64 {
+        let params = &self.params;
+        let stations = params
+            .stations()
+            .par_iter()
+            .map(|id| {
+                let i = params.station(id).expect("listed station");
+                let (north, east) = metres_per_arcsec((params.x0(i) + x[i]) / 3600.0);
+                (dx[i] * north).hypot(dx[i + 1] * east)
+            })
+            .reduce(|| 0.0, f64::max);
+        let observations = rows
+            .par_iter()
+            .flatten()
+            .filter(|row| {
+                !matches!(row.coefficients.as_slice(),
+                    [(i, _)] if matches!(params.key(*i), ParamKey::System(..)))
+            })
+            .map(|row| {
+                let change: f64 = row.coefficients.iter().map(|&(i, a)| a * dx[i]).sum();
+                change.abs() * METRES_PER_ARCSEC_MAX
+            })
+            .reduce(|| 0.0, f64::max);
+        stations.max(observations)
+    }
+}
