@@ -332,6 +332,35 @@ paths:
         '404': {$ref: '#/components/responses/Error'}
         '422': {$ref: '#/components/responses/Error'}
         '503': {$ref: '#/components/responses/Error'}
+  /v1/networks/{network}/plan:
+    parameters:
+      - $ref: '#/components/parameters/network'
+    post:
+      summary: Predict what planned traverses would do (DESIGN.md section 9); changes nothing
+      description: >-
+        Planned traverses have the shape of traverses; their points' lat and
+        lon are approximate and used only for stations not yet in the
+        network. The answer gives every station's predicted sigmas and
+        ellipse beside the current ones, the largest station sigma before and
+        after, and each planned observation's redundancy and minimal
+        detectable bias. The network's revision, journal and ETag stay.
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema: {$ref: '#/components/schemas/PlanInput'}
+      responses:
+        '200':
+          description: The prediction
+          headers: {ETag: {$ref: '#/components/headers/ETag'}}
+          content:
+            application/json:
+              schema: {$ref: '#/components/schemas/Plan'}
+        '400': {$ref: '#/components/responses/Error'}
+        '404': {$ref: '#/components/responses/Error'}
+        '409': {$ref: '#/components/responses/Error'}
+        '413': {$ref: '#/components/responses/Error'}
+        '422': {$ref: '#/components/responses/Error'}
 components:
   parameters:
     network:
@@ -487,6 +516,57 @@ components:
         time: {type: string, format: date-time}
         lat: {type: number, minimum: -90, maximum: 90}
         lon: {type: number, minimum: -180, maximum: 180}
+    PlanInput:
+      type: object
+      additionalProperties: false
+      required: [traverses]
+      properties:
+        traverses:
+          type: array
+          items: {$ref: '#/components/schemas/TraverseInput'}
+    Plan:
+      type: object
+      required: [network, revision, planned, stations, largest_sigma_m, observations]
+      properties:
+        network: {type: string}
+        revision: {type: integer, description: The revision the prediction starts from}
+        planned: {type: array, items: {type: string}}
+        stations:
+          type: array
+          items:
+            type: object
+            required: [station, sigma_north_m, sigma_east_m, ellipse, before]
+            properties:
+              station: {type: string}
+              sigma_north_m: {type: number}
+              sigma_east_m: {type: number}
+              ellipse: {$ref: '#/components/schemas/Ellipse'}
+              before:
+                type: object
+                nullable: true
+                description: The sigmas now; null for a station only the plan reaches
+                required: [sigma_north_m, sigma_east_m]
+                properties:
+                  sigma_north_m: {type: number}
+                  sigma_east_m: {type: number}
+        largest_sigma_m:
+          type: object
+          required: [before, after]
+          properties:
+            before: {type: number}
+            after: {type: number}
+        observations:
+          type: array
+          items:
+            type: object
+            required: [traverse, point, station, component, redundancy, mdb_m]
+            properties:
+              traverse: {type: string}
+              point: {type: integer, description: Index in the planned traverse's points}
+              station: {type: string}
+              component: {type: string, enum: [lat, lon]}
+              redundancy: {type: number, nullable: true}
+              mdb_m: {type: number, nullable: true}
     TraverseInput:
       type: object
       additionalProperties: false
@@ -580,7 +660,7 @@ components:
     Residual:
       type: object
       description: Adjusted observation minus observed, with w-tests (null where uncontrolled)
-      required: [station, time, v_lat_arcsec, v_lon_arcsec, v_north_m, v_east_m, w_lat, w_lon, r_lat, r_lon, flagged_lat, flagged_lon]
+      required: [station, time, v_lat_arcsec, v_lon_arcsec, v_north_m, v_east_m, w_lat, w_lon, r_lat, r_lon, mdb_lat_m, mdb_lon_m, flagged_lat, flagged_lon]
       properties:
         station: {type: string}
         time: {type: string}
@@ -590,8 +670,10 @@ components:
         v_east_m: {type: number}
         w_lat: {type: number, nullable: true}
         w_lon: {type: number, nullable: true}
-        r_lat: {type: number}
-        r_lon: {type: number}
+        r_lat: {type: number, nullable: true, description: 'Redundancy number q_vv / sigma^2 (DESIGN.md section 6)'}
+        r_lon: {type: number, nullable: true}
+        mdb_lat_m: {type: number, nullable: true, description: 'Minimal detectable bias, metres north (DESIGN.md section 9)'}
+        mdb_lon_m: {type: number, nullable: true, description: Minimal detectable bias, metres east}
         flagged_lat: {type: boolean}
         flagged_lon: {type: boolean}
     TraverseView:

@@ -40,6 +40,32 @@ pub enum Command {
     },
     /// Simulate an area survey with known truth.
     Simulate(Box<SimulateArgs>),
+    /// Predict what planned traverses would do to a data set's precision
+    /// (DESIGN.md section 9): every station's sigmas before and after.
+    Plan {
+        /// The data set (JSON, API.md "Offline").
+        dataset: PathBuf,
+        /// The plan: `{"traverses": [<traverse bodies>]}` (API.md Planning);
+        /// points' lat and lon are approximate.
+        planned: PathBuf,
+        /// Print the whole prediction as JSON instead of a table.
+        #[arg(long)]
+        json: bool,
+        /// Leave the data set's traverses that have the plan's ids out of
+        /// the network first: what would each of them have bought?
+        #[arg(long)]
+        withhold: bool,
+        /// Plan each planned traverse alone and rank them by the largest
+        /// station sigma after it (smallest first).
+        #[arg(long)]
+        rank: bool,
+        /// Write the figure of the ellipses now and after the whole plan.
+        #[arg(long)]
+        svg: Option<PathBuf>,
+        /// Engine: `auto`, `dense` or `blocked`.
+        #[arg(long, default_value = "auto")]
+        engine: crate::solution::Engine,
+    },
     /// Write the paper's analysis of a data set as Markdown with SVG figures.
     Report {
         /// The data set (JSON, API.md "Offline").
@@ -271,6 +297,121 @@ fn progress_bar(total: u64, quiet: bool) -> ProgressBar {
     bar
 }
 
+/// Options of `isnet plan` beyond its two files.
+struct PlanOptions {
+    withhold: bool,
+    rank: bool,
+    svg: Option<PathBuf>,
+    engine: crate::solution::Engine,
+}
+
+/// What `isnet plan` prints: the prediction, and the ranking table when
+/// asked for (empty otherwise).
+struct PlanOutput {
+    plan: crate::planning::Plan,
+    ranking: String,
+}
+
+/// `isnet plan`: ingests the data set (without the planned ids when
+/// withholding), then predicts the plan on it, ranks its traverses one by
+/// one and draws the figure, as the options say.
+fn plan_command(
+    dataset: &PathBuf,
+    planned: &PathBuf,
+    options: &PlanOptions,
+) -> Result<PlanOutput, String> {
+    use crate::planning::plan;
+    let read = |p: &PathBuf| {
+        std::fs::read_to_string(p).map_err(|e| format!("cannot read {}: {e}", p.display()))
+    };
+    let mut ds =
+        Dataset::from_json(&read(dataset)?).map_err(|e| format!("{}: {e}", dataset.display()))?;
+    let input: crate::planning::PlanInput =
+        serde_json::from_str(&read(planned)?).map_err(|e| format!("{}: {e}", planned.display()))?;
+    if options.withhold {
+        ds.traverses
+            .retain(|t| !input.traverses.iter().any(|p| p.id == t.id));
+    }
+    let net = ds
+        .to_network_with(options.engine, |_, _| {})
+        .map_err(|e| format!("{}: {e}", dataset.display()))?;
+    let failed = |e: crate::planning::PlanError| format!("{}: {e}", planned.display());
+    let whole = plan(&net, &input.traverses).map_err(failed)?;
+    let mut ranking = String::new();
+    if options.rank {
+        // By the largest sigma of the stations there are now: a traverse's
+        // own new stations may be weaker still, which the last column shows.
+        let mut each = Vec::new();
+        for t in &input.traverses {
+            let p = plan(&net, std::slice::from_ref(t)).map_err(failed)?;
+            let largest = |new: bool| {
+                p.stations
+                    .iter()
+                    .filter(|s| s.before.is_none() == new)
+                    .map(|s| s.sigma_north_m.max(s.sigma_east_m))
+                    .fold(0.0, f64::max)
+            };
+            each.push((t.id.clone(), largest(false), largest(true)));
+        }
+        each.sort_by(|a, b| a.1.total_cmp(&b.1));
+        ranking.push_str(&format!(
+            "\neach planned traverse alone, by the largest sigma of today's stations after it (now {:.3} m):\n{:>3}  {:<12} {:>14} {:>18}\n",
+            whole.largest_sigma_m.before, "", "traverse", "today's (m)", "its new ones (m)"
+        ));
+        for (k, (id, existing, new)) in each.iter().enumerate() {
+            ranking.push_str(&format!(
+                "{:>3}. {id:<12} {existing:>14.3} {new:>18.3}\n",
+                k + 1
+            ));
+        }
+    }
+    if let Some(path) = &options.svg {
+        let traverses = input
+            .traverses
+            .iter()
+            .map(|t| crate::model::Traverse::from_input(t, |s| net.controls().contains_key(s)))
+            .collect::<Result<Vec<_>, _>>()
+            .map_err(|e| format!("{}: {e}", planned.display()))?;
+        std::fs::write(path, crate::report::plan_map(&net, &traverses, &whole))
+            .map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+    }
+    Ok(PlanOutput {
+        plan: whole,
+        ranking,
+    })
+}
+
+/// The plan as a table: every station's sigmas before and after, metres.
+fn plan_table(plan: &crate::planning::Plan) -> String {
+    let mut out = format!(
+        "plan {} on {} at revision {}\n{:<12} {:>12} {:>12} {:>12} {:>12}\n",
+        plan.planned.join(", "),
+        plan.network,
+        plan.revision,
+        "station",
+        "sN before",
+        "sN after",
+        "sE before",
+        "sE after"
+    );
+    let cell = |v: Option<f64>| v.map_or_else(|| "new".to_string(), |v| format!("{v:.3}"));
+    for s in &plan.stations {
+        out.push_str(&format!(
+            "{:<12} {:>12} {:>12.3} {:>12} {:>12.3}\n",
+            s.station,
+            cell(s.before.map(|b| b.sigma_north_m)),
+            s.sigma_north_m,
+            cell(s.before.map(|b| b.sigma_east_m)),
+            s.sigma_east_m
+        ));
+    }
+    out.push_str(&format!(
+        "largest station sigma: {:.3} m before, {:.3} m after\n",
+        plan.largest_sigma_m.before, plan.largest_sigma_m.after
+    ));
+    out
+}
+
 /// A positive, finite number of millimetres.
 fn positive_mm(s: &str) -> Result<f64, String> {
     match s.parse::<f64>() {
@@ -323,6 +464,39 @@ pub fn run(cli: Cli) -> ExitCode {
                 }
                 Err(e) => {
                     eprintln!("isnet: {}: {e}", dataset.display());
+                    ExitCode::from(2)
+                }
+            }
+        }
+        Command::Plan {
+            dataset,
+            planned,
+            json,
+            withhold,
+            rank,
+            svg,
+            engine,
+        } => {
+            let options = PlanOptions {
+                withhold,
+                rank,
+                svg,
+                engine,
+            };
+            match plan_command(&dataset, &planned, &options) {
+                Ok(out) if json => {
+                    println!(
+                        "{}",
+                        serde_json::to_string_pretty(&out.plan).expect("plans serialize")
+                    );
+                    ExitCode::SUCCESS
+                }
+                Ok(out) => {
+                    print!("{}{}", plan_table(&out.plan), out.ranking);
+                    ExitCode::SUCCESS
+                }
+                Err(e) => {
+                    eprintln!("isnet: {e}");
                     ExitCode::from(2)
                 }
             }

@@ -29,7 +29,8 @@
 //!   re-solves and rebuilds; the interface the service and the CLI use.
 //! - [`views`]: stations, traverses, residuals, quality and check points as
 //!   the wire contract shows them.
-//! - [`stats`]: chi-square tests.
+//! - [`planning`]: predicted precision and reliability of planned traverses.
+//! - [`stats`]: chi-square tests, redundancy and minimal detectable bias.
 //! - [`dataset`]: the offline data set format and `isnet adjust`.
 //! - [`simulate`]: area surveys with known truth.
 //! - [`diagnostics`]: the Helmert fit of check points and the single-traverse
@@ -64,6 +65,7 @@ pub mod model;
 pub mod network;
 pub mod observation;
 pub mod params;
+pub mod planning;
 pub mod relinearization;
 pub mod report;
 pub mod sequential;

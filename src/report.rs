@@ -209,6 +209,120 @@ pub fn network_map(net: &Network) -> String {
     svg
 }
 
+/// A plan's figure: the network's traverses (grey), the planned ones
+/// (dashed red), and every station's error ellipse now (grey) and as
+/// predicted after the plan (purple), all exaggerated by one factor that the
+/// legend states. `net` is the network before the plan; `planned` the
+/// validated planned traverses.
+pub fn plan_map(
+    net: &Network,
+    planned: &[crate::model::Traverse],
+    plan: &crate::planning::Plan,
+) -> String {
+    let mut points: Vec<(f64, f64)> = positions(&views::stations(net));
+    points.extend(
+        planned
+            .iter()
+            .flat_map(|t| t.points.iter().map(|p| (p.lat, p.lon))),
+    );
+    let c = Canvas::new(&points, 900.0);
+    let mut svg = c.open(&format!(
+        "{}: error ellipses now (grey) and after {} (purple)",
+        net.name(),
+        plan.planned.join(", ")
+    ));
+    for t in net.traverses() {
+        let _ = writeln!(
+            svg,
+            "<polyline points=\"{}\" fill=\"none\" stroke=\"#bbb\" stroke-width=\"1.2\"><title>{}</title></polyline>",
+            c.path(t),
+            t.id
+        );
+    }
+    for t in planned {
+        let _ = writeln!(
+            svg,
+            "<polyline points=\"{}\" fill=\"none\" stroke=\"#d62728\" stroke-width=\"2\" stroke-dasharray=\"6 4\"><title>{} (planned)</title></polyline>",
+            c.path(t),
+            t.id
+        );
+    }
+    // Exaggeration: the largest semi-major axis drawn 40 px long.
+    let largest = plan
+        .stations
+        .iter()
+        .map(|s| s.ellipse.semi_major_m)
+        .chain(views::stations(net).iter().map(|s| s.ellipse.semi_major_m))
+        .fold(1e-9, f64::max);
+    let metres_per_px = largest / 40.0;
+    // The map's own scale is about px_per_deg per 111 km of latitude.
+    let exaggeration = (1.0 / metres_per_px) / (c.px_per_deg / 111_000.0);
+    let ellipse = |svg: &mut String,
+                   lat: f64,
+                   lon: f64,
+                   e: &crate::geodesy::ErrorEllipse,
+                   style: &str| {
+        let (x, y) = c.xy(lat, lon);
+        let _ = writeln!(
+            svg,
+            "<ellipse cx=\"{x:.1}\" cy=\"{y:.1}\" rx=\"{:.2}\" ry=\"{:.2}\" transform=\"rotate({:.1} {x:.1} {y:.1})\" {style}/>",
+            e.semi_minor_m / metres_per_px,
+            e.semi_major_m / metres_per_px,
+            e.azimuth_deg
+        );
+    };
+    for s in views::stations(net) {
+        ellipse(
+            &mut svg,
+            s.lat,
+            s.lon,
+            &s.ellipse,
+            "fill=\"none\" stroke=\"#999\" stroke-width=\"1\"",
+        );
+    }
+    let position: std::collections::HashMap<&str, (f64, f64)> = planned
+        .iter()
+        .flat_map(|t| {
+            t.points
+                .iter()
+                .map(|p| (p.station.as_str(), (p.lat, p.lon)))
+        })
+        .collect();
+    let before = views::stations(net);
+    let known: std::collections::HashMap<&str, (f64, f64)> = before
+        .iter()
+        .map(|s| (s.station.as_str(), (s.lat, s.lon)))
+        .collect();
+    for s in &plan.stations {
+        let Some(&(lat, lon)) = known
+            .get(s.station.as_str())
+            .or(position.get(s.station.as_str()))
+        else {
+            continue;
+        };
+        ellipse(
+            &mut svg,
+            lat,
+            lon,
+            &s.ellipse,
+            "fill=\"#9467bd\" fill-opacity=\"0.25\" stroke=\"#9467bd\" stroke-width=\"1\"",
+        );
+    }
+    let bar = nice_metres(largest);
+    scale_bar(
+        &mut svg,
+        &c,
+        1.0 / metres_per_px,
+        bar,
+        &format!(
+            "ellipse axes: {bar} m (exaggerated {:.0}x); largest station sigma {:.2} m now, {:.2} m after",
+            exaggeration, plan.largest_sigma_m.before, plan.largest_sigma_m.after
+        ),
+    );
+    svg.push_str("</svg>\n");
+    svg
+}
+
 /// Vectors (north, east metres) at stations drawn to scale over the network.
 pub fn vector_map(
     net: &Network,

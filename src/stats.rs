@@ -11,6 +11,26 @@ pub const INNOVATION_ALPHA: f64 = 0.01;
 pub const W_CRITICAL: f64 = 3.29;
 /// Redundancy number below which an observation is uncontrolled and has no w.
 pub const MIN_REDUNDANCY: f64 = 1e-6;
+/// Non-centrality of Baarda's minimal detectable bias (DESIGN.md section 9):
+/// the w-test at alpha_0 = 0.001 two-sided (its 3.29) with power 0.80,
+/// 3.29 + 0.84 = 4.13.
+pub const MDB_DELTA_0: f64 = 4.13;
+
+/// Minimal detectable bias of an uncorrelated observation of sigma `sigma`
+/// and redundancy number `r` (DESIGN.md section 9): `delta_0 sigma /
+/// sqrt(r)`, in the unit of `sigma`; `None` when the observation is
+/// uncontrolled (r below [`MIN_REDUNDANCY`]): no bias of it can be detected.
+///
+/// ```
+/// use isnet::stats::minimal_detectable_bias;
+/// // Half the observation checked by the others: the MDB is 4.13 sqrt(2) sigma.
+/// let mdb = minimal_detectable_bias(0.5, 2.0).unwrap();
+/// assert!((mdb - 4.13 * 2.0 * 2f64.sqrt()).abs() < 1e-12);
+/// assert_eq!(minimal_detectable_bias(1e-9, 2.0), None);
+/// ```
+pub fn minimal_detectable_bias(r: f64, sigma: f64) -> Option<f64> {
+    (r >= MIN_REDUNDANCY).then(|| MDB_DELTA_0 * sigma / r.sqrt())
+}
 
 /// Upper-tail probability P(chi2_dof > value); 1 for dof 0.
 ///

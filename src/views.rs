@@ -11,7 +11,7 @@ use crate::model::{ControlRole, Direction, Origin, Traverse};
 use crate::network::Network;
 use crate::observation::{ObservationRow, traverse_rows};
 use crate::params::{Component, PPM, ParamKey, SystemParameter};
-use crate::stats::{GlobalTest, Innovation, MIN_REDUNDANCY, W_CRITICAL};
+use crate::stats::{GlobalTest, Innovation, MIN_REDUNDANCY, W_CRITICAL, minimal_detectable_bias};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::collections::HashMap;
@@ -104,10 +104,18 @@ pub struct Residual {
     pub w_lat: Option<f64>,
     /// Standardized longitude residual; null where uncontrolled.
     pub w_lon: Option<f64>,
-    /// Redundancy number of the latitude observation.
-    pub r_lat: f64,
-    /// Redundancy number of the longitude observation.
-    pub r_lon: f64,
+    /// Redundancy number r = q_vv / sigma^2 of the latitude observation:
+    /// the part of it the others check; null where uncontrolled.
+    pub r_lat: Option<f64>,
+    /// Redundancy number of the longitude observation; null where uncontrolled.
+    pub r_lon: Option<f64>,
+    /// Minimal detectable bias of the latitude observation (DESIGN.md
+    /// section 9), metres north: the smallest blunder the w-test finds with
+    /// power 0.80; null where uncontrolled.
+    pub mdb_lat_m: Option<f64>,
+    /// Minimal detectable bias of the longitude observation, metres east;
+    /// null where uncontrolled.
+    pub mdb_lon_m: Option<f64>,
     /// |w_lat| exceeds the critical value 3.29.
     pub flagged_lat: bool,
     /// |w_lon| exceeds the critical value 3.29.
@@ -337,8 +345,10 @@ struct TestedRow {
     /// w = v / sigma_v; `None` where the redundancy is below
     /// [`MIN_REDUNDANCY`] and the observation controls nothing.
     w: Option<f64>,
-    /// Redundancy number r = q_vv / q_ll.
-    r: f64,
+    /// Redundancy number r = q_vv / q_ll; `None` where uncontrolled.
+    r: Option<f64>,
+    /// Minimal detectable bias, arcseconds; `None` where uncontrolled.
+    mdb: Option<f64>,
 }
 
 impl TestedRow {
@@ -348,12 +358,14 @@ impl TestedRow {
         let var = row.sigma * row.sigma;
         let qvv = var - aqa;
         let r = qvv / var;
+        let controlled = r >= MIN_REDUNDANCY;
         Self {
             point: row.point,
             component: row.component,
             v: row.misclosure,
-            w: (r >= MIN_REDUNDANCY).then(|| row.misclosure / qvv.sqrt()),
-            r: r.max(0.0),
+            w: controlled.then(|| row.misclosure / qvv.sqrt()),
+            r: controlled.then_some(r),
+            mdb: minimal_detectable_bias(r, row.sigma),
         }
     }
 }
@@ -404,6 +416,8 @@ pub fn residuals(net: &Network, id: &str) -> Option<Vec<Residual>> {
                     w_lon: lon.w,
                     r_lat: lat.r,
                     r_lon: lon.r,
+                    mdb_lat_m: lat.mdb.map(|m| m * north),
+                    mdb_lon_m: lon.mdb.map(|m| m * east),
                     flagged_lat: lat.w.is_some_and(|w| w.abs() > W_CRITICAL),
                     flagged_lon: lon.w.is_some_and(|w| w.abs() > W_CRITICAL),
                 }

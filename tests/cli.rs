@@ -101,3 +101,43 @@ fn serve_prints_its_url_and_stops_cleanly_on_sigterm() {
         std::thread::sleep(std::time::Duration::from_millis(50));
     }
 }
+
+/// `isnet plan` on the fixture with the runs of docs/planning.md held back:
+/// its ranking is the JSON prediction's own numbers, the figure is written,
+/// and a plan that reuses a stored id without `--withhold` exits 2.
+#[test]
+fn plan_ranks_held_back_runs_and_draws_their_ellipses() {
+    let dir = tempfile::tempdir().unwrap();
+    let svg = dir.path().join("plan.svg");
+    let args = [
+        "plan",
+        "fixtures/manitoba-like.json",
+        "docs/planning/held-back.json",
+        "--withhold",
+    ];
+    let out = isnet().args(args).arg("--rank").arg("--svg").arg(&svg).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let text = String::from_utf8_lossy(&out.stdout);
+    let json = isnet().args(args).arg("--json").output().unwrap();
+    let plan: serde_json::Value = serde_json::from_slice(&json.stdout).unwrap();
+    let before = plan["largest_sigma_m"]["before"].as_f64().unwrap();
+    let after = plan["largest_sigma_m"]["after"].as_f64().unwrap();
+    assert!(after < before, "{before} -> {after}");
+    assert!(text.contains(&format!("{before:.3} m before, {after:.3} m after")), "{text}");
+    // Six runs ranked, each line `k. ID today's new`, today's ascending.
+    let ranked: Vec<f64> = text
+        .lines()
+        .skip_while(|l| !l.starts_with("each planned traverse alone"))
+        .skip(2)
+        .map(|l| l.split_whitespace().nth(2).unwrap().parse().unwrap())
+        .collect();
+    assert_eq!(ranked.len(), 6, "{text}");
+    assert!(ranked.windows(2).all(|w| w[0] <= w[1]), "{ranked:?}");
+    assert!(ranked.iter().all(|&v| v <= before + 1e-9));
+    let figure = std::fs::read_to_string(&svg).unwrap();
+    assert!(figure.starts_with("<svg") && figure.matches("<ellipse").count() > 100);
+
+    let out = isnet().args(&args[..3]).output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("duplicate traverse id `NS03-D`"), "{out:?}");
+}

@@ -227,6 +227,55 @@ fn engine_matches_an_independent_adjustment_of_the_small_network() {
             assert!((se - sr).abs() < 1e-6 * sr, "{id}[{c}] sigma {se} vs {sr}");
         }
     }
+    // Reliability (DESIGN.md sections 6 and 9), from the whitened Jacobian:
+    // redundancy r = 1 - (J Q J')_ii, MDB = 4.13 sigma / sqrt(r), metres by
+    // GRS80's radii restated here. The engine's rows are analytic, these are
+    // central differences (rounding ~1e-8 relative), so 1e-6 relative.
+    let hat = &jac * &q * jac.transpose();
+    let metres = |lat_arcsec: f64| {
+        let (a, f): (f64, f64) = (6_378_137.0, 1.0 / 298.257_222_101);
+        let e2 = f * (2.0 - f);
+        let phi = (lat_arcsec / 3600.0).to_radians();
+        let w = (1.0 - e2 * phi.sin().powi(2)).sqrt();
+        let arcsec = std::f64::consts::PI / 648_000.0;
+        (
+            a * (1.0 - e2) / w.powi(3) * arcsec,
+            a / w * phi.cos() * arcsec,
+        )
+    };
+    let (mut k, mut controlled) = (0, 0);
+    for t in &ds.traverses {
+        let view = isnet::views::residuals(&net, &t.id).unwrap();
+        for res in &view {
+            let o = &p.obs[k / 2];
+            let (north, east) = metres(x[2 * o.station]);
+            for (row, r_api, mdb_api, sigma, scale) in [
+                (k, res.r_lat, res.mdb_lat_m, o.sigma_lat, north),
+                (k + 1, res.r_lon, res.mdb_lon_m, o.sigma_lon, east),
+            ] {
+                let r = 1.0 - hat[(row, row)];
+                if r < 1e-6 {
+                    assert_eq!((r_api, mdb_api), (None, None), "uncontrolled row {row}");
+                    continue;
+                }
+                controlled += 1;
+                let (r_api, mdb_api) = (r_api.unwrap(), mdb_api.unwrap());
+                assert!((r_api - r).abs() < 1e-6, "row {row}: r {r_api} vs {r}");
+                let mdb = 4.13 * sigma / r.sqrt() * scale;
+                assert!(
+                    (mdb_api - mdb).abs() < 1e-6 * mdb,
+                    "row {row}: MDB {mdb_api} vs {mdb}"
+                );
+            }
+            k += 2;
+        }
+    }
+    assert_eq!(k, 2 * p.obs.len());
+    assert!(
+        controlled > p.obs.len(),
+        "most rows are checked by others ({controlled})"
+    );
+
     // System parameters, in the engine's model units (dimensionless).
     let n = p.stations.len();
     for (j, t) in ds.traverses.iter().enumerate() {

@@ -185,6 +185,7 @@ function showStation(id) {
     <dt>control</dt><dd>${c}</dd>
     <dt>traverses</dt><dd>${s.traverses.map(t => `<a href="#" data-open-traverse="${t}">${t}</a>`).join(", ")}</dd></dl>`;
   document.querySelectorAll("[data-open-traverse]").forEach(a => a.addEventListener("click", (ev) => { ev.preventDefault(); showTraverse(a.dataset.openTraverse); }));
+  showStationObservations(id, s.traverses).catch(() => {});
 }
 
 async function showTraverse(id) {
@@ -194,7 +195,6 @@ async function showTraverse(id) {
   document.getElementById("details-title").textContent = `Traverse ${id}`;
   const p = t.parameters;
   const inn = t.innovation;
-  const w = (v, flagged) => `<td class="${flagged ? "flag" : ""}">${v === null ? "–" : fmt(v, 2)}</td>`;
   document.getElementById("details").innerHTML = `<dl>
     <dt>direction / origin</dt><dd>${t.direction} / ${t.origin}</dd>
     <dt>innovation</dt><dd><span class="${inn.passed ? "pass" : "fail"}">${inn.passed ? "passed" : "failed"}</span> v'Pv ${fmt(inn.vtpv, 2)}, dof ${inn.dof}, p ${fmt(inn.p_value, 3)}</dd>
@@ -203,9 +203,33 @@ async function showTraverse(id) {
     <dt>θ<sub>n</sub></dt><dd>${fmt(p.misalignment_n.value)} ± ${fmt(p.misalignment_n.sigma)}</dd>
     <dt>θ<sub>e</sub></dt><dd>${fmt(p.misalignment_e.value)} ± ${fmt(p.misalignment_e.sigma)}</dd>
     <dt>Schuler a</dt><dd>${fmt(p.schuler_amplitude.value_arcsec, 4)}" ± ${fmt(p.schuler_amplitude.sigma_arcsec, 4)}"</dd></dl>
-    <table><thead><tr><th>station</th><th>v N (m)</th><th>v E (m)</th><th>w lat</th><th>w lon</th></tr></thead><tbody>
-    ${t.residuals.map(r => `<tr><td>${r.station}</td><td>${fmt(r.v_north_m, 3)}</td><td>${fmt(r.v_east_m, 3)}</td>${w(r.w_lat, r.flagged_lat)}${w(r.w_lon, r.flagged_lon)}</tr>`).join("")}
+    <table class="residuals"><thead><tr><th>station</th><th>v N (m)</th><th>v E (m)</th>${RELIABILITY_HEAD}</tr></thead><tbody>
+    ${t.residuals.map(r => `<tr><td>${r.station}</td><td>${fmt(r.v_north_m, 3)}</td><td>${fmt(r.v_east_m, 3)}</td>${reliabilityCells(r)}</tr>`).join("")}
     </tbody></table>`;
+}
+
+// w-test, redundancy number and minimal detectable bias of one point's two
+// observations (DESIGN.md sections 6 and 9); an uncontrolled observation
+// (no other observation checks it) is marked instead of given numbers.
+const RELIABILITY_HEAD = "<th>w lat</th><th>w lon</th><th>r lat</th><th>r lon</th><th>MDB N (m)</th><th>MDB E (m)</th>";
+function reliabilityCells(r) {
+  const w = (v, flagged) => `<td class="${flagged ? "flag" : ""}">${v === null ? "–" : fmt(v, 2)}</td>`;
+  const num = (v, digits) => v === null ? `<td class="uncontrolled" title="uncontrolled: no other observation checks it">uncontrolled</td>` : `<td>${fmt(v, digits)}</td>`;
+  return `${w(r.w_lat, r.flagged_lat)}${w(r.w_lon, r.flagged_lon)}${num(r.r_lat, 3)}${num(r.r_lon, 3)}${num(r.mdb_lat_m, 3)}${num(r.mdb_lon_m, 3)}`;
+}
+
+// The observations of a station in every traverse through it, with their
+// reliability, appended to its details once the traverses are read.
+async function showStationObservations(id, traverses) {
+  const base = `/v1/networks/${encodeURIComponent(state.network)}/traverses/`;
+  const views = await Promise.all(traverses.map(t => getJson(base + encodeURIComponent(t))));
+  if (state.selected !== id) return;
+  const rows = views.flatMap(t => t.residuals.filter(r => r.station === id).map(r =>
+    `<tr><td>${t.id}</td><td>${r.time.slice(11, 19)}</td>${reliabilityCells(r)}</tr>`));
+  const table = document.createElement("table");
+  table.className = "observations";
+  table.innerHTML = `<thead><tr><th>traverse</th><th>time</th>${RELIABILITY_HEAD}</tr></thead><tbody>${rows.join("")}</tbody>`;
+  document.getElementById("details").append(table);
 }
 
 async function redraw() {

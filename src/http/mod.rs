@@ -13,6 +13,7 @@ pub mod control;
 pub mod dashboard;
 pub mod error;
 pub mod networks;
+pub mod plan;
 pub mod solution;
 pub mod traverses;
 
@@ -54,6 +55,7 @@ pub const ROUTES: &[(&str, &str)] = &[
     ("GET", "/v1/networks/{network}/checkpoints"),
     ("GET", "/v1/networks/{network}/history"),
     ("POST", "/v1/networks/{network}/solve"),
+    ("POST", "/v1/networks/{network}/plan"),
 ];
 
 /// Server-wide settings: request and resource limits, and the engine every
@@ -463,6 +465,7 @@ pub fn app(state: AppState) -> Router {
         .merge(control::router())
         .merge(traverses::router())
         .merge(solution::router())
+        .merge(plan::router())
         .fallback(route_not_found)
         .method_not_allowed_fallback(method_not_allowed)
         .layer(DefaultBodyLimit::max(settings.body_bytes))

@@ -7,6 +7,7 @@ mod dashboard;
 mod helpers;
 mod ingest;
 mod openapi;
+mod planning;
 mod robustness;
 mod security;
 mod semantics;

@@ -35,10 +35,21 @@ try {
   await page.locator('#stations [data-station]').first().click();
   seen.stationDetails = (await page.locator("#details-title").textContent()).trim();
   if (!seen.stationDetails.startsWith("Station ")) failures.push("clicking a station shows no details");
+  // Its observations in every traverse through it, with w, r and MDB.
+  await page.waitForSelector("#details table.observations tbody tr", { timeout: 5000 })
+    .catch(() => failures.push("a station's details list none of its observations"));
+  seen.stationObservations = await page.locator("#details table.observations tbody tr").count();
+  seen.stationColumns = await page.locator("#details table.observations thead th").allTextContents();
+  if (!seen.stationColumns.includes("MDB N (m)") || !seen.stationColumns.includes("r lat")) failures.push(`station observation columns ${seen.stationColumns}`);
   await page.locator("#traverses [data-traverse]").first().dispatchEvent("click");
   await page.waitForSelector("#details table tbody tr", { timeout: 5000 });
   seen.traverseDetails = (await page.locator("#details-title").textContent()).trim();
   if (!seen.traverseDetails.startsWith("Traverse ")) failures.push("clicking a traverse shows no details");
+  // Every residual row has w, r and MDB: numbers, or the uncontrolled mark.
+  const cells = await page.locator("#details table.residuals tbody tr").first().locator("td").allTextContents();
+  seen.traverseRow = cells;
+  if (cells.length !== 9) failures.push(`a residual row has ${cells.length} cells, expected 9`);
+  else if (!cells.slice(5).every(c => c === "uncontrolled" || Number.isFinite(Number(c)))) failures.push(`r and MDB cells ${cells.slice(5)}`);
 
   // A traverse posted while the page is open appears without a reload.
   const before = await page.locator("#traverses [data-traverse]").count();
