@@ -115,15 +115,28 @@ fn plan_ranks_held_back_runs_and_draws_their_ellipses() {
         "docs/planning/held-back.json",
         "--withhold",
     ];
-    let out = isnet().args(args).arg("--rank").arg("--svg").arg(&svg).output().unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let out = isnet()
+        .args(args)
+        .arg("--rank")
+        .arg("--svg")
+        .arg(&svg)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let text = String::from_utf8_lossy(&out.stdout);
     let json = isnet().args(args).arg("--json").output().unwrap();
     let plan: serde_json::Value = serde_json::from_slice(&json.stdout).unwrap();
     let before = plan["largest_sigma_m"]["before"].as_f64().unwrap();
     let after = plan["largest_sigma_m"]["after"].as_f64().unwrap();
     assert!(after < before, "{before} -> {after}");
-    assert!(text.contains(&format!("{before:.3} m before, {after:.3} m after")), "{text}");
+    assert!(
+        text.contains(&format!("{before:.3} m before, {after:.3} m after")),
+        "{text}"
+    );
     // Six runs ranked, each line `k. ID today's new`, today's ascending.
     let ranked: Vec<f64> = text
         .lines()
@@ -139,5 +152,8 @@ fn plan_ranks_held_back_runs_and_draws_their_ellipses() {
 
     let out = isnet().args(&args[..3]).output().unwrap();
     assert_eq!(out.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&out.stderr).contains("duplicate traverse id `NS03-D`"), "{out:?}");
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("duplicate traverse id `NS03-D`"),
+        "{out:?}"
+    );
 }

@@ -227,6 +227,14 @@ proptest! {
         check("POST", &format!("/v1/networks/{network}/traverses"), t.to_string())?;
     }
 
+    /// Hostile planned traverses: a plan never fails with 5xx, whatever its
+    /// traverses (weird times, extreme coordinates, repeated stations).
+    #[test]
+    fn hostile_plans(ts in prop::collection::vec(traverse_like(), 0..3), network in prop_oneof![Just("small".to_string()), path_id()]) {
+        let body = serde_json::json!({"traverses": ts});
+        check("POST", &format!("/v1/networks/{network}/plan"), body.to_string())?;
+    }
+
     #[test]
     fn raw_bytes_and_deep_nesting(depth in 0usize..20_000, junk in prop::collection::vec(any::<u8>(), 0..200), route in 0..ROUTES.len()) {
         let (method, path) = ROUTES[route];
