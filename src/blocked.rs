@@ -240,7 +240,12 @@ impl Blocks {
     /// docs applied to a vector), O(u_J^2 + u).
     pub(crate) fn cofactor_product(&self, g: &[f64]) -> Vec<f64> {
         let mut h: Vec<f64> = self.global_of.iter().map(|&i| g[i]).collect();
-        for (&lat, c) in &self.inner {
+        // In index order, not the map's (which differs per process), so that
+        // a replay after a restart sums in the same order and gives the same
+        // bits.
+        let mut inner: Vec<(&usize, &Arc<Conditional>)> = self.inner.iter().collect();
+        inner.sort_unstable_by_key(|(lat, _)| **lat);
+        for (&lat, c) in inner {
             for &(k, gk) in &c.gain {
                 h[k] -= gk[0] * g[lat] + gk[1] * g[lat + 1];
             }

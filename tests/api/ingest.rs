@@ -142,3 +142,35 @@ fn the_field_client_posts_and_a_rerun_skips_what_is_stored() {
         "{err}"
     );
 }
+
+/// A restart's replay reproduces every answer bit for bit on the blocked
+/// engine too, whose sums must run in index order, never in a hash map's
+/// (which differs per map and per process). (A map-ordered sum of a few
+/// terms often rounds the same either way, so this test alone cannot be
+/// relied on to catch one; `blocked.rs` says where the order is fixed.)
+#[test]
+fn a_blocked_network_replays_to_the_same_bits() {
+    let dir = tempfile::tempdir().unwrap();
+    let settings = isnet::http::Settings {
+        engine: isnet::solution::Engine::Blocked,
+        ..isnet::http::Settings::default()
+    };
+    let ds = Dataset::from_json(MANITOBA).unwrap();
+    let app = TestApp::start_on(dir.path(), settings);
+    app.load(&ds);
+    let base = "/v1/networks/manitoba-like";
+    let paths = ["stations", "quality", "traverses/NS03-R", "history"];
+    let before: Vec<_> = paths
+        .iter()
+        .map(|p| app.get(&format!("{base}/{p}")).body)
+        .collect();
+    app.stop();
+    let app = TestApp::start_on(dir.path(), settings);
+    for (p, b) in paths.iter().zip(&before) {
+        assert_eq!(
+            &app.get(&format!("{base}/{p}")).body,
+            b,
+            "{p} differs after restart"
+        );
+    }
+}
