@@ -427,7 +427,6 @@ fn write_json(path: &PathBuf, value: &impl serde::Serialize) -> Result<(), Strin
 
 /// Runs a parsed command line; the exit code is 2 for bad input.
 pub fn run(cli: Cli) -> ExitCode {
-    crate::heap::release_large_blocks();
     match cli.command {
         Command::Adjust {
             dataset,

@@ -12,12 +12,18 @@
 
 /// Fixes glibc's mmap threshold at 1 MiB, which also turns its dynamic
 /// adjustment off. Does nothing on other C libraries.
-pub fn release_large_blocks() {
+///
+/// # Safety
+///
+/// Call it before the process starts any thread: glibc's `mallopt` changes
+/// the allocator's parameters and must not race another thread's
+/// allocation. `main` calls it first thing, before tokio's and rayon's
+/// threads exist. A failure (0) leaves glibc's defaults, which are still
+/// correct.
+pub unsafe fn release_large_blocks() {
     #[cfg(all(target_os = "linux", target_env = "gnu"))]
-    // SAFETY: mallopt takes plain integers and only changes the allocator's
-    // parameters. It is called first thing in `cli::run`, before any thread
-    // (tokio's, rayon's) exists, so nothing allocates concurrently. A
-    // failure (0) leaves glibc's defaults, which are still correct.
+    // SAFETY: mallopt takes plain integers; the caller guarantees that no
+    // other thread exists yet.
     unsafe {
         libc::mallopt(libc::M_MMAP_THRESHOLD, 1 << 20);
     }
