@@ -32,6 +32,8 @@
 //! of u^2; u_J is the five parameters of each traverse plus two per origin,
 //! a few per cent of u in an area survey.
 
+mod codec;
+
 use crate::batch::{BatchReport, CONVERGENCE, MAX_ITERATIONS, Observed, all_rows, vtpv_at, weight};
 use crate::error::{AdjustmentError, Result};
 use crate::model::{ControlPoint, ModelConfig, Traverse};
@@ -816,6 +818,11 @@ impl Normal {
             stations,
         } = self;
         let mut out = HashMap::with_capacity(stations.len());
+        // In index order: the sums into `jj` and `rhs` then come out the
+        // same bits on every run (a map's order differs per process, and a
+        // replay must rebuild the acknowledged floats exactly).
+        let mut stations: Vec<_> = stations.into_iter().collect();
+        stations.sort_unstable_by_key(|&(lat, _)| lat);
         for (lat, ((info, coupling), r)) in stations {
             let coupling: Vec<(usize, [f64; 2])> =
                 coupling.into_iter().map(|(k, Pair(v))| (k, v)).collect();
