@@ -88,6 +88,14 @@ pub enum Command {
         /// 1000 parameters), `dense` or `blocked`.
         #[arg(long, default_value = "auto")]
         engine: crate::solution::Engine,
+        /// Snapshot a network after this many journal entries at most
+        /// (0: no snapshots, every restart replays whole journals).
+        #[arg(long, default_value_t = crate::snapshot::SnapshotPolicy::default().every)]
+        snapshot_every: usize,
+        /// Snapshot a network once the entries since its last snapshot took
+        /// this long to apply (about what a restart would replay), ms.
+        #[arg(long, default_value_t = crate::snapshot::SnapshotPolicy::default().after.as_millis() as u64)]
+        snapshot_after_ms: u64,
     },
     /// Post a data set to a running service: network, control, then the
     /// traverses in order. Re-running skips what the server already has.
@@ -324,6 +332,8 @@ pub fn run(cli: Cli) -> ExitCode {
             token_file,
             protect_reads,
             engine,
+            snapshot_every,
+            snapshot_after_ms,
         } => {
             crate::telemetry::init();
             let settings = crate::http::Settings {
@@ -333,6 +343,11 @@ pub fn run(cli: Cli) -> ExitCode {
                 request_timeout: std::time::Duration::from_secs(request_timeout_s),
                 max_pending_writes,
                 engine,
+                snapshots: crate::snapshot::SnapshotPolicy {
+                    every: snapshot_every,
+                    after: std::time::Duration::from_millis(snapshot_after_ms),
+                    ..Default::default()
+                },
             };
             let token = match read_token(token_file.as_ref()) {
                 Ok(t) => t,

@@ -34,6 +34,10 @@
 //!   smoothing baseline.
 //! - [`report`]: `isnet report`, the paper's analysis as Markdown and SVG.
 //! - [`store`]: the embedded SQLite store: networks and their journals.
+//! - [`codec`]: the binary framing of snapshots (exact `f64` bits, bulk
+//!   slices); the engine types encode themselves in `codec` child modules.
+//! - [`snapshot`]: durable snapshots of each served network, written in the
+//!   background, from which a restart replays only the journal after them.
 //! - [`service`]: a served network (network, posted answers, history) and
 //!   how journal entries apply to it.
 //! - [`http`]: the REST service of API.md: router, handlers, errors, state.
@@ -52,6 +56,7 @@ pub mod batch;
 pub mod blocked;
 pub mod cli;
 pub mod client;
+pub mod codec;
 pub mod dataset;
 pub mod diagnostics;
 pub mod error;
@@ -67,6 +72,7 @@ pub mod sequential;
 pub mod serve;
 pub mod service;
 pub mod simulate;
+pub mod snapshot;
 pub mod solution;
 pub mod stats;
 pub mod store;

@@ -8,6 +8,8 @@
 //! result equals a network that never had it. Every method either succeeds
 //! or leaves the network unchanged.
 
+mod codec;
+
 use crate::batch::{self, Observed};
 use crate::blocked;
 use crate::error::{AdjustmentError, Result};

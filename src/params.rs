@@ -7,6 +7,8 @@
 //! the normal matrices stay well conditioned. On the wire (API.md "model
 //! units") scale factors and misalignments are dimensionless.
 
+mod codec;
+
 use serde::{Deserialize, Serialize};
 use std::collections::HashMap;
 use std::sync::Arc;

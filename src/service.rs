@@ -3,6 +3,9 @@
 //! history dashboards plot. Every accepted change is a [`JournalEntry`];
 //! applying the journal in order rebuilds exactly this state.
 //!
+//! A state also survives as a snapshot ([`crate::snapshot`]), from which a
+//! restart replays only the journal after it.
+//!
 //! Synchronous and free of HTTP: the web layer clones a state, applies a
 //! change to the clone on a blocking thread, commits the entry to the store
 //! and only then publishes the clone.
@@ -58,6 +61,9 @@ pub struct ServedNetwork {
     /// write that made it: its largest |w| needs every residual's cofactor,
     /// too much work to repeat for each read.
     pub quality: Arc<views::Quality>,
+    /// The last journal entry this state includes (0: none yet), so that a
+    /// snapshot of it says where the replay after it starts.
+    pub journal_seq: i64,
 }
 
 /// The answer to an accepted traverse (API.md, `POST .../traverses`).
@@ -97,6 +103,7 @@ impl ServedNetwork {
             network,
             posted: HashMap::new(),
             history: Vec::new(),
+            journal_seq: 0,
         })
     }
 
@@ -108,13 +115,20 @@ impl ServedNetwork {
         rows: &[JournalRow],
     ) -> Result<Self, (i64, AdjustmentError)> {
         let mut s = Self::with_engine(name, model, engine).map_err(|e| (0, e))?;
+        s.replay_rows(rows)?;
+        Ok(s)
+    }
+
+    /// Applies journal rows in order (the journal after a snapshot).
+    pub fn replay_rows(&mut self, rows: &[JournalRow]) -> Result<(), (i64, AdjustmentError)> {
         for row in rows {
             if let Ok(at) = chrono::DateTime::parse_from_rfc3339(&row.at) {
-                s.network.set_updated_at(at.with_timezone(&chrono::Utc));
+                self.network.set_updated_at(at.with_timezone(&chrono::Utc));
             }
-            s.apply(&row.entry).map_err(|e| (row.seq, e))?;
+            self.apply(&row.entry).map_err(|e| (row.seq, e))?;
+            self.journal_seq = row.seq;
         }
-        Ok(s)
+        Ok(())
     }
 
     /// Applies a journaled change. Returns whether it changed anything.

@@ -15,6 +15,8 @@
 //!
 //! Both answer every cofactor exactly; [`Solution::cofactor`] hides which.
 
+mod codec;
+
 use crate::blocked::Blocks;
 use crate::params::ParameterSet;
 use faer::Mat;

@@ -2,7 +2,8 @@
 //! model and its journal of accepted changes.
 //!
 //! A change is committed here before the service acknowledges it, and on
-//! start every network is rebuilt by replaying its journal in order. Replay is
+//! start every network is rebuilt by replaying its journal in order (after
+//! the newest good snapshot of it, [`crate::snapshot`], if any). Replay is
 //! deterministic, so the rebuilt network is the one that was acknowledged,
 //! bit for bit. A store that cannot be opened or read fails loudly; it never
 //! turns into a silently empty network.
@@ -320,11 +321,20 @@ impl Store {
 
     /// A network's journal in order.
     pub fn journal(&self, network: &str) -> Result<Vec<JournalRow>, StoreError> {
+        self.journal_after(network, 0)
+    }
+
+    /// A network's journal entries after entry `seq`, in order (what a
+    /// restart from a snapshot of entry `seq` replays).
+    pub fn journal_after(&self, network: &str, seq: i64) -> Result<Vec<JournalRow>, StoreError> {
         let rows: Vec<(i64, String, String)> = self.with(|c| {
-            let mut st =
-                c.prepare("SELECT seq, at, entry FROM journal WHERE network = ?1 ORDER BY seq")?;
-            st.query_map(params![network], |r| Ok((r.get(0)?, r.get(1)?, r.get(2)?)))?
-                .collect()
+            let mut st = c.prepare(
+                "SELECT seq, at, entry FROM journal WHERE network = ?1 AND seq > ?2 ORDER BY seq",
+            )?;
+            st.query_map(params![network, seq], |r| {
+                Ok((r.get(0)?, r.get(1)?, r.get(2)?))
+            })?
+            .collect()
         })?;
         rows.into_iter()
             .map(|(seq, at, entry)| {
@@ -337,5 +347,23 @@ impl Store {
                 Ok(JournalRow { seq, at, entry })
             })
             .collect()
+    }
+
+    /// The time of journal entry `seq` of a network, if there is one.
+    pub fn entry_time(&self, network: &str, seq: i64) -> Result<Option<String>, StoreError> {
+        self.with(|c| {
+            c.query_row(
+                "SELECT at FROM journal WHERE network = ?1 AND seq = ?2",
+                params![network, seq],
+                |r| r.get(0),
+            )
+            .optional()
+        })
+    }
+
+    /// Whether the data directory is read-only (every write answers 503).
+    pub fn is_read_only(&self) -> bool {
+        self.with(|c| Ok(c.is_readonly(rusqlite::MAIN_DB).unwrap_or(true)))
+            .unwrap_or(true)
     }
 }

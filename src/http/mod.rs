@@ -6,7 +6,9 @@
 //! current state, applies the change on a blocking thread, commits its journal
 //! entry to SQLite and only then publishes the new state, so readers never
 //! wait for an update and never see a half-applied one, and nothing
-//! acknowledged is lost.
+//! acknowledged is lost. After publishing, the writer hands the published
+//! state to the background [`crate::snapshot::Snapshotter`] without
+//! waiting for it.
 
 pub mod auth;
 pub mod control;
@@ -73,6 +75,8 @@ pub struct Settings {
     pub max_pending_writes: usize,
     /// The engine of every network the server creates or replays.
     pub engine: crate::solution::Engine,
+    /// When each network's served state is snapshotted (in the background).
+    pub snapshots: crate::snapshot::SnapshotPolicy,
 }
 
 impl Default for Settings {
@@ -84,6 +88,7 @@ impl Default for Settings {
             request_timeout: Duration::from_secs(120),
             max_pending_writes: 64,
             engine: crate::solution::Engine::Auto,
+            snapshots: crate::snapshot::SnapshotPolicy::default(),
         }
     }
 }
@@ -116,8 +121,10 @@ impl NetworkHandle {
             .clone()
     }
 
-    fn publish(&self, state: ServedNetwork) {
-        *self.current.write().unwrap_or_else(|p| p.into_inner()) = Arc::new(state);
+    fn publish(&self, state: ServedNetwork) -> Arc<ServedNetwork> {
+        let state = Arc::new(state);
+        *self.current.write().unwrap_or_else(|p| p.into_inner()) = state.clone();
+        state
     }
 }
 
@@ -129,6 +136,9 @@ struct Shared {
     create: Arc<tokio::sync::Mutex<()>>,
     settings: Settings,
     access: auth::Access,
+    /// The background writer of snapshots; `None` when they are off or the
+    /// store is read-only.
+    snapshotter: Option<crate::snapshot::Snapshotter>,
 }
 
 /// Application state. Cloning is shallow: every clone shares one store and
@@ -169,26 +179,56 @@ impl AppState {
         settings: Settings,
         access: auth::Access,
     ) -> Result<Self, StartError> {
+        let writable = !store.is_read_only();
+        let snapshots = open_snapshots(&store, writable);
         let mut networks = BTreeMap::new();
+        let mut covered = std::collections::HashMap::new();
+        let mut owed = Vec::new();
         for stored in store.networks()? {
-            let started = std::time::Instant::now();
-            let rows = store.journal(&stored.name)?;
-            let engine = settings.engine;
-            let state = ServedNetwork::replay(&stored.name, stored.model, engine, &rows).map_err(
-                |(seq, error)| StartError::Replay {
-                    network: stored.name.clone(),
-                    seq,
-                    error,
-                },
-            )?;
+            let (state, restored) =
+                crate::snapshot::restore(snapshots.as_ref(), &store, &stored, settings.engine)
+                    .map_err(|e| match e {
+                        crate::snapshot::RestoreError::Store(e) => StartError::Store(e),
+                        crate::snapshot::RestoreError::Replay { seq, error } => {
+                            StartError::Replay {
+                                network: stored.name.clone(),
+                                seq,
+                                error,
+                            }
+                        }
+                    })?;
             tracing::info!(
                 network = %stored.name,
-                entries = rows.len(),
+                snapshot = restored.from_snapshot,
+                replayed = restored.replayed,
                 revision = state.network.revision(),
-                ms = started.elapsed().as_millis() as u64,
-                "network replayed"
+                ms = restored.elapsed.as_millis() as u64,
+                "network restored"
             );
-            networks.insert(stored.name.clone(), Arc::new(NetworkHandle::new(state)));
+            if let Some(seq) = restored.from_snapshot {
+                covered.insert(stored.name.clone(), seq);
+            }
+            let handle = Arc::new(NetworkHandle::new(state));
+            if restored.replayed > 0 {
+                owed.push((stored.name.clone(), handle.snapshot(), restored.elapsed));
+            }
+            networks.insert(stored.name.clone(), handle);
+        }
+        let snapshotter = match snapshots {
+            Some(snapshots) if writable && settings.snapshots.every > 0 => {
+                crate::snapshot::Snapshotter::start(snapshots, settings.snapshots, covered)
+                    .map_err(|e| tracing::warn!(error = %e, "snapshots off: no writer thread"))
+                    .ok()
+            }
+            _ => None,
+        };
+        // What a restart replayed is owed a snapshot like any other change.
+        if let Some(s) = &snapshotter {
+            for (name, state, cost) in &owed {
+                if let Ok(Some(at)) = store.entry_time(name, state.journal_seq) {
+                    s.published(name, state.journal_seq, &at, state, *cost);
+                }
+            }
         }
         Ok(Self {
             shared: Arc::new(Shared {
@@ -197,6 +237,7 @@ impl AppState {
                 create: Arc::new(tokio::sync::Mutex::new(())),
                 settings,
                 access,
+                snapshotter,
             }),
         })
     }
@@ -261,7 +302,7 @@ impl AppState {
         let handle = self.network(name)?;
         let queued = Pending::enter(handle.clone(), self.shared.settings.max_pending_writes)?;
         let writer = handle.write.clone().lock_owned().await;
-        let store = self.shared.store.clone();
+        let shared = self.shared.clone();
         let network = name.to_string();
         tokio::task::spawn_blocking(move || {
             let (_queued, _writer) = (queued, writer);
@@ -271,10 +312,15 @@ impl AppState {
             // The journal's time is the change's time, so a replay shows the
             // same `updated_at` (the clone is dropped if nothing changes).
             next.network.set_updated_at(now);
+            let applying = std::time::Instant::now();
             let (entry, answer) = change(&mut next)?;
+            let cost = applying.elapsed();
             if let Some(entry) = entry {
-                store.append(&network, &at, &entry)?;
-                handle.publish(next);
+                next.journal_seq = shared.store.append(&network, &at, &entry)?;
+                let published = handle.publish(next);
+                if let Some(s) = &shared.snapshotter {
+                    s.published(&network, published.journal_seq, &at, &published, cost);
+                }
             }
             Ok(answer)
         })
@@ -336,6 +382,18 @@ impl AppState {
         .await??;
         Ok(true)
     }
+}
+
+/// The snapshot database beside `store`, or `None` (with a warning) when it
+/// cannot be opened: the server then replays journals and writes none.
+fn open_snapshots(store: &Store, writable: bool) -> Option<crate::snapshot::SnapshotStore> {
+    let dir = store.path().parent()?;
+    if !writable && !dir.join(crate::snapshot::SNAPSHOT_FILE).exists() {
+        return None;
+    }
+    crate::snapshot::SnapshotStore::open(dir, writable)
+        .map_err(|e| tracing::warn!(error = %e, "snapshots unavailable; replaying journals"))
+        .ok()
 }
 
 /// A place in a network's write queue, given back on drop.

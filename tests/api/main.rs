@@ -10,3 +10,4 @@ mod openapi;
 mod robustness;
 mod security;
 mod semantics;
+mod snapshots;

@@ -112,19 +112,41 @@ pub fn agent() -> ureq::Agent {
 /// Starts the real `isnet serve` binary on `dir` at a free loopback port and
 /// returns the child and the URL it printed.
 pub fn start_binary(dir: &std::path::Path) -> (std::process::Child, String) {
-    start_serve(std::process::Command::new(env!("CARGO_BIN_EXE_isnet")), dir)
+    start_binary_with(dir, &[])
+}
+
+/// [`start_binary`] with more `serve` settings.
+pub fn start_binary_with(
+    dir: &std::path::Path,
+    settings: &[&str],
+) -> (std::process::Child, String) {
+    start_serve_with(
+        std::process::Command::new(env!("CARGO_BIN_EXE_isnet")),
+        dir,
+        settings,
+    )
 }
 
 /// Runs `command` (the binary, or a wrapper that ends with it) with
 /// `serve --listen 127.0.0.1:0 --data dir` and waits for the URL it prints.
 pub fn start_serve(
+    command: std::process::Command,
+    dir: &std::path::Path,
+) -> (std::process::Child, String) {
+    start_serve_with(command, dir, &[])
+}
+
+/// [`start_serve`] with more `serve` settings after the data directory.
+pub fn start_serve_with(
     mut command: std::process::Command,
     dir: &std::path::Path,
+    settings: &[&str],
 ) -> (std::process::Child, String) {
     use std::io::{BufRead, BufReader};
     let mut child = command
         .args(["serve", "--listen", "127.0.0.1:0", "--data"])
         .arg(dir)
+        .args(settings)
         .stdout(std::process::Stdio::piped())
         .stderr(std::process::Stdio::null())
         .spawn()
