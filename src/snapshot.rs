@@ -115,7 +115,14 @@ pub struct Covers {
 
 /// Encodes a served state that includes journal entries up to `covers.seq`.
 pub fn encode(covers: &Covers, state: &ServedNetwork) -> Vec<u8> {
-    let mut w = Writer::with_capacity(1 << 16);
+    encode_sized(covers, state, 1 << 16)
+}
+
+/// [`encode`] into a buffer of `capacity` bytes to start with (the size of
+/// the network's last snapshot: a buffer grown by doubling would briefly
+/// hold twice a large snapshot).
+fn encode_sized(covers: &Covers, state: &ServedNetwork, capacity: usize) -> Vec<u8> {
+    let mut w = Writer::with_capacity(capacity);
     w.raw(MAGIC);
     w.u32(FORMAT_VERSION);
     w.str(&covers.network);
@@ -907,6 +914,7 @@ fn run(
     rx: mpsc::Receiver<Notice>,
 ) {
     let mut owed: HashMap<String, Debt> = HashMap::new();
+    let mut last_size: HashMap<String, usize> = HashMap::new();
     let take = |n: Notice, owed: &mut HashMap<String, Debt>, covered: &HashMap<String, i64>| {
         if covered.get(&n.network).is_some_and(|&c| c >= n.seq) {
             return;
@@ -934,23 +942,19 @@ fn run(
     };
     loop {
         let deadline = owed.values().map(|d| d.since + policy.idle).min();
+        // A notice, or none when a quiet network's time is up; the loop
+        // ends when the app (the only sender) is gone.
         let got = match deadline {
-            None => rx.recv().map_err(|_| ()),
+            None => rx.recv().map(Some).map_err(|_| ()),
             Some(t) => match rx.recv_timeout(t.saturating_duration_since(Instant::now())) {
-                Ok(n) => Ok(n),
-                Err(mpsc::RecvTimeoutError::Timeout) => Ok(Notice {
-                    network: String::new(),
-                    seq: i64::MIN,
-                    at: String::new(),
-                    state: Weak::new(),
-                    cost: Duration::ZERO,
-                }),
+                Ok(n) => Ok(Some(n)),
+                Err(mpsc::RecvTimeoutError::Timeout) => Ok(None),
                 Err(mpsc::RecvTimeoutError::Disconnected) => Err(()),
             },
         };
         let Ok(first) = got else { return };
-        if first.seq != i64::MIN {
-            take(first, &mut owed, &covered);
+        if let Some(n) = first {
+            take(n, &mut owed, &covered);
         }
         while let Ok(n) = rx.try_recv() {
             take(n, &mut owed, &covered);
@@ -979,7 +983,9 @@ fn run(
                 seq: debt.latest.seq,
                 at: debt.latest.at.clone(),
             };
-            let bytes = encode(&covers, &state);
+            let hint = last_size.get(&network).map_or(1 << 16, |&n| n + n / 8);
+            let bytes = encode_sized(&covers, &state, hint);
+            last_size.insert(network.clone(), bytes.len());
             drop(state);
             let encoded = started.elapsed();
             match store.put(&network, covers.seq, &bytes) {
