@@ -882,7 +882,10 @@ impl Snapshotter {
         let (tx, rx) = mpsc::channel();
         std::thread::Builder::new()
             .name("isnet-snapshots".into())
-            .spawn(move || run(store, policy, covered, rx))?;
+            .spawn(move || {
+                yield_to_writers();
+                run(store, policy, covered, rx)
+            })?;
         Ok(Self { tx })
     }
 
@@ -904,6 +907,29 @@ impl Snapshotter {
             state: Arc::downgrade(state),
             cost,
         });
+    }
+}
+
+/// Lowers the calling thread's CPU and I/O priority (nice 10, best-effort
+/// I/O at its lowest level), so that on a busy machine the snapshot writer
+/// takes what the writers and readers of the service leave. Linux only;
+/// elsewhere, and should the kernel refuse, the thread keeps its priority.
+fn yield_to_writers() {
+    #[cfg(target_os = "linux")]
+    // SAFETY: gettid, setpriority and ioprio_set take plain integers and
+    // change only this thread's scheduling; a failure is a return value.
+    unsafe {
+        let tid = libc::gettid();
+        libc::setpriority(libc::PRIO_PROCESS, tid as libc::id_t, 10);
+        // ioprio_set(IOPRIO_WHO_PROCESS, tid, IOPRIO_PRIO_VALUE(BE, 7)).
+        const IOPRIO_WHO_PROCESS: libc::c_long = 1;
+        const BEST_EFFORT_LOWEST: libc::c_long = (2 << 13) | 7;
+        libc::syscall(
+            libc::SYS_ioprio_set,
+            IOPRIO_WHO_PROCESS,
+            tid as libc::c_long,
+            BEST_EFFORT_LOWEST,
+        );
     }
 }
 
