@@ -24,7 +24,9 @@
 //! to apply (what a restart would spend replaying them), or number
 //! [`SnapshotPolicy::every`], or the network has been quiet for
 //! [`SnapshotPolicy::idle`]; one snapshot at a time, so never two at once of
-//! one network. The newest [`KEEP`] per network are kept.
+//! one network. The thread runs at a low CPU and I/O priority, normal again
+//! for a snapshot that is [`URGENT_AFTER`] times overdue. The newest
+//! [`KEEP`] per network are kept.
 //!
 //! On start ([`restore`]) the newest snapshot that verifies (format, checksum,
 //! decoding, network, model, engine, and the journal entry it covers) is
@@ -883,7 +885,7 @@ impl Snapshotter {
         std::thread::Builder::new()
             .name("isnet-snapshots".into())
             .spawn(move || {
-                yield_to_writers();
+                set_priority(false);
                 run(store, policy, covered, rx)
             })?;
         Ok(Self { tx })
@@ -910,27 +912,41 @@ impl Snapshotter {
     }
 }
 
-/// Lowers the calling thread's CPU and I/O priority (nice 10, best-effort
-/// I/O at its lowest level), so that on a busy machine the snapshot writer
-/// takes what the writers and readers of the service leave. Linux only;
-/// elsewhere, and should the kernel refuse, the thread keeps its priority.
-fn yield_to_writers() {
+/// A snapshot is urgent when the entries it would cover took this many
+/// times [`SnapshotPolicy::after`] to apply (2 s by default, the restart
+/// goal at 100,000 parameters): it is then written at normal priority.
+pub const URGENT_AFTER: u32 = 4;
+
+/// Sets the calling thread's CPU and I/O priority: normal when `urgent`,
+/// else nice 10 and the lowest best-effort I/O level, so that on a busy
+/// machine the snapshot writer takes what the writers and readers of the
+/// service leave, until it falls so far behind that a restart would replay
+/// more than [`URGENT_AFTER`] times [`SnapshotPolicy::after`]. Linux only;
+/// elsewhere, and where the kernel refuses (raising the priority again
+/// needs `CAP_SYS_NICE` or a `RLIMIT_NICE`), the thread keeps what it has.
+fn set_priority(urgent: bool) {
     #[cfg(target_os = "linux")]
     // SAFETY: gettid, setpriority and ioprio_set take plain integers and
     // change only this thread's scheduling; a failure is a return value.
     unsafe {
         let tid = libc::gettid();
-        libc::setpriority(libc::PRIO_PROCESS, tid as libc::id_t, 10);
-        // ioprio_set(IOPRIO_WHO_PROCESS, tid, IOPRIO_PRIO_VALUE(BE, 7)).
+        libc::setpriority(
+            libc::PRIO_PROCESS,
+            tid as libc::id_t,
+            if urgent { 0 } else { 10 },
+        );
+        // ioprio_set(IOPRIO_WHO_PROCESS, tid, IOPRIO_PRIO_VALUE(BE, level)).
         const IOPRIO_WHO_PROCESS: libc::c_long = 1;
-        const BEST_EFFORT_LOWEST: libc::c_long = (2 << 13) | 7;
+        let best_effort: libc::c_long = (2 << 13) | if urgent { 4 } else { 7 };
         libc::syscall(
             libc::SYS_ioprio_set,
             IOPRIO_WHO_PROCESS,
             tid as libc::c_long,
-            BEST_EFFORT_LOWEST,
+            best_effort,
         );
     }
+    #[cfg(not(target_os = "linux"))]
+    let _ = urgent;
 }
 
 fn run(
@@ -1003,6 +1019,10 @@ fn run(
                 owed.insert(network, debt);
                 continue;
             };
+            let urgent = debt.cost >= policy.after * URGENT_AFTER;
+            if urgent {
+                set_priority(true);
+            }
             let started = Instant::now();
             let covers = Covers {
                 network: network.clone(),
@@ -1020,6 +1040,8 @@ fn run(
                         network = %network,
                         seq = covers.seq,
                         entries = debt.entries,
+                        owed_ms = debt.cost.as_millis() as u64,
+                        urgent,
                         bytes = bytes.len(),
                         encode_ms = encoded.as_millis() as u64,
                         ms = started.elapsed().as_millis() as u64,
@@ -1033,6 +1055,9 @@ fn run(
                     // a failing write after every entry.
                     tracing::warn!(network = %network, seq = covers.seq, error = %e, "snapshot not written");
                 }
+            }
+            if urgent {
+                set_priority(false);
             }
         }
     }

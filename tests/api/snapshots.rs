@@ -310,7 +310,12 @@ fn damaged_truncated_and_other_format_snapshots_are_ignored_with_a_warning() {
     app.stop();
 
     // A sound snapshot of another format (its checksum made to hold) is
-    // not read either, nor one taken on another engine.
+    // not read either, nor one taken on another engine. The bad ones go
+    // first, so that the wait below is for the one the restart writes.
+    rusqlite::Connection::open(dir.path().join(snapshot::SNAPSHOT_FILE))
+        .unwrap()
+        .execute("DELETE FROM snapshots", [])
+        .unwrap();
     let app = TestApp::start_on(dir.path(), eager(engine));
     let fresh = wait_for_snapshot(dir.path());
     app.stop();
