@@ -121,6 +121,14 @@ pub enum Command {
         /// solution within micrometres of the batch one.
         #[arg(long, default_value_t = crate::relinearization::DEFAULT_TOLERANCE_M * 1e3, value_parser = positive_mm)]
         relinearization_tolerance_mm: f64,
+        /// Snapshot a network after this many journal entries at most
+        /// (0: no snapshots, every restart replays whole journals).
+        #[arg(long, default_value_t = crate::snapshot::SnapshotPolicy::default().every)]
+        snapshot_every: usize,
+        /// Snapshot a network once the entries since its last snapshot took
+        /// this long to apply (about what a restart would replay), ms.
+        #[arg(long, default_value_t = crate::snapshot::SnapshotPolicy::default().after.as_millis() as u64)]
+        snapshot_after_ms: u64,
     },
     /// Post a data set to a running service: network, control, then the
     /// traverses in order. Re-running skips what the server already has.
@@ -513,6 +521,8 @@ pub fn run(cli: Cli) -> ExitCode {
             protect_reads,
             engine,
             relinearization_tolerance_mm,
+            snapshot_every,
+            snapshot_after_ms,
         } => {
             crate::telemetry::init();
             let settings = crate::http::Settings {
@@ -523,6 +533,11 @@ pub fn run(cli: Cli) -> ExitCode {
                 max_pending_writes,
                 engine,
                 relinearization_tolerance_m: relinearization_tolerance_mm * 1e-3,
+                snapshots: crate::snapshot::SnapshotPolicy {
+                    every: snapshot_every,
+                    after: std::time::Duration::from_millis(snapshot_after_ms),
+                    ..Default::default()
+                },
             };
             let token = match read_token(token_file.as_ref()) {
                 Ok(t) => t,

@@ -11,3 +11,4 @@ mod planning;
 mod robustness;
 mod security;
 mod semantics;
+mod snapshots;

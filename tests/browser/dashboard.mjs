@@ -42,7 +42,9 @@ try {
   seen.stationColumns = await page.locator("#details table.observations thead th").allTextContents();
   if (!seen.stationColumns.includes("MDB N (m)") || !seen.stationColumns.includes("r lat")) failures.push(`station observation columns ${seen.stationColumns}`);
   await page.locator("#traverses [data-traverse]").first().dispatchEvent("click");
-  await page.waitForSelector("#details table tbody tr", { timeout: 5000 });
+  // The traverse's own table (the station's observations table may still be
+  // on the page until the traverse's details replace it).
+  await page.waitForSelector("#details table.residuals tbody tr", { timeout: 5000 });
   seen.traverseDetails = (await page.locator("#details-title").textContent()).trim();
   if (!seen.traverseDetails.startsWith("Traverse ")) failures.push("clicking a traverse shows no details");
   // Every residual row has w, r and MDB: numbers, or the uncontrolled mark.
