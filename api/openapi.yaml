@@ -332,6 +332,56 @@ paths:
         '404': {$ref: '#/components/responses/Error'}
         '422': {$ref: '#/components/responses/Error'}
         '503': {$ref: '#/components/responses/Error'}
+  /v1/networks/{network}/export:
+    parameters:
+      - $ref: '#/components/parameters/network'
+    get:
+      summary: The solution for GIS (GeoJSON) or spreadsheets (CSV)
+      description: |
+        `format=geojson` answers an RFC 7946 FeatureCollection, longitude
+        first: a Point per station (the station object's fields as
+        properties), a LineString per traverse through its adjusted stations
+        (direction, origin, innovation and the system parameters with their
+        sigmas), a LineString per check point from its adjusted to its
+        published position, and with `ellipses` a closed Polygon per station
+        tracing its error ellipse (64 vertices). Every feature's `kind`
+        property says which it is. `format=csv` answers one line per station
+        after the header
+        `station,lat,lon,sigma_north_m,sigma_east_m,semi_major_m,semi_minor_m,azimuth_deg,role`
+        (role empty without control). Numbers are written so that they read
+        back to the same doubles.
+      parameters:
+        - name: format
+          in: query
+          required: true
+          schema: {type: string, enum: [geojson, csv]}
+        - name: ellipses
+          in: query
+          required: false
+          description: GeoJSON only; the standard (1-sigma) or the 95 % ellipse
+          schema: {type: string, enum: [standard, '95']}
+        - $ref: '#/components/parameters/ifNoneMatch'
+      responses:
+        '200':
+          description: The export
+          headers: {ETag: {$ref: '#/components/headers/ETag'}}
+          content:
+            application/geo+json:
+              schema: {$ref: '#/components/schemas/FeatureCollection'}
+            text/csv:
+              schema: {type: string}
+        '304': {$ref: '#/components/responses/NotModified'}
+        '400': {$ref: '#/components/responses/Error'}
+        '404': {$ref: '#/components/responses/Error'}
+  /openapi.yaml:
+    get:
+      summary: This document, byte for byte
+      responses:
+        '200':
+          description: The contract
+          content:
+            application/yaml:
+              schema: {type: string}
 components:
   parameters:
     network:
@@ -583,6 +633,33 @@ components:
         residuals:
           type: array
           items: {$ref: '#/components/schemas/Residual'}
+    FeatureCollection:
+      type: object
+      description: RFC 7946; see `GET .../export`
+      required: [type, features]
+      properties:
+        type: {type: string, enum: [FeatureCollection]}
+        features:
+          type: array
+          items: {$ref: '#/components/schemas/Feature'}
+    Feature:
+      type: object
+      required: [type, geometry, properties]
+      properties:
+        type: {type: string, enum: [Feature]}
+        id: {type: string, description: '`<kind>/<station or traverse id>`'}
+        geometry:
+          type: object
+          required: [type, coordinates]
+          properties:
+            type: {type: string, enum: [Point, LineString, Polygon]}
+            coordinates: {type: array}
+        properties:
+          type: object
+          required: [kind]
+          additionalProperties: true
+          properties:
+            kind: {type: string, enum: [station, traverse, checkpoint, ellipse]}
     Ellipse:
       type: object
       required: [semi_major_m, semi_minor_m, azimuth_deg, confidence, semi_major_95_m, semi_minor_95_m]

@@ -34,6 +34,15 @@ pub enum Command {
         /// `dense` or `blocked`.
         #[arg(long, default_value = "auto")]
         engine: crate::solution::Engine,
+        /// Output format: `json` (stations, traverses, quality, check
+        /// points), `geojson` (API.md "Export", for GIS) or `csv` (one line
+        /// per station).
+        #[arg(long, value_enum, default_value = "json")]
+        format: AdjustFormat,
+        /// With `--format geojson`: add each station's error ellipse as a
+        /// polygon, `standard` (1 sigma) or `95` (95 % confidence).
+        #[arg(long, value_enum)]
+        ellipses: Option<crate::export::EllipseLevel>,
         /// Suppress the progress bar.
         #[arg(long, short)]
         quiet: bool,
@@ -104,6 +113,37 @@ pub enum Command {
         #[arg(long)]
         token_file: Option<PathBuf>,
     },
+}
+
+/// What `isnet adjust` prints.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum AdjustFormat {
+    /// `{"stations", "traverses", "quality", "checkpoints"}`.
+    Json,
+    /// An RFC 7946 FeatureCollection.
+    Geojson,
+    /// One line per station.
+    Csv,
+}
+
+/// The adjusted network in `format`.
+fn render(
+    net: &crate::network::Network,
+    format: AdjustFormat,
+    ellipses: Option<crate::export::EllipseLevel>,
+) -> Result<String, String> {
+    let text = match format {
+        AdjustFormat::Json => {
+            serde_json::to_string_pretty(&dataset::adjusted(net)).map_err(|e| e.to_string())?
+        }
+        AdjustFormat::Geojson => crate::export::geojson(net, ellipses)
+            .map_err(|e| e.to_string())?
+            .to_string(),
+        AdjustFormat::Csv => {
+            return crate::export::stations_csv(net).map_err(|e| e.to_string());
+        }
+    };
+    Ok(text + "\n")
 }
 
 /// A simulation preset.
@@ -277,8 +317,14 @@ pub fn run(cli: Cli) -> ExitCode {
             dataset,
             sequential,
             engine,
+            format,
+            ellipses,
             quiet,
         } => {
+            if ellipses.is_some() && format != AdjustFormat::Geojson {
+                eprintln!("isnet: --ellipses needs --format geojson");
+                return ExitCode::from(2);
+            }
             let text = match std::fs::read_to_string(&dataset) {
                 Ok(t) => t,
                 Err(e) => {
@@ -298,14 +344,16 @@ pub fn run(cli: Cli) -> ExitCode {
                 Ok(net)
             });
             match result {
-                Ok(net) => {
-                    let out = dataset::adjusted(&net);
-                    println!(
-                        "{}",
-                        serde_json::to_string_pretty(&out).expect("views serialize")
-                    );
-                    ExitCode::SUCCESS
-                }
+                Ok(net) => match render(&net, format, ellipses) {
+                    Ok(text) => {
+                        print!("{text}");
+                        ExitCode::SUCCESS
+                    }
+                    Err(e) => {
+                        eprintln!("isnet: {e}");
+                        ExitCode::FAILURE
+                    }
+                },
                 Err(e) => {
                     eprintln!("isnet: {}: {e}", dataset.display());
                     ExitCode::from(2)

@@ -29,6 +29,7 @@
 //!   the wire contract shows them.
 //! - [`stats`]: chi-square tests.
 //! - [`dataset`]: the offline data set format and `isnet adjust`.
+//! - [`export`]: the solution as GeoJSON (for GIS) and as a station CSV.
 //! - [`simulate`]: area surveys with known truth.
 //! - [`diagnostics`]: the Helmert fit of check points and the single-traverse
 //!   smoothing baseline.
@@ -55,6 +56,7 @@ pub mod client;
 pub mod dataset;
 pub mod diagnostics;
 pub mod error;
+pub mod export;
 pub mod geodesy;
 pub mod heap;
 pub mod http;

@@ -101,3 +101,57 @@ fn serve_prints_its_url_and_stops_cleanly_on_sigterm() {
         std::thread::sleep(std::time::Duration::from_millis(50));
     }
 }
+
+#[test]
+fn adjust_writes_geojson_and_csv_of_the_same_solution() {
+    let run = |args: &[&str]| {
+        let out = isnet()
+            .args(["adjust", "-q", "fixtures/small.json"])
+            .args(args)
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        String::from_utf8(out.stdout).unwrap()
+    };
+    let json: serde_json::Value = serde_json::from_str(&run(&["--format", "json"])).unwrap();
+    let stations = json["stations"].as_array().unwrap();
+    let geojson: serde_json::Value =
+        serde_json::from_str(&run(&["--format", "geojson", "--ellipses", "standard"])).unwrap();
+    assert_eq!(geojson["type"], "FeatureCollection");
+    let features = geojson["features"].as_array().unwrap();
+    let of_kind = |k: &str| {
+        features
+            .iter()
+            .filter(|f| f["properties"]["kind"] == k)
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(of_kind("station").len(), stations.len());
+    assert_eq!(of_kind("ellipse").len(), stations.len());
+    assert_eq!(
+        of_kind("traverse").len(),
+        json["traverses"].as_array().unwrap().len()
+    );
+    let csv = run(&["--format", "csv"]);
+    let mut reader = csv::Reader::from_reader(csv.as_bytes());
+    let rows: Vec<csv::StringRecord> = reader.records().map(Result::unwrap).collect();
+    assert_eq!(rows.len(), stations.len());
+    for ((row, s), point) in rows.iter().zip(stations).zip(of_kind("station")) {
+        // The same doubles in all three outputs (each written shortest
+        // round-trip), and longitude first in GeoJSON.
+        assert_eq!(&row[0], s["station"].as_str().unwrap());
+        assert_eq!(row[1].parse::<f64>().unwrap(), s["lat"].as_f64().unwrap());
+        assert_eq!(row[2].parse::<f64>().unwrap(), s["lon"].as_f64().unwrap());
+        assert_eq!(point["geometry"]["coordinates"][0], s["lon"]);
+        assert_eq!(point["geometry"]["coordinates"][1], s["lat"]);
+    }
+    let out = isnet()
+        .args(["adjust", "-q", "fixtures/small.json", "--format", "csv"])
+        .args(["--ellipses", "95"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+}

@@ -9,9 +9,11 @@
 //! acknowledged is lost.
 
 pub mod auth;
+pub mod contract;
 pub mod control;
 pub mod dashboard;
 pub mod error;
+pub mod export;
 pub mod networks;
 pub mod solution;
 pub mod traverses;
@@ -54,6 +56,8 @@ pub const ROUTES: &[(&str, &str)] = &[
     ("GET", "/v1/networks/{network}/checkpoints"),
     ("GET", "/v1/networks/{network}/history"),
     ("POST", "/v1/networks/{network}/solve"),
+    ("GET", "/v1/networks/{network}/export"),
+    ("GET", "/openapi.yaml"),
 ];
 
 /// Server-wide settings: request and resource limits, and the engine every
@@ -381,6 +385,17 @@ pub fn etag(state: &ServedNetwork) -> String {
     format!("\"{}-{}\"", state.network.name(), state.network.revision())
 }
 
+/// Whether `If-None-Match` names the current revision's `tag`.
+fn not_modified(headers: &HeaderMap, tag: &str) -> bool {
+    headers
+        .get_all(header::IF_NONE_MATCH)
+        .iter()
+        .filter_map(|v| v.to_str().ok())
+        .flat_map(|v| v.split(','))
+        .map(str::trim)
+        .any(|t| t == tag || t == "*" || t.strip_prefix("W/") == Some(tag))
+}
+
 /// A solution-dependent answer: `304` when `If-None-Match` names the current
 /// revision, else `200` with the body `make()` builds and the `ETag`.
 pub fn tagged<T: Serialize>(
@@ -389,18 +404,33 @@ pub fn tagged<T: Serialize>(
     make: impl FnOnce() -> T,
 ) -> Response {
     let tag = etag(state);
-    let matches = headers
-        .get_all(header::IF_NONE_MATCH)
-        .iter()
-        .filter_map(|v| v.to_str().ok())
-        .flat_map(|v| v.split(','))
-        .map(str::trim)
-        .any(|t| t == tag || t == "*" || t.strip_prefix("W/") == Some(tag.as_str()));
     let value = HeaderValue::from_str(&tag).expect("ids are header-safe");
-    if matches {
+    if not_modified(headers, &tag) {
         return (StatusCode::NOT_MODIFIED, [(header::ETAG, value)]).into_response();
     }
     (StatusCode::OK, [(header::ETAG, value)], axum::Json(make())).into_response()
+}
+
+/// [`tagged`] for a body that is not JSON of a view: `make()` builds the
+/// bytes, sent as `content_type`; it runs only when the answer is not 304.
+pub fn tagged_body(
+    headers: &HeaderMap,
+    state: &ServedNetwork,
+    content_type: &'static str,
+    make: impl FnOnce() -> Result<Vec<u8>, ApiError>,
+) -> Result<Response, ApiError> {
+    let tag = etag(state);
+    let value = HeaderValue::from_str(&tag).expect("ids are header-safe");
+    if not_modified(headers, &tag) {
+        return Ok((StatusCode::NOT_MODIFIED, [(header::ETAG, value)]).into_response());
+    }
+    let kind = HeaderValue::from_static(content_type);
+    Ok((
+        StatusCode::OK,
+        [(header::ETAG, value), (header::CONTENT_TYPE, kind)],
+        make()?,
+    )
+        .into_response())
 }
 
 async fn route_not_found() -> ApiError {
@@ -449,6 +479,8 @@ pub fn app(state: AppState) -> Router {
         .merge(control::router())
         .merge(traverses::router())
         .merge(solution::router())
+        .merge(export::router())
+        .merge(contract::router())
         .fallback(route_not_found)
         .method_not_allowed_fallback(method_not_allowed)
         .layer(DefaultBodyLimit::max(settings.body_bytes))

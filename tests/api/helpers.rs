@@ -29,6 +29,34 @@ impl Answer {
     }
 }
 
+/// A raw answer: status, content type, ETag and the body as text.
+#[derive(Debug, Clone)]
+pub struct TextAnswer {
+    pub status: u16,
+    pub content_type: Option<String>,
+    pub etag: Option<String>,
+    pub text: String,
+}
+
+/// Whether an outside tool (GDAL, promtool, Prometheus) is on the PATH.
+/// Without it the test says it is skipped, unless `ISNET_TOOL_TESTS=require`
+/// (set by `.ci/run`, which installs them) makes that a failure.
+pub fn tool_available(tool: &str, package: &str) -> bool {
+    let found = std::process::Command::new(tool)
+        .arg("--version")
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if !found {
+        assert_ne!(
+            std::env::var("ISNET_TOOL_TESTS").as_deref(),
+            Ok("require"),
+            "`{tool}` is missing; .ci/run installs Debian's `{package}`"
+        );
+        eprintln!("skipped: no `{tool}` here (apt-get install {package}, as .ci/run does)");
+    }
+    found
+}
+
 impl TestApp {
     /// Starts the app on `data` (created if needed).
     pub fn start_on(data: &Path, settings: Settings) -> Self {
@@ -126,6 +154,27 @@ impl TestApp {
                 .header("If-None-Match", tag)
                 .call(),
         )
+    }
+
+    /// A GET whose body is not JSON, with `If-None-Match` when given.
+    pub fn get_text(&self, path: &str, if_none_match: Option<&str>) -> TextAnswer {
+        let mut req = self.agent.get(&self.url(path));
+        if let Some(tag) = if_none_match {
+            req = req.header("If-None-Match", tag);
+        }
+        let mut resp = req.call().expect("request went through");
+        let header = |name: &str| {
+            resp.headers()
+                .get(name)
+                .map(|v| v.to_str().unwrap().to_string())
+        };
+        let (content_type, etag) = (header("content-type"), header("etag"));
+        TextAnswer {
+            status: resp.status().as_u16(),
+            content_type,
+            etag,
+            text: resp.body_mut().read_to_string().unwrap_or_default(),
+        }
     }
 
     pub fn put(&self, path: &str, body: &Value) -> Answer {

@@ -4,6 +4,7 @@
 mod bad_input;
 mod concurrency;
 mod dashboard;
+mod exchange;
 mod helpers;
 mod ingest;
 mod openapi;
