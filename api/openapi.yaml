@@ -153,12 +153,43 @@ paths:
       description: |
         201 with the innovation test of the traverse on arrival. Posting the
         same id with an identical body again is 200 with the stored answer;
-        with a different body it is 409.
+        with a different body it is 409. The same traverse may come as CSV
+        (`Content-Type: text/csv`): a header line `station,time,lat,lon`
+        (any order and case, extra columns ignored, a UTF-8 byte order mark
+        and CRLF line ends accepted, blank rows skipped), one point a line,
+        and `id`, `direction`, `origin` in the query. The answers are those
+        of the JSON body, and re-posts compare the parsed traverse, so the
+        same traverse sent as CSV and then as JSON is the 200 re-post. A CSV
+        that does not read is 400 `invalid_csv` with `details.line` and
+        `details.column` (from 1); a validation error of a point carries its
+        CSV line in the message and in `details.line`.
+      parameters:
+        - name: id
+          in: query
+          required: false
+          description: CSV only (required there); the traverse id
+          schema: {type: string}
+        - name: direction
+          in: query
+          required: false
+          description: CSV only; derived from the end points when absent
+          schema: {type: string, enum: [NS, EW]}
+        - name: origin
+          in: query
+          required: false
+          description: CSV only; derived from the control records when absent
+          schema: {type: string, enum: [control, smoothed]}
       requestBody:
         required: true
         content:
           application/json:
             schema: {$ref: '#/components/schemas/TraverseInput'}
+          text/csv:
+            schema: {type: string}
+            example: |
+              station,time,lat,lon
+              25411,1980-06-10T14:03:00Z,49.0012345678,-98.0012345678
+              25412,1980-06-10T14:17:30Z,49.0812345678,-98.0012345678
       responses:
         '201': {$ref: '#/components/responses/TraverseAccepted'}
         '200': {$ref: '#/components/responses/TraverseAccepted'}

@@ -101,8 +101,15 @@ pub enum Command {
     /// Post a data set to a running service: network, control, then the
     /// traverses in order. Re-running skips what the server already has.
     Post {
-        /// The data set (JSON, API.md "Offline").
+        /// The data set (JSON, API.md "Offline"), or a survey as CSV
+        /// (`*.csv`: columns `traverse,direction,origin,station,time,lat,lon`,
+        /// direction and origin may be empty), whose traverses are posted in
+        /// the order they first appear.
         dataset: PathBuf,
+        /// The network of a survey CSV (default: the file's name without
+        /// `.csv`); created with the paper's model if the server lacks it.
+        #[arg(long)]
+        network: Option<String>,
         /// The service's base URL.
         #[arg(long, default_value = "http://127.0.0.1:8080")]
         url: String,
@@ -309,6 +316,53 @@ fn write_json(path: &PathBuf, value: &impl serde::Serialize) -> Result<(), Strin
     std::fs::write(path, text + "\n").map_err(|e| format!("cannot write {}: {e}", path.display()))
 }
 
+/// `isnet post SURVEY.csv`: the survey's traverses to `network` (or the
+/// file's stem).
+fn post_survey_csv(
+    path: &std::path::Path,
+    network: Option<String>,
+    url: &str,
+    quiet: bool,
+    token: Option<&str>,
+) -> ExitCode {
+    let bytes = match std::fs::read(path) {
+        Ok(b) => b,
+        Err(e) => {
+            eprintln!("isnet: cannot read {}: {e}", path.display());
+            return ExitCode::from(2);
+        }
+    };
+    let survey = match crate::csv_in::parse_survey(&bytes) {
+        Ok(s) => s,
+        Err(e) => {
+            eprintln!("isnet: {}: {e}", path.display());
+            return ExitCode::from(2);
+        }
+    };
+    let Some(network) = network.or_else(|| {
+        path.file_stem()
+            .and_then(|s| s.to_str())
+            .map(str::to_string)
+    }) else {
+        eprintln!("isnet: give the survey's network with --network");
+        return ExitCode::from(2);
+    };
+    let traverses: Vec<_> = survey.into_iter().map(|t| t.traverse).collect();
+    match crate::client::post_survey(&traverses, &network, url, quiet, token) {
+        Ok(s) => {
+            eprintln!(
+                "isnet: {} traverses posted, {} already there",
+                s.posted, s.skipped
+            );
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("isnet: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
 /// Runs a parsed command line; the exit code is 2 for bad input.
 pub fn run(cli: Cli) -> ExitCode {
     crate::heap::release_large_blocks();
@@ -404,6 +458,7 @@ pub fn run(cli: Cli) -> ExitCode {
         }
         Command::Post {
             dataset,
+            network,
             url,
             quiet,
             token_file,
@@ -412,6 +467,16 @@ pub fn run(cli: Cli) -> ExitCode {
                 Ok(t) => t,
                 Err(code) => return code,
             };
+            let is_csv = dataset
+                .extension()
+                .is_some_and(|e| e.eq_ignore_ascii_case("csv"));
+            if is_csv {
+                return post_survey_csv(&dataset, network, &url, quiet, token.as_deref());
+            }
+            if network.is_some() {
+                eprintln!("isnet: --network is for a survey CSV; a data set names its network");
+                return ExitCode::from(2);
+            }
             let text = match std::fs::read_to_string(&dataset) {
                 Ok(t) => t,
                 Err(e) => {

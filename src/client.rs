@@ -1,9 +1,11 @@
 //! `isnet post`: the field client. Puts the network and its control, then
 //! posts the traverses in order with a progress bar, stopping at the first
-//! error with the server's message. Re-running after an interruption skips
+//! error with the server's message. A survey CSV (traverses only) goes to
+//! an existing network, or to a new one with the paper's model. Re-running after an interruption skips
 //! what the server already has (identical re-posts answer 200).
 
 use crate::dataset::Dataset;
+use crate::model::TraverseInput;
 use indicatif::{ProgressBar, ProgressStyle};
 use serde_json::{Value, json};
 
@@ -75,21 +77,89 @@ pub fn post(
         &format!("{base}/v1/networks/{net}"),
         &json!({ "model": model }),
     )?;
+    summary.control = put_control(&agent, base, dataset, token)?;
+    post_traverses(
+        &agent,
+        base,
+        net,
+        &dataset.traverses,
+        quiet,
+        token,
+        &mut summary,
+    )?;
+    Ok(summary)
+}
+
+/// Posts a survey read from CSV (the traverses only, see
+/// [`crate::csv_in::parse_survey`]) to network `network`, which is created
+/// with the paper's model if the server does not have it yet (an existing
+/// network keeps its own model and control).
+pub fn post_survey(
+    traverses: &[TraverseInput],
+    network: &str,
+    base: &str,
+    quiet: bool,
+    token: Option<&str>,
+) -> Result<PostSummary, String> {
+    let agent = agent();
+    let base = base.trim_end_matches('/');
+    let url = format!("{base}/v1/networks/{network}");
+    let mut req = agent.get(&url);
+    if let Some(t) = token {
+        req = req.header("Authorization", &format!("Bearer {t}"));
+    }
+    let status = req
+        .call()
+        .map_err(|e| format!("GET {url}: {e}"))?
+        .status()
+        .as_u16();
+    match status {
+        200 => {}
+        404 => {
+            send(&agent, token, "PUT", &url, &json!({}))?;
+        }
+        other => return Err(format!("GET {url}: {other}")),
+    }
+    let mut summary = PostSummary::default();
+    post_traverses(&agent, base, network, traverses, quiet, token, &mut summary)?;
+    Ok(summary)
+}
+
+fn put_control(
+    agent: &ureq::Agent,
+    base: &str,
+    dataset: &Dataset,
+    token: Option<&str>,
+) -> Result<usize, String> {
+    let net = &dataset.network;
     for c in &dataset.control {
         let body = serde_json::to_value(c.body()).expect("control serializes");
         send(
-            &agent,
+            agent,
             token,
             "PUT",
             &format!("{base}/v1/networks/{net}/control/{}", c.station),
             &body,
         )?;
-        summary.control += 1;
     }
+    Ok(dataset.control.len())
+}
+
+/// Posts `traverses` to network `net` in order with the progress bar,
+/// counting in `summary` what the server took (201) and already had (200).
+fn post_traverses(
+    agent: &ureq::Agent,
+    base: &str,
+    net: &str,
+    traverses: &[TraverseInput],
+    quiet: bool,
+    token: Option<&str>,
+    summary: &mut PostSummary,
+) -> Result<(), String> {
     let bar = if quiet {
         ProgressBar::hidden()
     } else {
-        ProgressBar::new(dataset.traverses.len() as u64)
+        ProgressBar::new(traverses.len() as u64)
     };
     bar.set_style(
         ProgressStyle::with_template(
@@ -99,10 +169,10 @@ pub fn post(
         .progress_chars("=> "),
     );
     bar.set_message("posting");
-    for t in &dataset.traverses {
+    for t in traverses {
         let body = serde_json::to_value(t).expect("traverse serializes");
         let (status, answer) = send(
-            &agent,
+            agent,
             token,
             "POST",
             &format!("{base}/v1/networks/{net}/traverses"),
@@ -126,5 +196,5 @@ pub fn post(
         bar.inc(1);
     }
     bar.finish_and_clear();
-    Ok(summary)
+    Ok(())
 }

@@ -29,6 +29,7 @@
 //!   the wire contract shows them.
 //! - [`stats`]: chi-square tests.
 //! - [`dataset`]: the offline data set format and `isnet adjust`.
+//! - [`csv_in`]: traverses and whole surveys from CSV.
 //! - [`export`]: the solution as GeoJSON (for GIS) and as a station CSV.
 //! - [`simulate`]: area surveys with known truth.
 //! - [`diagnostics`]: the Helmert fit of check points and the single-traverse
@@ -53,6 +54,7 @@ pub mod batch;
 pub mod blocked;
 pub mod cli;
 pub mod client;
+pub mod csv_in;
 pub mod dataset;
 pub mod diagnostics;
 pub mod error;

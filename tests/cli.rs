@@ -155,3 +155,157 @@ fn adjust_writes_geojson_and_csv_of_the_same_solution() {
         .unwrap();
     assert_eq!(out.status.code(), Some(2));
 }
+
+/// A data set's traverses as a survey CSV, written with `format!` (shortest
+/// round-trip doubles), with the direction and origin on the first row of
+/// each traverse only, as a crew would fill them in.
+fn survey_csv(ds: &isnet::dataset::Dataset) -> String {
+    let word = |v: serde_json::Value| v.as_str().unwrap_or_default().to_string();
+    let mut out = String::from("traverse,direction,origin,station,time,lat,lon\n");
+    for t in &ds.traverses {
+        for (k, p) in t.points.iter().enumerate() {
+            let (d, o) = if k == 0 {
+                (
+                    t.direction.map(|d| word(serde_json::to_value(d).unwrap())),
+                    t.origin.map(|o| word(serde_json::to_value(o).unwrap())),
+                )
+            } else {
+                (None, None)
+            };
+            out.push_str(&format!(
+                "{},{},{},{},{},{},{}\n",
+                t.id,
+                d.unwrap_or_default(),
+                o.unwrap_or_default(),
+                p.station,
+                p.time,
+                p.lat,
+                p.lon
+            ));
+        }
+    }
+    out
+}
+
+#[test]
+fn post_takes_a_whole_survey_as_csv() {
+    let text = std::fs::read_to_string("fixtures/small.json").unwrap();
+    let ds = isnet::dataset::Dataset::from_json(&text).unwrap();
+    let (dir_json, dir_csv) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+    let (json_server, json_url) = common::start_binary(dir_json.path());
+    let (csv_server, csv_url) = common::start_binary(dir_csv.path());
+    let _servers = (Killed(json_server), Killed(csv_server));
+    let post = |args: &[&str], url: &str| {
+        isnet()
+            .arg("post")
+            .args(args)
+            .args(["--url", url, "-q"])
+            .output()
+            .unwrap()
+    };
+    let out = post(&["fixtures/small.json"], &json_url);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    // The CSV server gets the network and control from a data set without
+    // traverses, then the traverses from the survey CSV.
+    let mut bare = ds.clone();
+    bare.traverses.clear();
+    let bare_path = dir_csv.path().join("bare.json");
+    std::fs::write(&bare_path, serde_json::to_string(&bare).unwrap()).unwrap();
+    let out = post(&[bare_path.to_str().unwrap()], &csv_url);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let survey = dir_csv.path().join("survey.csv");
+    std::fs::write(&survey, survey_csv(&ds)).unwrap();
+    let survey = survey.to_str().unwrap();
+    let out = post(&[survey, "--network", &ds.network], &csv_url);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    assert!(
+        stderr.contains("3 traverses posted, 0 already there"),
+        "{stderr}"
+    );
+    let agent = common::agent();
+    let read = |url: &str, path: &str| {
+        agent
+            .get(format!("{url}/v1/networks/{}{path}", ds.network))
+            .call()
+            .unwrap()
+            .body_mut()
+            .read_to_string()
+            .unwrap()
+    };
+    // Bit for bit: the text of the stations and of each traverse.
+    assert_eq!(read(&json_url, "/stations"), read(&csv_url, "/stations"));
+    for t in &ds.traverses {
+        let path = format!("/traverses/{}", t.id);
+        assert_eq!(read(&json_url, &path), read(&csv_url, &path));
+    }
+    // A re-run skips what the server has.
+    let out = post(&[survey, "--network", &ds.network], &csv_url);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        stderr.contains("0 traverses posted, 3 already there"),
+        "{stderr}"
+    );
+
+    // Without --network the file's name is the network, created with the
+    // paper's model.
+    let fresh = dir_csv.path().join("fresh.csv");
+    std::fs::write(&fresh, survey_csv(&ds)).unwrap();
+    let out = post(&[fresh.to_str().unwrap()], &csv_url);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let fresh_quality: serde_json::Value = serde_json::from_str(
+        &agent
+            .get(format!("{csv_url}/v1/networks/fresh/quality"))
+            .call()
+            .unwrap()
+            .body_mut()
+            .read_to_string()
+            .unwrap(),
+    )
+    .unwrap();
+    assert_eq!(fresh_quality["traverses"], 3);
+
+    // A survey that does not read names its line and column, and posts
+    // nothing.
+    let broken = dir_csv.path().join("broken.csv");
+    let text = survey_csv(&ds).replacen(",49", ",4 9", 1);
+    let line = 1 + text.lines().position(|l| l.contains(",4 9")).unwrap();
+    std::fs::write(&broken, &text).unwrap();
+    let out = post(&[broken.to_str().unwrap()], &csv_url);
+    assert_eq!(out.status.code(), Some(2));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        stderr.contains(&format!("line {line}, column 6 (`lat`)")),
+        "{stderr}"
+    );
+    let networks = agent
+        .get(format!("{csv_url}/v1/networks"))
+        .call()
+        .unwrap()
+        .body_mut()
+        .read_to_string()
+        .unwrap();
+    assert!(!networks.contains("\"broken\""), "{networks}");
+}
+
+/// A server child that is killed when the test ends, panics included.
+struct Killed(std::process::Child);
+
+impl Drop for Killed {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}

@@ -146,22 +146,30 @@ where
     type Rejection = ApiError;
 
     async fn from_request(req: Request, state: &S) -> Result<Self, Self::Rejection> {
-        let bytes =
-            axum::body::Bytes::from_request(req, state)
-                .await
-                .map_err(|e: BytesRejection| {
-                    if e.status() == StatusCode::PAYLOAD_TOO_LARGE {
-                        ApiError::new(
-                            StatusCode::PAYLOAD_TOO_LARGE,
-                            "payload_too_large",
-                            "the request body is over the size limit",
-                        )
-                    } else {
-                        ApiError::new(StatusCode::BAD_REQUEST, "unreadable_body", e.body_text())
-                    }
-                })?;
+        let bytes = read_body(req, state).await?;
         parse_body(&bytes).map(AppJson)
     }
+}
+
+/// The body's bytes, a body over the limit answering 413 and an unreadable
+/// one 400, in the error shape.
+pub async fn read_body<S: Send + Sync>(
+    req: Request,
+    state: &S,
+) -> Result<axum::body::Bytes, ApiError> {
+    axum::body::Bytes::from_request(req, state)
+        .await
+        .map_err(|e: BytesRejection| {
+            if e.status() == StatusCode::PAYLOAD_TOO_LARGE {
+                ApiError::new(
+                    StatusCode::PAYLOAD_TOO_LARGE,
+                    "payload_too_large",
+                    "the request body is over the size limit",
+                )
+            } else {
+                ApiError::new(StatusCode::BAD_REQUEST, "unreadable_body", e.body_text())
+            }
+        })
 }
 
 /// Parses a JSON body, an empty body reading as `{}`.

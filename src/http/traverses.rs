@@ -1,15 +1,21 @@
-//! `POST/GET /v1/networks/{network}/traverses` and one traverse.
+//! `POST/GET /v1/networks/{network}/traverses` and one traverse. A posted
+//! traverse is JSON, or CSV points with the id, direction and origin in the
+//! query (`Content-Type: text/csv`); either way it is the same
+//! [`TraverseInput`], validated and compared for re-posts alike.
 
+use super::error::read_body;
 use super::{ApiError, AppJson, AppPath, AppState, etag, tagged};
+use crate::csv_in::{parse_direction, parse_origin, parse_points};
 use crate::error::AdjustmentError;
 use crate::model::{Traverse, TraverseInput};
 use crate::store::JournalEntry;
 use crate::views;
-use axum::extract::State;
+use axum::extract::{FromRequest, Query, Request, State};
 use axum::http::{HeaderMap, StatusCode, header};
 use axum::response::{IntoResponse, Response};
 use axum::routing::get;
 use axum::{Json, Router};
+use serde::Deserialize;
 use serde_json::json;
 use std::time::Instant;
 
@@ -32,11 +38,128 @@ fn conflict(id: &str) -> ApiError {
     .with_details(json!({"traverse": id}))
 }
 
-#[tracing::instrument(skip(state, body), fields(traverse = %body.id, points = body.points.len()))]
+/// Query of a CSV traverse: what the JSON body's other fields carry.
+#[derive(Debug, Deserialize)]
+struct CsvQuery {
+    /// The traverse id.
+    id: Option<String>,
+    /// `NS` or `EW`; derived when absent.
+    direction: Option<String>,
+    /// `control` or `smoothed`; derived when absent.
+    origin: Option<String>,
+}
+
+/// A posted traverse, from a JSON body or (with `Content-Type: text/csv`)
+/// from CSV points and the query; with the CSV line of each point, so that
+/// a validation error can say where it is.
+struct TraverseBody {
+    input: TraverseInput,
+    csv_lines: Option<Vec<u64>>,
+}
+
+fn is_csv(headers: &HeaderMap) -> bool {
+    headers
+        .get(header::CONTENT_TYPE)
+        .and_then(|v| v.to_str().ok())
+        .and_then(|v| v.split(';').next())
+        .is_some_and(|m| m.trim().eq_ignore_ascii_case("text/csv"))
+}
+
+fn bad_query(message: String, details: serde_json::Value) -> ApiError {
+    ApiError::new(StatusCode::BAD_REQUEST, "invalid_query", message).with_details(details)
+}
+
+impl<S: Send + Sync> FromRequest<S> for TraverseBody {
+    type Rejection = ApiError;
+
+    async fn from_request(req: Request, state: &S) -> Result<Self, Self::Rejection> {
+        if !is_csv(req.headers()) {
+            let AppJson(input) = AppJson::<TraverseInput>::from_request(req, state).await?;
+            return Ok(Self {
+                input,
+                csv_lines: None,
+            });
+        }
+        let Query(query) = Query::<CsvQuery>::try_from_uri(req.uri())
+            .map_err(|e| bad_query(format!("the query does not parse: {e}"), json!({})))?;
+        let bytes = read_body(req, state).await?;
+        let Some(id) = query.id else {
+            return Err(ApiError::new(
+                StatusCode::BAD_REQUEST,
+                "missing_id",
+                "a CSV traverse takes its id from the query: ?id=R03-D[&direction=NS][&origin=control]",
+            ));
+        };
+        let direction = match query.direction.as_deref() {
+            None | Some("") => None,
+            Some(d) => Some(parse_direction(d).ok_or_else(|| {
+                bad_query(
+                    format!("direction must be NS or EW, not `{d}`"),
+                    json!({"direction": d}),
+                )
+            })?),
+        };
+        let origin = match query.origin.as_deref() {
+            None | Some("") => None,
+            Some(o) => Some(parse_origin(o).ok_or_else(|| {
+                bad_query(
+                    format!("origin must be control or smoothed, not `{o}`"),
+                    json!({"origin": o}),
+                )
+            })?),
+        };
+        let (points, lines) = parse_points(&bytes).map_err(|e| {
+            ApiError::new(StatusCode::BAD_REQUEST, "invalid_csv", e.to_string())
+                .with_details(json!({"line": e.line(), "column": e.column()}))
+        })?;
+        Ok(Self {
+            input: TraverseInput {
+                id,
+                direction,
+                origin,
+                points,
+            },
+            csv_lines: Some(lines),
+        })
+    }
+}
+
+/// A validation error of a CSV traverse with the line of the point it is
+/// about (the engine names points by index: `point 3: ...`).
+fn on_csv_line(error: ApiError, lines: Option<&[u64]>) -> ApiError {
+    let Some(lines) = lines else { return error };
+    let point = error
+        .message
+        .split_once("point ")
+        .and_then(|(_, rest)| rest.split_once(':'))
+        .and_then(|(n, _)| n.parse::<usize>().ok());
+    let Some(line) = point.and_then(|i| lines.get(i)) else {
+        return error;
+    };
+    let mut error = error;
+    error.message = format!("CSV line {line}: {}", error.message);
+    if let serde_json::Value::Object(map) = &mut error.details {
+        map.insert("line".into(), json!(line));
+    }
+    error
+}
+
+#[tracing::instrument(skip(state, body), fields(traverse = %body.input.id, points = body.input.points.len()))]
 async fn post(
     State(state): State<AppState>,
     AppPath(network): AppPath<String>,
-    AppJson(body): AppJson<TraverseInput>,
+    body: TraverseBody,
+) -> Result<Response, ApiError> {
+    let lines = body.csv_lines;
+    post_traverse(state, network, body.input)
+        .await
+        .map_err(|e| on_csv_line(e, lines.as_deref()))
+}
+
+async fn post_traverse(
+    state: AppState,
+    network: String,
+    body: TraverseInput,
 ) -> Result<Response, ApiError> {
     let max = state.settings().max_points;
     if body.points.len() > max {

@@ -177,6 +177,16 @@ impl TestApp {
         }
     }
 
+    /// Sends `body` with the given content type (CSV traverses).
+    pub fn send_typed(&self, path: &str, content_type: &str, body: &[u8]) -> Answer {
+        Self::answer(
+            self.agent
+                .post(&self.url(path))
+                .header("Content-Type", content_type)
+                .send(body),
+        )
+    }
+
     pub fn put(&self, path: &str, body: &Value) -> Answer {
         Self::answer(self.agent.put(&self.url(path)).send_json(body))
     }

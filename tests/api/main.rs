@@ -3,6 +3,7 @@
 
 mod bad_input;
 mod concurrency;
+mod csv_in;
 mod dashboard;
 mod exchange;
 mod helpers;
