@@ -5,7 +5,8 @@ info:
   description: |
     Rigorous, self-calibrating sequential network adjustment of inertial
     surveys (Hannah & Mueller 1981). This document describes the wire contract
-    of shared/API.md exactly, plus `GET .../control/{station}`.
+    of shared/API.md exactly, plus `GET .../control/{station}`. It is served
+    at `GET /openapi.yaml`.
     Units are in every field name that has one. Coordinates are decimal
     degrees (east longitude positive). Parameter names are
     `station/<id>/lat|lon` and `traverse/<id>/<scale_lat|scale_lon|misalignment_n|misalignment_e|schuler_amplitude>`;
@@ -413,6 +414,27 @@ paths:
           content:
             application/yaml:
               schema: {type: string}
+  /metrics:
+    get:
+      summary: Prometheus text exposition (docs/monitoring.md)
+      description: |
+        Per network (label `network`) the quality summary as gauges:
+        `isnet_revision`, `isnet_traverses`, `isnet_stations`, `isnet_dof`,
+        `isnet_vtpv`, `isnet_sigma0_squared` (absent without redundancy),
+        `isnet_global_test_passed` (1 or 0), `isnet_max_abs_w` (absent when
+        nothing is controlled), `isnet_max_station_sigma_meters`,
+        `isnet_last_innovation_p_value` (the latest traverse still in the
+        network). For the service, `isnet_http_requests_total` and the
+        histogram `isnet_http_request_duration_seconds`, both by `method`,
+        `route` (the route template of this document, `unmatched` for no
+        route) and `status`. Open like every read unless `--protect-reads`.
+      responses:
+        '200':
+          description: The exposition
+          content:
+            text/plain:
+              schema: {type: string}
+        '401': {$ref: '#/components/responses/Error'}
 components:
   parameters:
     network:

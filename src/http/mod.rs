@@ -14,6 +14,7 @@ pub mod control;
 pub mod dashboard;
 pub mod error;
 pub mod export;
+pub mod metrics;
 pub mod networks;
 pub mod solution;
 pub mod traverses;
@@ -58,6 +59,7 @@ pub const ROUTES: &[(&str, &str)] = &[
     ("POST", "/v1/networks/{network}/solve"),
     ("GET", "/v1/networks/{network}/export"),
     ("GET", "/openapi.yaml"),
+    ("GET", "/metrics"),
 ];
 
 /// Server-wide settings: request and resource limits, and the engine every
@@ -133,6 +135,8 @@ struct Shared {
     create: Arc<tokio::sync::Mutex<()>>,
     settings: Settings,
     access: auth::Access,
+    /// The request counter and latency histogram of `GET /metrics`.
+    metrics: metrics::Metrics,
 }
 
 /// Application state. Cloning is shallow: every clone shares one store and
@@ -201,8 +205,14 @@ impl AppState {
                 create: Arc::new(tokio::sync::Mutex::new(())),
                 settings,
                 access,
+                metrics: metrics::Metrics::new(),
             }),
         })
+    }
+
+    /// The service's request metrics.
+    pub fn metrics(&self) -> &metrics::Metrics {
+        &self.shared.metrics
     }
 
     /// The settings in force.
@@ -470,7 +480,8 @@ async fn time_limit(
 }
 
 /// The service's router: every resource module's routes, the error-shaped
-/// fallbacks, the body limit, the request timeout and request tracing.
+/// fallbacks, the body limit, the request timeout, request tracing and the
+/// request metrics (outermost, so that they count 401s and 408s too).
 pub fn app(state: AppState) -> Router {
     let settings = *state.settings();
     Router::new()
@@ -481,6 +492,7 @@ pub fn app(state: AppState) -> Router {
         .merge(solution::router())
         .merge(export::router())
         .merge(contract::router())
+        .merge(metrics::router())
         .fallback(route_not_found)
         .method_not_allowed_fallback(method_not_allowed)
         .layer(DefaultBodyLimit::max(settings.body_bytes))
@@ -493,5 +505,9 @@ pub fn app(state: AppState) -> Router {
             auth::require_token,
         ))
         .layer(crate::telemetry::trace_layer())
+        .layer(axum::middleware::from_fn_with_state(
+            state.clone(),
+            metrics::track,
+        ))
         .with_state(state)
 }

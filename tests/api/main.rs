@@ -8,6 +8,7 @@ mod dashboard;
 mod exchange;
 mod helpers;
 mod ingest;
+mod monitoring;
 mod openapi;
 mod robustness;
 mod security;
