@@ -413,7 +413,7 @@ paths:
           description: The contract
           content:
             application/yaml:
-              schema: {type: string}
+              schema: {type: object, description: 'this OpenAPI document'}
   /metrics:
     get:
       summary: Prometheus text exposition (docs/monitoring.md)
