@@ -347,8 +347,7 @@ fn post_survey_csv(
         eprintln!("isnet: give the survey's network with --network");
         return ExitCode::from(2);
     };
-    let traverses: Vec<_> = survey.into_iter().map(|t| t.traverse).collect();
-    match crate::client::post_survey(&traverses, &network, url, quiet, token) {
+    match crate::client::post_survey(&survey, &network, url, quiet, token) {
         Ok(s) => {
             eprintln!(
                 "isnet: {} traverses posted, {} already there",

@@ -4,6 +4,7 @@
 //! an existing network, or to a new one with the paper's model. Re-running after an interruption skips
 //! what the server already has (identical re-posts answer 200).
 
+use crate::csv_in::SurveyTraverse;
 use crate::dataset::Dataset;
 use crate::model::TraverseInput;
 use indicatif::{ProgressBar, ProgressStyle};
@@ -78,15 +79,13 @@ pub fn post(
         &json!({ "model": model }),
     )?;
     summary.control = put_control(&agent, base, dataset, token)?;
-    post_traverses(
-        &agent,
+    let to = Destination {
+        agent: &agent,
         base,
-        net,
-        &dataset.traverses,
-        quiet,
+        network: net,
         token,
-        &mut summary,
-    )?;
+    };
+    post_traverses(&to, &dataset.traverses, &[], quiet, &mut summary)?;
     Ok(summary)
 }
 
@@ -95,7 +94,7 @@ pub fn post(
 /// with the paper's model if the server does not have it yet (an existing
 /// network keeps its own model and control).
 pub fn post_survey(
-    traverses: &[TraverseInput],
+    survey: &[SurveyTraverse],
     network: &str,
     base: &str,
     quiet: bool,
@@ -121,7 +120,15 @@ pub fn post_survey(
         other => return Err(format!("GET {url}: {other}")),
     }
     let mut summary = PostSummary::default();
-    post_traverses(&agent, base, network, traverses, quiet, token, &mut summary)?;
+    let traverses: Vec<TraverseInput> = survey.iter().map(|t| t.traverse.clone()).collect();
+    let lines: Vec<&[u64]> = survey.iter().map(|t| t.lines.as_slice()).collect();
+    let to = Destination {
+        agent: &agent,
+        base,
+        network,
+        token,
+    };
+    post_traverses(&to, &traverses, &lines, quiet, &mut summary)?;
     Ok(summary)
 }
 
@@ -145,17 +152,35 @@ fn put_control(
     Ok(dataset.control.len())
 }
 
-/// Posts `traverses` to network `net` in order with the progress bar,
-/// counting in `summary` what the server took (201) and already had (200).
+/// Where traverses go.
+struct Destination<'a> {
+    /// The HTTP client.
+    agent: &'a ureq::Agent,
+    /// The server's base URL, without a trailing slash.
+    base: &'a str,
+    /// The network.
+    network: &'a str,
+    /// The bearer token, if the server wants one.
+    token: Option<&'a str>,
+}
+
+/// Posts `traverses` in order with the progress bar, counting in `summary`
+/// what the server took (201) and already had (200). `lines` (empty for a
+/// JSON data set) gives the CSV line of each traverse's points, so that the
+/// server's complaint about a point says where it is in the file.
 fn post_traverses(
-    agent: &ureq::Agent,
-    base: &str,
-    net: &str,
+    to: &Destination,
     traverses: &[TraverseInput],
+    lines: &[&[u64]],
     quiet: bool,
-    token: Option<&str>,
     summary: &mut PostSummary,
 ) -> Result<(), String> {
+    let Destination {
+        agent,
+        base,
+        network: net,
+        token,
+    } = *to;
     let bar = if quiet {
         ProgressBar::hidden()
     } else {
@@ -169,7 +194,7 @@ fn post_traverses(
         .progress_chars("=> "),
     );
     bar.set_message("posting");
-    for t in traverses {
+    for (k, t) in traverses.iter().enumerate() {
         let body = serde_json::to_value(t).expect("traverse serializes");
         let (status, answer) = send(
             agent,
@@ -178,7 +203,17 @@ fn post_traverses(
             &format!("{base}/v1/networks/{net}/traverses"),
             &body,
         )
-        .inspect_err(|_| bar.abandon())?;
+        .map_err(|e| {
+            bar.abandon();
+            let line = lines
+                .get(k)
+                .zip(crate::csv_in::point_index(&e))
+                .and_then(|(lines, i)| lines.get(i));
+            match line {
+                Some(l) => format!("{e} (CSV line {l})"),
+                None => e,
+            }
+        })?;
         if status == 201 {
             summary.posted += 1;
             if answer["innovation"]["passed"] == false {

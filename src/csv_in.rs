@@ -362,6 +362,15 @@ pub fn parse_survey(bytes: &[u8]) -> Result<Vec<SurveyTraverse>, CsvError> {
     Ok(out)
 }
 
+/// The point a validation message is about: the engine names points by
+/// their index (`point 3: time ... does not come after ...`), which a CSV
+/// maps to a line.
+pub fn point_index(message: &str) -> Option<usize> {
+    let (_, rest) = message.split_once("point ")?;
+    let (n, _) = rest.split_once(':')?;
+    n.parse().ok()
+}
+
 /// A traverse as CSV (`station,time,lat,lon`), floats in their shortest
 /// round-trip form: what a crew would post, and what the tests post.
 pub fn traverse_csv(points: &[PointInput]) -> String {

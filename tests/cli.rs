@@ -298,6 +298,21 @@ fn post_takes_a_whole_survey_as_csv() {
         .read_to_string()
         .unwrap();
     assert!(!networks.contains("\"broken\""), "{networks}");
+
+    // A point the server rejects is reported with its line in the file.
+    let backwards = dir_csv.path().join("backwards.csv");
+    let mut lines: Vec<String> = survey_csv(&ds).lines().map(String::from).collect();
+    let mut fields: Vec<String> = lines[2].split(',').map(String::from).collect();
+    fields[4] = "1970-01-01T00:00:00Z".into();
+    lines[2] = fields.join(",");
+    std::fs::write(&backwards, lines.join("\n") + "\n").unwrap();
+    let out = post(&[backwards.to_str().unwrap()], &csv_url);
+    assert_eq!(out.status.code(), Some(1));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        stderr.contains("invalid_traverse") && stderr.contains("(CSV line 3)"),
+        "{stderr}"
+    );
 }
 
 /// A server child that is killed when the test ends, panics included.

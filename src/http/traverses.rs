@@ -5,7 +5,7 @@
 
 use super::error::read_body;
 use super::{ApiError, AppJson, AppPath, AppState, etag, tagged};
-use crate::csv_in::{parse_direction, parse_origin, parse_points};
+use crate::csv_in::{parse_direction, parse_origin, parse_points, point_index};
 use crate::error::AdjustmentError;
 use crate::model::{Traverse, TraverseInput};
 use crate::store::JournalEntry;
@@ -80,9 +80,12 @@ impl<S: Send + Sync> FromRequest<S> for TraverseBody {
                 csv_lines: None,
             });
         }
-        let Query(query) = Query::<CsvQuery>::try_from_uri(req.uri())
-            .map_err(|e| bad_query(format!("the query does not parse: {e}"), json!({})))?;
+        // The body is read before any answer, so that a rejection never
+        // leaves request bytes unread on the connection.
+        let query = Query::<CsvQuery>::try_from_uri(req.uri());
         let bytes = read_body(req, state).await?;
+        let Query(query) =
+            query.map_err(|e| bad_query(format!("the query does not parse: {e}"), json!({})))?;
         let Some(id) = query.id else {
             return Err(ApiError::new(
                 StatusCode::BAD_REQUEST,
@@ -128,12 +131,7 @@ impl<S: Send + Sync> FromRequest<S> for TraverseBody {
 /// about (the engine names points by index: `point 3: ...`).
 fn on_csv_line(error: ApiError, lines: Option<&[u64]>) -> ApiError {
     let Some(lines) = lines else { return error };
-    let point = error
-        .message
-        .split_once("point ")
-        .and_then(|(_, rest)| rest.split_once(':'))
-        .and_then(|(n, _)| n.parse::<usize>().ok());
-    let Some(line) = point.and_then(|i| lines.get(i)) else {
+    let Some(line) = point_index(&error.message).and_then(|i| lines.get(i)) else {
         return error;
     };
     let mut error = error;
