@@ -71,6 +71,11 @@ pub async fn require_token(State(state): State<AppState>, req: Request, next: Ne
     if constant_time_eq(given.as_bytes(), token.as_bytes()) {
         return next.run(req).await;
     }
+    // Read the body (up to the body limit) before answering: a connection
+    // closed with request bytes still unread is reset, and the client can
+    // lose the 401 it was sent.
+    let limit = state.settings().body_bytes;
+    let _ = axum::body::to_bytes(req.into_body(), limit).await;
     let mut resp = ApiError::new(
         StatusCode::UNAUTHORIZED,
         "unauthorized",
