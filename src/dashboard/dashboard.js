@@ -4,7 +4,9 @@
 
 const SVG = "http://www.w3.org/2000/svg";
 const POLL_MS = 2000;
-const state = { network: null, etag: null, revision: null, stations: [], byId: new Map(), selected: null };
+// view: the map's viewBox (zoom and pan); zoomed: the user chose it;
+// map: the projection and scales of the last drawn map.
+const state = { network: null, etag: null, revision: null, stations: [], byId: new Map(), selected: null, view: null, zoomed: false, map: null, dragged: false };
 
 function el(name, attrs = {}, parent = null) {
   const e = document.createElementNS(SVG, name);
@@ -43,6 +45,12 @@ function projection(stations, width) {
   return { width, height, mPerPx, xy: (lat, lon) => [margin + (lon - lon0) * cos * k, margin + (lat1 - lat) * k] };
 }
 
+// Level of detail: a network of this many stations or more is drawn as runs
+// and a colour field of station sigma until the view holds fewer than this
+// many stations; smaller networks always draw every station.
+const LOD_LIMIT = 2000;
+const FIELD_COLUMNS = 64;
+
 function drawMap(stations, traverses, checkpoints) {
   const svg = document.getElementById("map");
   svg.replaceChildren();
@@ -52,59 +60,36 @@ function drawMap(stations, traverses, checkpoints) {
     return;
   }
   const p = projection(stations, 1000);
-  svg.setAttribute("viewBox", `0 0 ${p.width} ${p.height}`);
+  const full = { x: 0, y: 0, w: p.width, h: p.height };
+  // A view the user chose survives redraws; otherwise the map shows all of
+  // the (possibly grown) network.
+  if (!state.view || !state.zoomed) state.view = { ...full };
+  const defs = el("defs", {}, svg);
+  const marker = el("marker", { id: "arrow", viewBox: "0 0 10 10", refX: 9, refY: 5, markerWidth: 6, markerHeight: 6, orient: "auto-start-reverse" }, defs);
+  el("path", { d: "M 0 0 L 10 5 L 0 10 z", fill: "var(--check)" }, marker);
+  el("g", { id: "field" }, svg);
   const gTrav = el("g", { id: "traverses" }, svg);
-  const gEll = el("g", { id: "ellipses" }, svg);
-  const gVec = el("g", { id: "vectors" }, svg);
-  const gSta = el("g", { id: "stations" }, svg);
+  el("g", { id: "ellipses" }, svg);
+  el("g", { id: "vectors" }, svg);
+  el("g", { id: "stations" }, svg);
 
   for (const t of traverses) {
     const pts = t.stations.map(id => state.byId.get(id)).filter(Boolean).map(s => p.xy(s.lat, s.lon).map(v => v.toFixed(1)).join(","));
     const line = el("polyline", { points: pts.join(" "), class: "traverse", stroke: t.direction === "NS" ? "var(--ns)" : "var(--ew)", "data-traverse": t.id }, gTrav);
     el("title", {}, line).textContent = `${t.id} (${t.direction}, ${t.innovation.passed ? "innovation passed" : "innovation FAILED"})`;
-    line.addEventListener("click", () => showTraverse(t.id));
+    line.addEventListener("click", () => { if (!state.dragged) showTraverse(t.id); });
   }
 
   // Ellipses exaggerated so the largest is about 14 px across its semi-major axis.
   const maxAxis = Math.max(...stations.map(s => s.ellipse.semi_major_m), 1e-6);
   const exaggeration = niceNumber((14 * p.mPerPx) / maxAxis);
-  for (const s of stations) {
-    const [x, y] = p.xy(s.lat, s.lon);
-    const rx = (s.ellipse.semi_major_m * exaggeration) / p.mPerPx, ry = (s.ellipse.semi_minor_m * exaggeration) / p.mPerPx;
-    el("ellipse", { cx: x, cy: y, rx, ry, fill: "none", stroke: "var(--ellipse)", "stroke-width": 1, transform: `rotate(${s.ellipse.azimuth_deg - 90} ${x} ${y})` }, gEll);
-  }
-
   // Check-point residual vectors (published minus adjusted), like the paper's Fig. 3.
   const maxVec = Math.max(...checkpoints.points.map(c => Math.hypot(c.d_north_m, c.d_east_m)), 1e-6);
   const vecScale = 60 / maxVec; // px per metre
-  for (const c of checkpoints.points) {
-    const s = state.byId.get(c.station);
-    if (!s) continue;
-    const [x, y] = p.xy(s.lat, s.lon);
-    const x1 = x + c.d_east_m * vecScale, y1 = y - c.d_north_m * vecScale;
-    el("line", { x1: x, y1: y, x2: x1, y2: y1, stroke: "var(--check)", "stroke-width": 2, "marker-end": "url(#arrow)" }, gVec);
-  }
-  const defs = el("defs", {}, svg);
-  const marker = el("marker", { id: "arrow", viewBox: "0 0 10 10", refX: 9, refY: 5, markerWidth: 6, markerHeight: 6, orient: "auto-start-reverse" }, defs);
-  el("path", { d: "M 0 0 L 10 5 L 0 10 z", fill: "var(--check)" }, marker);
-
-  for (const s of stations) {
-    const [x, y] = p.xy(s.lat, s.lon);
-    const role = s.control ? s.control.role : null;
-    let mark;
-    if (role === "constraint") {
-      mark = el("polygon", { points: `${x},${y - 7} ${x - 6},${y + 5} ${x + 6},${y + 5}`, fill: "var(--constraint)" }, gSta);
-    } else if (role === "check") {
-      mark = el("circle", { cx: x, cy: y, r: 5.5, fill: "white", stroke: "var(--check)", "stroke-width": 2 }, gSta);
-    } else {
-      mark = el("circle", { cx: x, cy: y, r: 3, fill: "#333" }, gSta);
-    }
-    mark.classList.add("station");
-    mark.setAttribute("data-station", s.station);
-    if (state.selected === s.station) mark.classList.add("selected");
-    el("title", {}, mark).textContent = s.station;
-    mark.addEventListener("click", () => showStation(s.station));
-  }
+  const sigmas = stations.map(stationSigma);
+  state.map = { p, full, checkpoints, exaggeration, vecScale, maxSigma: Math.max(...sigmas, 1e-9), minSigma: Math.min(...sigmas) };
+  drawDetail();
+  applyView();
 
   // Scale bar for the residual vectors.
   const bar = niceNumber(maxVec / 2);
@@ -112,13 +97,241 @@ function drawMap(stations, traverses, checkpoints) {
   el("line", { x1: 40, y1: yb, x2: 40 + bar * vecScale, y2: yb, stroke: "var(--check)", "stroke-width": 3 }, svg);
   el("text", { x: 40, y: yb + 14, "font-size": 12 }, svg).textContent = `${bar} m (check-point vectors)`;
 
+  const m = state.map;
   document.getElementById("legend").innerHTML =
     `<span><svg width="24" height="8"><line x1="0" y1="4" x2="24" y2="4" stroke="var(--ns)" stroke-width="3"/></svg>north-south run</span>` +
     `<span><svg width="24" height="8"><line x1="0" y1="4" x2="24" y2="4" stroke="var(--ew)" stroke-width="3"/></svg>east-west run</span>` +
     `<span><svg width="14" height="14"><polygon points="7,1 1,13 13,13" fill="var(--constraint)"/></svg>constraint</span>` +
     `<span><svg width="14" height="14"><circle cx="7" cy="7" r="5" fill="white" stroke="var(--check)" stroke-width="2"/></svg>check point (vector: published − adjusted)</span>` +
     `<span><svg width="14" height="14"><circle cx="7" cy="7" r="3" fill="#333"/></svg>station</span>` +
-    `<span id="ellipse-legend"><svg width="20" height="14"><ellipse cx="10" cy="7" rx="9" ry="5" fill="none" stroke="var(--ellipse)"/></svg>standard error ellipses ×${exaggeration}</span>`;
+    `<span id="ellipse-legend"><svg width="20" height="14"><ellipse cx="10" cy="7" rx="9" ry="5" fill="none" stroke="var(--ellipse)"/></svg>standard error ellipses ×${exaggeration}</span>` +
+    (stations.length >= LOD_LIMIT
+      ? `<span id="field-legend">station σ (largest of north, east) when zoomed out: <svg width="80" height="10"><defs><linearGradient id="ramp"><stop offset="0" stop-color="${fieldColour(0)}"/><stop offset="1" stop-color="${fieldColour(1)}"/></linearGradient></defs><rect width="80" height="10" fill="url(#ramp)"/></svg> ${fmt(m.minSigma, 2)} – ${fmt(m.maxSigma, 2)} m</span>`
+      : "");
+}
+
+function stationSigma(s) {
+  return Math.max(s.sigma_north_m, s.sigma_east_m);
+}
+
+// Light yellow to dark red.
+function fieldColour(t) {
+  const c = Math.min(Math.max(t, 0), 1);
+  return `hsl(${(55 - 55 * c).toFixed(0)}, 90%, ${(85 - 50 * c).toFixed(0)}%)`;
+}
+
+function zoom() {
+  return state.map ? state.map.full.w / state.view.w : 1;
+}
+
+function inView(s, v) {
+  const [x, y] = state.map.p.xy(s.lat, s.lon);
+  return x >= v.x && x <= v.x + v.w && y >= v.y && y <= v.y + v.h;
+}
+
+// The per-station layers for the current view: every station of a small
+// network; for a large one the stations in view once they are fewer than
+// LOD_LIMIT, else a colour field of station sigma (and the selected station).
+function drawDetail() {
+  if (!state.map) return;
+  const { p, checkpoints, exaggeration, vecScale } = state.map;
+  const gField = document.getElementById("field"), gEll = document.getElementById("ellipses");
+  const gVec = document.getElementById("vectors"), gSta = document.getElementById("stations");
+  for (const g of [gField, gEll, gVec, gSta]) g.replaceChildren();
+  const v = state.view;
+  let shown = state.stations;
+  if (state.stations.length >= LOD_LIMIT) {
+    shown = state.stations.filter(s => inView(s, v));
+    if (shown.length >= LOD_LIMIT) {
+      drawField(gField, shown);
+      shown = state.selected && state.byId.has(state.selected) ? [state.byId.get(state.selected)] : [];
+    }
+  }
+  const k = 1 / zoom(); // markers keep their size on screen
+  for (const s of shown) {
+    const [x, y] = p.xy(s.lat, s.lon);
+    const rx = (s.ellipse.semi_major_m * exaggeration) / p.mPerPx, ry = (s.ellipse.semi_minor_m * exaggeration) / p.mPerPx;
+    el("ellipse", { cx: x, cy: y, rx, ry, fill: "none", stroke: "var(--ellipse)", "stroke-width": 1, transform: `rotate(${s.ellipse.azimuth_deg - 90} ${x} ${y})` }, gEll);
+  }
+  const shownIds = new Set(shown.map(s => s.station));
+  for (const c of checkpoints.points) {
+    const s = state.byId.get(c.station);
+    if (!s || !shownIds.has(c.station)) continue;
+    const [x, y] = p.xy(s.lat, s.lon);
+    const x1 = x + c.d_east_m * vecScale, y1 = y - c.d_north_m * vecScale;
+    el("line", { x1: x, y1: y, x2: x1, y2: y1, stroke: "var(--check)", "stroke-width": 2, "marker-end": "url(#arrow)" }, gVec);
+  }
+  for (const s of shown) {
+    const [x, y] = p.xy(s.lat, s.lon);
+    const role = s.control ? s.control.role : null;
+    let mark;
+    if (role === "constraint") {
+      mark = el("polygon", { points: `${x},${y - 7 * k} ${x - 6 * k},${y + 5 * k} ${x + 6 * k},${y + 5 * k}`, fill: "var(--constraint)" }, gSta);
+    } else if (role === "check") {
+      mark = el("circle", { cx: x, cy: y, r: 5.5 * k, fill: "white", stroke: "var(--check)", "stroke-width": 2 }, gSta);
+    } else {
+      mark = el("circle", { cx: x, cy: y, r: 3 * k, fill: "#333" }, gSta);
+    }
+    mark.classList.add("station");
+    mark.setAttribute("data-station", s.station);
+    if (state.selected === s.station) mark.classList.add("selected");
+    el("title", {}, mark).textContent = s.station;
+    mark.addEventListener("click", () => { if (!state.dragged) showStation(s.station); });
+  }
+}
+
+// Cells of the view coloured by the largest station sigma in them.
+function drawField(g, stations) {
+  const { p, maxSigma, minSigma } = state.map;
+  const v = state.view;
+  const cell = v.w / FIELD_COLUMNS;
+  const cells = new Map();
+  for (const s of stations) {
+    const [x, y] = p.xy(s.lat, s.lon);
+    const key = `${Math.floor((x - v.x) / cell)},${Math.floor((y - v.y) / cell)}`;
+    cells.set(key, Math.max(cells.get(key) ?? 0, stationSigma(s)));
+  }
+  const span = Math.max(maxSigma - minSigma, 1e-9);
+  for (const [key, sigma] of cells) {
+    const [i, j] = key.split(",").map(Number);
+    el("rect", { x: v.x + i * cell, y: v.y + j * cell, width: cell, height: cell, fill: fieldColour((sigma - minSigma) / span), opacity: 0.8, "data-sigma-m": sigma.toFixed(3) }, g);
+  }
+}
+
+function applyView() {
+  const v = state.view;
+  state.zoomed = v.x !== state.map.full.x || v.y !== state.map.full.y || v.w !== state.map.full.w;
+  document.getElementById("map").setAttribute("viewBox", `${v.x} ${v.y} ${v.w} ${v.h}`);
+}
+
+// A redraw of the per-station layers once the view stops changing.
+let detailTimer = null;
+function viewChanged() {
+  applyView();
+  clearTimeout(detailTimer);
+  detailTimer = setTimeout(drawDetail, 120);
+}
+
+function svgPoint(svg, clientX, clientY) {
+  const pt = svg.createSVGPoint();
+  pt.x = clientX; pt.y = clientY;
+  return pt.matrixTransform(svg.getScreenCTM().inverse());
+}
+
+function zoomAt(x, y, factor) {
+  const v = state.view, full = state.map.full;
+  const w = Math.min(Math.max(v.w * factor, full.w / 1000), full.w);
+  const f = w / v.w;
+  state.view = { x: x - (x - v.x) * f, y: y - (y - v.y) * f, w, h: v.h * f };
+  viewChanged();
+}
+
+// Centres the view on a box of map units, at least `minW` wide.
+function zoomTo(x0, y0, x1, y1, minW) {
+  const full = state.map.full;
+  const w = Math.min(Math.max(x1 - x0, (y1 - y0) * full.w / full.h, minW) * 1.2, full.w);
+  const h = w * full.h / full.w;
+  state.view = { x: (x0 + x1) / 2 - w / 2, y: (y0 + y1) / 2 - h / 2, w, h };
+  applyView();
+  drawDetail();
+}
+
+function zoomToStation(id) {
+  const s = state.byId.get(id);
+  if (!s || !state.map) return;
+  const [x, y] = state.map.p.xy(s.lat, s.lon);
+  zoomTo(x, y, x, y, state.map.full.w / 20);
+}
+
+function zoomToTraverse(t) {
+  if (!state.map) return;
+  const xy = t.stations.map(id => state.byId.get(id)).filter(Boolean).map(s => state.map.p.xy(s.lat, s.lon));
+  if (xy.length === 0) return;
+  const xs = xy.map(q => q[0]), ys = xy.map(q => q[1]);
+  zoomTo(Math.min(...xs), Math.min(...ys), Math.max(...xs), Math.max(...ys), state.map.full.w / 20);
+}
+
+function setUpMapControls() {
+  const svg = document.getElementById("map");
+  svg.addEventListener("wheel", (e) => {
+    if (!state.map) return;
+    e.preventDefault();
+    const q = svgPoint(svg, e.clientX, e.clientY);
+    zoomAt(q.x, q.y, Math.exp(e.deltaY * 0.0015));
+  }, { passive: false });
+  let drag = null;
+  svg.addEventListener("pointerdown", (e) => {
+    if (!state.map || e.button !== 0) return;
+    drag = { x: e.clientX, y: e.clientY, view: { ...state.view }, perPx: state.view.w / svg.getBoundingClientRect().width };
+    state.dragged = false;
+  });
+  svg.addEventListener("pointermove", (e) => {
+    if (!drag) return;
+    const dx = e.clientX - drag.x, dy = e.clientY - drag.y;
+    if (!state.dragged && Math.hypot(dx, dy) < 4) return;
+    if (!state.dragged) svg.setPointerCapture(e.pointerId);
+    state.dragged = true;
+    state.view = { ...drag.view, x: drag.view.x - dx * drag.perPx, y: drag.view.y - dy * drag.perPx };
+    viewChanged();
+  });
+  const end = () => { drag = null; setTimeout(() => { state.dragged = false; }, 0); };
+  svg.addEventListener("pointerup", end);
+  svg.addEventListener("pointercancel", end);
+  document.getElementById("map-reset").addEventListener("click", () => {
+    if (!state.map) return;
+    state.view = { ...state.map.full };
+    applyView();
+    drawDetail();
+  });
+  const search = document.getElementById("station-search");
+  const find = () => {
+    const q = search.value.trim();
+    if (!q) return;
+    const id = state.byId.has(q) ? q : [...state.byId.keys()].find(k => k.toLowerCase() === q.toLowerCase());
+    if (!id) { setStatus(`no station ${q}`); return; }
+    state.selected = id;
+    zoomToStation(id);
+    showStation(id);
+  };
+  search.addEventListener("keydown", (e) => { if (e.key === "Enter") find(); });
+  search.addEventListener("search", find);
+}
+
+// Failed innovation tests and flagged observations (|w| > 3.29), each a
+// link to its traverse or station. Residuals come from every traverse of a
+// network of up to 100 traverses, else from those that failed and the one
+// with the largest |w|.
+async function drawProblems(traverses, quality) {
+  const list = document.getElementById("problems");
+  const items = [];
+  for (const t of traverses) {
+    if (!t.innovation.passed) items.push(`<li><a href="#" data-problem-traverse="${t.id}">traverse ${t.id}</a>: innovation test failed (p ${fmt(t.innovation.p_value, 3)})</li>`);
+  }
+  const worst = quality.max_abs_w ? quality.max_abs_w.traverse : null;
+  const look = traverses.length <= 100 ? traverses : traverses.filter(t => !t.innovation.passed || t.id === worst);
+  const base = `/v1/networks/${encodeURIComponent(state.network)}`;
+  const views = await Promise.all(look.map(t => getJson(`${base}/traverses/${encodeURIComponent(t.id)}`).catch(() => null)));
+  for (const v of views.filter(Boolean)) {
+    for (const r of v.residuals) {
+      for (const [flag, w, c] of [[r.flagged_lat, r.w_lat, "lat"], [r.flagged_lon, r.w_lon, "lon"]]) {
+        if (flag) items.push(`<li><a href="#" data-problem-station="${r.station}">${r.station}</a> in <a href="#" data-problem-traverse="${v.id}">${v.id}</a>: |w| ${fmt(Math.abs(w), 2)} (${c})</li>`);
+      }
+    }
+  }
+  list.innerHTML = items.length ? items.join("") : `<li class="muted">none</li>`;
+  const byId = new Map(traverses.map(t => [t.id, t]));
+  list.querySelectorAll("[data-problem-traverse]").forEach(a => a.addEventListener("click", (ev) => {
+    ev.preventDefault();
+    const t = byId.get(a.dataset.problemTraverse);
+    if (t) zoomToTraverse(t);
+    showTraverse(a.dataset.problemTraverse);
+  }));
+  list.querySelectorAll("[data-problem-station]").forEach(a => a.addEventListener("click", (ev) => {
+    ev.preventDefault();
+    state.selected = a.dataset.problemStation;
+    zoomToStation(a.dataset.problemStation);
+    showStation(a.dataset.problemStation);
+  }));
 }
 
 function niceNumber(x) {
@@ -218,6 +431,7 @@ async function redraw() {
   state.revision = quality.revision;
   drawMap(stations, traverses, checkpoints);
   drawQuality(quality, history);
+  drawProblems(traverses, quality).catch(e => setStatus(`problems: ${e.message}`));
   drawChart("history-sigma0", history, "sigma0_squared", "σ₀² by revision");
   drawChart("history-sigma", history, "max_station_sigma_m", "largest station σ (m) by revision");
   if (state.selected && state.byId.has(state.selected)) showStation(state.selected);
@@ -257,6 +471,7 @@ async function main() {
   state.network = networks.some(n => n.network === wanted) ? wanted : networks[0].network;
   select.value = state.network;
   select.addEventListener("change", () => { location.search = `?network=${encodeURIComponent(select.value)}`; });
+  setUpMapControls();
   await redraw();
   poll();
 }

@@ -74,3 +74,57 @@ fn the_dashboard_draws_the_network_and_follows_new_traverses() {
     assert_eq!(seen["errors"], serde_json::json!([]));
     assert!(seen["seen"]["appearedMs"].as_u64().unwrap() <= 5000);
 }
+
+#[test]
+fn the_dashboard_stays_usable_at_national_scale() {
+    if !browser_available() {
+        assert_ne!(
+            std::env::var("ISNET_BROWSER_TESTS").as_deref(),
+            Ok("require"),
+            "Chromium, node or tests/browser/node_modules is missing; .ci/run installs them"
+        );
+        eprintln!("skipped: no Chromium/playwright-core here (see .ci/run to install them)");
+        return;
+    }
+    // About the survey: 45 + 45 routes run both ways, two stations
+    // between crossings: 180 traverses, about 10,500 stations, u about 21,900.
+    let plan = isnet::simulate::SurveyPlan {
+        network: "national".into(),
+        ns_routes: 45,
+        ew_routes: 45,
+        between: 2,
+        ..isnet::simulate::SurveyPlan::default()
+    };
+    let (ds, _) = isnet::simulate::simulate(&plan);
+    let dir = tempfile::tempdir().unwrap();
+    let app = TestApp::start(dir.path());
+    let loading = std::time::Instant::now();
+    app.load(&ds);
+    let load_s = loading.elapsed().as_secs_f64();
+    let q = app.get("/v1/networks/national/quality").body;
+    let stations = q["stations"].as_u64().unwrap();
+    assert!(stations > 9_000, "{stations} stations");
+    // A station in the middle of the survey.
+    let wanted = &ds.traverses[ds.traverses.len() / 4].points[10].station;
+    let out = Command::new("node")
+        .current_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/tests/browser"))
+        .arg("national.mjs")
+        .arg(format!("http://{}", app.addr))
+        .arg("national")
+        .arg(stations.to_string())
+        .arg(wanted)
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "browser checks failed: {stdout}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    // The times are reported, not judged: they depend on the machine.
+    eprintln!(
+        "national dashboard: {stations} stations, u = {}, loaded over HTTP in {load_s:.1} s; {}",
+        q["parameters"],
+        stdout.trim()
+    );
+}

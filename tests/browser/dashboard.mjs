@@ -57,6 +57,44 @@ try {
   seen.lastTraverse = (await page.locator("#last-traverse").textContent().catch(() => "")).trim();
   if (seen.lastTraverse !== next.id) failures.push(`quality panel shows last traverse ${seen.lastTraverse}`);
 
+  // Zoom with the wheel about the map's centre, pan by dragging, reset.
+  const viewBox = async () => (await page.locator("#map").getAttribute("viewBox")).split(" ").map(Number);
+  const full = await viewBox();
+  const box = await page.locator("#map").boundingBox();
+  await page.mouse.move(box.x + box.width / 2, box.y + box.height / 2);
+  await page.mouse.wheel(0, -600);
+  await page.waitForTimeout(300);
+  const zoomed = await viewBox();
+  seen.zoom = full[2] / zoomed[2];
+  if (!(seen.zoom > 1.5)) failures.push(`the wheel zoomed by ${seen.zoom}`);
+  await page.mouse.move(box.x + box.width / 2, box.y + box.height / 2);
+  await page.mouse.down();
+  await page.mouse.move(box.x + box.width / 2 + 100, box.y + box.height / 2, { steps: 5 });
+  await page.mouse.up();
+  const panned = await viewBox();
+  // 100 px to the right moves the view left by 100 px worth of map units.
+  const expected = zoomed[0] - (100 * zoomed[2]) / box.width;
+  seen.panError = Math.abs(panned[0] - expected) / zoomed[2];
+  if (!(seen.panError < 0.01)) failures.push(`dragging panned to x ${panned[0]}, expected ${expected}`);
+  await page.locator("#map-reset").click();
+  const reset = await viewBox();
+  if (reset.join(" ") !== full.join(" ")) failures.push(`reset shows ${reset.join(" ")}, not the whole map ${full.join(" ")}`);
+  seen.markersAfterZoom = await page.locator("#stations [data-station]").count();
+  if (seen.markersAfterZoom !== Number(stations)) failures.push(`after zooming ${seen.markersAfterZoom} stations are drawn`);
+
+  // Search a station: the map zooms to it and its details show.
+  const wanted = await page.locator("#stations [data-station]").last().getAttribute("data-station");
+  await page.locator("input[type=search]").fill(wanted);
+  await page.locator("input[type=search]").press("Enter");
+  seen.searchDetails = (await page.locator("#details-title").textContent()).trim();
+  if (seen.searchDetails !== `Station ${wanted}`) failures.push(`search for ${wanted} shows ${seen.searchDetails}`);
+  const found = await viewBox();
+  if (!(found[2] < full[2] / 5)) failures.push("search did not zoom to the station");
+  if (!(await page.locator(`#stations [data-station="${wanted}"].selected`).count())) failures.push("the found station is not marked");
+  seen.problems = await page.locator("#problems li").count();
+  if (seen.problems < 1) failures.push("no problems list");
+  await page.locator("#map-reset").click();
+
   if (screenshot) {
     await page.locator("#stations [data-station]").first().click();
     await page.screenshot({ path: screenshot, fullPage: true });

@@ -1,0 +1,82 @@
+// The dashboard on a national-scale network in Debian's headless Chromium.
+// Run by tests/api/dashboard.rs:
+//   node national.mjs URL NETWORK STATIONS STATION_ID
+// Prints one JSON object with what it saw and measured; exits 1 on any
+// failed check. Times are measured and reported, never pass/fail.
+import { chromium } from "playwright-core";
+
+const [url, network, stations, wanted] = process.argv.slice(2);
+const LOD_LIMIT = 2000;
+const browser = await chromium.launch({
+  executablePath: process.env.CHROMIUM || "/usr/bin/chromium",
+  args: ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+         "--disable-background-networking", "--disable-component-update", "--disable-sync"],
+});
+const failures = [];
+const seen = {};
+const errors = [];
+try {
+  const page = await browser.newPage({ viewport: { width: 1400, height: 900 } });
+  page.on("console", (m) => { if (m.type() === "error") errors.push(m.text()); });
+  page.on("pageerror", (e) => errors.push(String(e)));
+  // From opening the page to the searched station's details.
+  const opened = Date.now();
+  await page.goto(`${url}/?network=${encodeURIComponent(network)}`);
+  await page.waitForSelector("#traverses [data-traverse]", { state: "attached", timeout: 60000 });
+  await page.locator("input[type=search]").fill(wanted);
+  await page.locator("input[type=search]").press("Enter");
+  await page.waitForFunction((id) => document.getElementById("details-title").textContent === `Station ${id}`, wanted, { timeout: 60000 });
+  seen.searchAnsweredMs = Date.now() - opened;
+  if (!(await page.locator(`#stations [data-station="${wanted}"]`).count())) failures.push("the found station is not drawn");
+  seen.markersAtStation = await page.locator("#stations [data-station]").count();
+  if (seen.markersAtStation >= LOD_LIMIT) failures.push(`zoomed to a station, ${seen.markersAtStation} markers are drawn`);
+
+  // The whole network: runs and the colour field, not every marker.
+  await page.locator("#map-reset").click();
+  await page.waitForTimeout(200);
+  seen.markersWhole = await page.locator("#stations [data-station]").count();
+  seen.fieldCells = await page.locator("#field rect").count();
+  seen.runs = await page.locator("#traverses [data-traverse]").count();
+  if (seen.markersWhole > 1) failures.push(`the whole network draws ${seen.markersWhole} markers`);
+  if (seen.fieldCells === 0) failures.push("no colour field at low zoom");
+  if (!(await page.locator("#field-legend").count())) failures.push("the colour field has no legend");
+
+  // Panning: frame intervals while dragging across the map.
+  const box = await page.locator("#map").boundingBox();
+  await page.evaluate(() => {
+    window.__frames = [];
+    const tick = (t) => { window.__frames.push(t); if (window.__frames.length < 400) requestAnimationFrame(tick); };
+    requestAnimationFrame(tick);
+  });
+  await page.mouse.move(box.x + box.width / 2, box.y + box.height / 2);
+  await page.mouse.down();
+  const t0 = Date.now();
+  for (let k = 1; k <= 60; k++) await page.mouse.move(box.x + box.width / 2 + 4 * k, box.y + box.height / 2 + 2 * k);
+  await page.mouse.up();
+  seen.panMs = Date.now() - t0;
+  const frames = await page.evaluate(() => window.__frames);
+  const gaps = frames.slice(1).map((t, i) => t - frames[i]);
+  seen.panFrames = gaps.length;
+  seen.panFrameMeanMs = gaps.reduce((a, b) => a + b, 0) / Math.max(gaps.length, 1);
+  seen.panFrameMaxMs = Math.max(...gaps);
+
+  // Zoomed in far enough, markers with their ids appear.
+  await page.mouse.move(box.x + box.width / 2, box.y + box.height / 2);
+  // Three steps of e^-0.9: a view of 1/15 the width, about 1/225 of the map.
+  for (let k = 0; k < 3; k++) { await page.mouse.wheel(0, -600); await page.waitForTimeout(50); }
+  await page.waitForTimeout(400);
+  seen.markersZoomedIn = await page.locator("#stations [data-station]").count();
+  seen.fieldCellsZoomedIn = await page.locator("#field rect").count();
+  if (!(seen.markersZoomedIn > 1 && seen.markersZoomedIn < LOD_LIMIT)) failures.push(`zoomed in, ${seen.markersZoomedIn} markers`);
+  if (seen.fieldCellsZoomedIn !== 0) failures.push("zoomed in, the colour field is still drawn");
+  seen.ellipsesZoomedIn = await page.locator("#ellipses ellipse").count();
+  if (seen.ellipsesZoomedIn !== seen.markersZoomedIn) failures.push("zoomed in, not every marker has its ellipse");
+  seen.stations = Number(stations);
+} catch (e) {
+  failures.push(String(e));
+} finally {
+  await browser.close();
+}
+if (errors.length) failures.push(`console errors: ${errors.join(" | ")}`);
+console.log(JSON.stringify({ seen, errors, failures }));
+process.exit(failures.length ? 1 : 0);
