@@ -5,7 +5,8 @@ info:
   description: |
     Rigorous, self-calibrating sequential network adjustment of inertial
     surveys (Hannah & Mueller 1981). This document describes the wire contract
-    of shared/API.md exactly, plus `GET .../control/{station}`.
+    of shared/API.md exactly, plus `GET .../control/{station}`. It is served
+    at `GET /openapi.yaml`.
     Units are in every field name that has one. Coordinates are decimal
     degrees (east longitude positive). Parameter names are
     `station/<id>/lat|lon` and `traverse/<id>/<scale_lat|scale_lon|misalignment_n|misalignment_e|schuler_amplitude>`;
@@ -153,12 +154,43 @@ paths:
       description: |
         201 with the innovation test of the traverse on arrival. Posting the
         same id with an identical body again is 200 with the stored answer;
-        with a different body it is 409.
+        with a different body it is 409. The same traverse may come as CSV
+        (`Content-Type: text/csv`): a header line `station,time,lat,lon`
+        (any order and case, extra columns ignored, a UTF-8 byte order mark
+        and CRLF line ends accepted, blank rows skipped), one point a line,
+        and `id`, `direction`, `origin` in the query. The answers are those
+        of the JSON body, and re-posts compare the parsed traverse, so the
+        same traverse sent as CSV and then as JSON is the 200 re-post. A CSV
+        that does not read is 400 `invalid_csv` with `details.line` and
+        `details.column` (from 1); a validation error of a point carries its
+        CSV line in the message and in `details.line`.
+      parameters:
+        - name: id
+          in: query
+          required: false
+          description: CSV only (required there); the traverse id
+          schema: {type: string}
+        - name: direction
+          in: query
+          required: false
+          description: CSV only; derived from the end points when absent
+          schema: {type: string, enum: [NS, EW]}
+        - name: origin
+          in: query
+          required: false
+          description: CSV only; derived from the control records when absent
+          schema: {type: string, enum: [control, smoothed]}
       requestBody:
         required: true
         content:
           application/json:
             schema: {$ref: '#/components/schemas/TraverseInput'}
+          text/csv:
+            schema: {type: string}
+            example: |
+              station,time,lat,lon
+              25411,1980-06-10T14:03:00Z,49.0012345678,-98.0012345678
+              25412,1980-06-10T14:17:30Z,49.0812345678,-98.0012345678
       responses:
         '201': {$ref: '#/components/responses/TraverseAccepted'}
         '200': {$ref: '#/components/responses/TraverseAccepted'}
@@ -361,6 +393,77 @@ paths:
         '409': {$ref: '#/components/responses/Error'}
         '413': {$ref: '#/components/responses/Error'}
         '422': {$ref: '#/components/responses/Error'}
+  /v1/networks/{network}/export:
+    parameters:
+      - $ref: '#/components/parameters/network'
+    get:
+      summary: The solution for GIS (GeoJSON) or spreadsheets (CSV)
+      description: |
+        `format=geojson` answers an RFC 7946 FeatureCollection, longitude
+        first: a Point per station (the station object's fields as
+        properties), a LineString per traverse through its adjusted stations
+        (direction, origin, innovation and the system parameters with their
+        sigmas), a LineString per check point from its adjusted to its
+        published position, and with `ellipses` a closed Polygon per station
+        tracing its error ellipse (64 vertices). Every feature's `kind`
+        property says which it is. `format=csv` answers one line per station
+        after the header
+        `station,lat,lon,sigma_north_m,sigma_east_m,semi_major_m,semi_minor_m,azimuth_deg,role`
+        (role empty without control). Numbers are written so that they read
+        back to the same doubles.
+      parameters:
+        - name: format
+          in: query
+          required: true
+          schema: {type: string, enum: [geojson, csv]}
+        - name: ellipses
+          in: query
+          required: false
+          description: GeoJSON only; the standard (1-sigma) or the 95 % ellipse
+          schema: {type: string, enum: [standard, '95']}
+        - $ref: '#/components/parameters/ifNoneMatch'
+      responses:
+        '200':
+          description: The export
+          headers: {ETag: {$ref: '#/components/headers/ETag'}}
+          content:
+            application/geo+json:
+              schema: {$ref: '#/components/schemas/FeatureCollection'}
+            text/csv:
+              schema: {type: string}
+        '304': {$ref: '#/components/responses/NotModified'}
+        '400': {$ref: '#/components/responses/Error'}
+        '404': {$ref: '#/components/responses/Error'}
+  /openapi.yaml:
+    get:
+      summary: This document, byte for byte
+      responses:
+        '200':
+          description: The contract
+          content:
+            application/yaml:
+              schema: {type: object, description: 'this OpenAPI document'}
+  /metrics:
+    get:
+      summary: Prometheus text exposition (docs/monitoring.md)
+      description: |
+        Per network (label `network`) the quality summary as gauges:
+        `isnet_revision`, `isnet_traverses`, `isnet_stations`, `isnet_dof`,
+        `isnet_vtpv`, `isnet_sigma0_squared` (absent without redundancy),
+        `isnet_global_test_passed` (1 or 0), `isnet_max_abs_w` (absent when
+        nothing is controlled), `isnet_max_station_sigma_meters`,
+        `isnet_last_innovation_p_value` (the latest traverse still in the
+        network). For the service, `isnet_http_requests_total` and the
+        histogram `isnet_http_request_duration_seconds`, both by `method`,
+        `route` (the route template of this document, `unmatched` for no
+        route) and `status`. Open like every read unless `--protect-reads`.
+      responses:
+        '200':
+          description: The exposition
+          content:
+            text/plain:
+              schema: {type: string}
+        '401': {$ref: '#/components/responses/Error'}
 components:
   parameters:
     network:
@@ -690,6 +793,33 @@ components:
         residuals:
           type: array
           items: {$ref: '#/components/schemas/Residual'}
+    FeatureCollection:
+      type: object
+      description: RFC 7946; see `GET .../export`
+      required: [type, features]
+      properties:
+        type: {type: string, enum: [FeatureCollection]}
+        features:
+          type: array
+          items: {$ref: '#/components/schemas/Feature'}
+    Feature:
+      type: object
+      required: [type, geometry, properties]
+      properties:
+        type: {type: string, enum: [Feature]}
+        id: {type: string, description: '`<kind>/<station or traverse id>`'}
+        geometry:
+          type: object
+          required: [type, coordinates]
+          properties:
+            type: {type: string, enum: [Point, LineString, Polygon]}
+            coordinates: {type: array}
+        properties:
+          type: object
+          required: [kind]
+          additionalProperties: true
+          properties:
+            kind: {type: string, enum: [station, traverse, checkpoint, ellipse]}
     Ellipse:
       type: object
       required: [semi_major_m, semi_minor_m, azimuth_deg, confidence, semi_major_95_m, semi_minor_95_m]

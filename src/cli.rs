@@ -34,6 +34,15 @@ pub enum Command {
         /// `dense` or `blocked`.
         #[arg(long, default_value = "auto")]
         engine: crate::solution::Engine,
+        /// Output format: `json` (stations, traverses, quality, check
+        /// points), `geojson` (API.md "Export", for GIS) or `csv` (one line
+        /// per station).
+        #[arg(long, value_enum, default_value = "json")]
+        format: AdjustFormat,
+        /// With `--format geojson`: add each station's error ellipse as a
+        /// polygon, `standard` (1 sigma) or `95` (95 % confidence).
+        #[arg(long, value_enum)]
+        ellipses: Option<crate::export::EllipseLevel>,
         /// Suppress the progress bar.
         #[arg(long, short)]
         quiet: bool,
@@ -133,8 +142,15 @@ pub enum Command {
     /// Post a data set to a running service: network, control, then the
     /// traverses in order. Re-running skips what the server already has.
     Post {
-        /// The data set (JSON, API.md "Offline").
+        /// The data set (JSON, API.md "Offline"), or a survey as CSV
+        /// (`*.csv`: columns `traverse,direction,origin,station,time,lat,lon`,
+        /// direction and origin may be empty), whose traverses are posted in
+        /// the order they first appear.
         dataset: PathBuf,
+        /// The network of a survey CSV (default: the file's name without
+        /// `.csv`); created with the paper's model if the server lacks it.
+        #[arg(long)]
+        network: Option<String>,
         /// The service's base URL.
         #[arg(long, default_value = "http://127.0.0.1:8080")]
         url: String,
@@ -145,6 +161,37 @@ pub enum Command {
         #[arg(long)]
         token_file: Option<PathBuf>,
     },
+}
+
+/// What `isnet adjust` prints.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum AdjustFormat {
+    /// `{"stations", "traverses", "quality", "checkpoints"}`.
+    Json,
+    /// An RFC 7946 FeatureCollection.
+    Geojson,
+    /// One line per station.
+    Csv,
+}
+
+/// The adjusted network in `format`.
+fn render(
+    net: &crate::network::Network,
+    format: AdjustFormat,
+    ellipses: Option<crate::export::EllipseLevel>,
+) -> Result<String, String> {
+    let text = match format {
+        AdjustFormat::Json => {
+            serde_json::to_string_pretty(&dataset::adjusted(net)).map_err(|e| e.to_string())?
+        }
+        AdjustFormat::Geojson => crate::export::geojson(net, ellipses)
+            .map_err(|e| e.to_string())?
+            .to_string(),
+        AdjustFormat::Csv => {
+            return crate::export::stations_csv(net).map_err(|e| e.to_string());
+        }
+    };
+    Ok(text + "\n")
 }
 
 /// A simulation preset.
@@ -433,6 +480,52 @@ fn write_json(path: &PathBuf, value: &impl serde::Serialize) -> Result<(), Strin
     std::fs::write(path, text + "\n").map_err(|e| format!("cannot write {}: {e}", path.display()))
 }
 
+/// `isnet post SURVEY.csv`: the survey's traverses to `network` (or the
+/// file's stem).
+fn post_survey_csv(
+    path: &std::path::Path,
+    network: Option<String>,
+    url: &str,
+    quiet: bool,
+    token: Option<&str>,
+) -> ExitCode {
+    let bytes = match std::fs::read(path) {
+        Ok(b) => b,
+        Err(e) => {
+            eprintln!("isnet: cannot read {}: {e}", path.display());
+            return ExitCode::from(2);
+        }
+    };
+    let survey = match crate::csv_in::parse_survey(&bytes) {
+        Ok(s) => s,
+        Err(e) => {
+            eprintln!("isnet: {}: {e}", path.display());
+            return ExitCode::from(2);
+        }
+    };
+    let Some(network) = network.or_else(|| {
+        path.file_stem()
+            .and_then(|s| s.to_str())
+            .map(str::to_string)
+    }) else {
+        eprintln!("isnet: give the survey's network with --network");
+        return ExitCode::from(2);
+    };
+    match crate::client::post_survey(&survey, &network, url, quiet, token) {
+        Ok(s) => {
+            eprintln!(
+                "isnet: {} traverses posted, {} already there",
+                s.posted, s.skipped
+            );
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("isnet: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
 /// Runs a parsed command line; the exit code is 2 for bad input.
 pub fn run(cli: Cli) -> ExitCode {
     match cli.command {
@@ -440,8 +533,14 @@ pub fn run(cli: Cli) -> ExitCode {
             dataset,
             sequential,
             engine,
+            format,
+            ellipses,
             quiet,
         } => {
+            if ellipses.is_some() && format != AdjustFormat::Geojson {
+                eprintln!("isnet: --ellipses needs --format geojson");
+                return ExitCode::from(2);
+            }
             let text = match std::fs::read_to_string(&dataset) {
                 Ok(t) => t,
                 Err(e) => {
@@ -461,14 +560,16 @@ pub fn run(cli: Cli) -> ExitCode {
                 Ok(net)
             });
             match result {
-                Ok(net) => {
-                    let out = dataset::adjusted(&net);
-                    println!(
-                        "{}",
-                        serde_json::to_string_pretty(&out).expect("views serialize")
-                    );
-                    ExitCode::SUCCESS
-                }
+                Ok(net) => match render(&net, format, ellipses) {
+                    Ok(text) => {
+                        print!("{text}");
+                        ExitCode::SUCCESS
+                    }
+                    Err(e) => {
+                        eprintln!("isnet: {e}");
+                        ExitCode::FAILURE
+                    }
+                },
                 Err(e) => {
                     eprintln!("isnet: {}: {e}", dataset.display());
                     ExitCode::from(2)
@@ -561,6 +662,7 @@ pub fn run(cli: Cli) -> ExitCode {
         }
         Command::Post {
             dataset,
+            network,
             url,
             quiet,
             token_file,
@@ -569,6 +671,16 @@ pub fn run(cli: Cli) -> ExitCode {
                 Ok(t) => t,
                 Err(code) => return code,
             };
+            let is_csv = dataset
+                .extension()
+                .is_some_and(|e| e.eq_ignore_ascii_case("csv"));
+            if is_csv {
+                return post_survey_csv(&dataset, network, &url, quiet, token.as_deref());
+            }
+            if network.is_some() {
+                eprintln!("isnet: --network is for a survey CSV; a data set names its network");
+                return ExitCode::from(2);
+            }
             let text = match std::fs::read_to_string(&dataset) {
                 Ok(t) => t,
                 Err(e) => {

@@ -32,6 +32,8 @@
 //! - [`planning`]: predicted precision and reliability of planned traverses.
 //! - [`stats`]: chi-square tests, redundancy and minimal detectable bias.
 //! - [`dataset`]: the offline data set format and `isnet adjust`.
+//! - [`csv_in`]: traverses and whole surveys from CSV.
+//! - [`export`]: the solution as GeoJSON (for GIS) and as a station CSV.
 //! - [`simulate`]: area surveys with known truth.
 //! - [`diagnostics`]: the Helmert fit of check points and the single-traverse
 //!   smoothing baseline.
@@ -60,9 +62,11 @@ pub mod blocked;
 pub mod cli;
 pub mod client;
 pub mod codec;
+pub mod csv_in;
 pub mod dataset;
 pub mod diagnostics;
 pub mod error;
+pub mod export;
 pub mod geodesy;
 pub mod heap;
 pub mod http;

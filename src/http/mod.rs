@@ -11,9 +11,12 @@
 //! waiting for it.
 
 pub mod auth;
+pub mod contract;
 pub mod control;
 pub mod dashboard;
 pub mod error;
+pub mod export;
+pub mod metrics;
 pub mod networks;
 pub mod plan;
 pub mod solution;
@@ -58,6 +61,9 @@ pub const ROUTES: &[(&str, &str)] = &[
     ("GET", "/v1/networks/{network}/history"),
     ("POST", "/v1/networks/{network}/solve"),
     ("POST", "/v1/networks/{network}/plan"),
+    ("GET", "/v1/networks/{network}/export"),
+    ("GET", "/openapi.yaml"),
+    ("GET", "/metrics"),
 ];
 
 /// Server-wide settings: request and resource limits, and the engine every
@@ -155,6 +161,8 @@ struct Shared {
     /// The background writer of snapshots; `None` when they are off or the
     /// store is read-only.
     snapshotter: Option<crate::snapshot::Snapshotter>,
+    /// The request counter and latency histogram of `GET /metrics`.
+    metrics: metrics::Metrics,
 }
 
 /// Application state. Cloning is shallow: every clone shares one store and
@@ -254,8 +262,14 @@ impl AppState {
                 settings,
                 access,
                 snapshotter,
+                metrics: metrics::Metrics::new(),
             }),
         })
+    }
+
+    /// The service's request metrics.
+    pub fn metrics(&self) -> &metrics::Metrics {
+        &self.shared.metrics
     }
 
     /// The settings in force.
@@ -455,6 +469,17 @@ pub fn etag(state: &ServedNetwork) -> String {
     format!("\"{}-{}\"", state.network.name(), state.network.revision())
 }
 
+/// Whether `If-None-Match` names the current revision's `tag`.
+fn not_modified(headers: &HeaderMap, tag: &str) -> bool {
+    headers
+        .get_all(header::IF_NONE_MATCH)
+        .iter()
+        .filter_map(|v| v.to_str().ok())
+        .flat_map(|v| v.split(','))
+        .map(str::trim)
+        .any(|t| t == tag || t == "*" || t.strip_prefix("W/") == Some(tag))
+}
+
 /// A solution-dependent answer: `304` when `If-None-Match` names the current
 /// revision, else `200` with the body `make()` builds and the `ETag`.
 pub fn tagged<T: Serialize>(
@@ -463,18 +488,33 @@ pub fn tagged<T: Serialize>(
     make: impl FnOnce() -> T,
 ) -> Response {
     let tag = etag(state);
-    let matches = headers
-        .get_all(header::IF_NONE_MATCH)
-        .iter()
-        .filter_map(|v| v.to_str().ok())
-        .flat_map(|v| v.split(','))
-        .map(str::trim)
-        .any(|t| t == tag || t == "*" || t.strip_prefix("W/") == Some(tag.as_str()));
     let value = HeaderValue::from_str(&tag).expect("ids are header-safe");
-    if matches {
+    if not_modified(headers, &tag) {
         return (StatusCode::NOT_MODIFIED, [(header::ETAG, value)]).into_response();
     }
     (StatusCode::OK, [(header::ETAG, value)], axum::Json(make())).into_response()
+}
+
+/// [`tagged`] for a body that is not JSON of a view: `make()` builds the
+/// bytes, sent as `content_type`; it runs only when the answer is not 304.
+pub fn tagged_body(
+    headers: &HeaderMap,
+    state: &ServedNetwork,
+    content_type: &'static str,
+    make: impl FnOnce() -> Result<Vec<u8>, ApiError>,
+) -> Result<Response, ApiError> {
+    let tag = etag(state);
+    let value = HeaderValue::from_str(&tag).expect("ids are header-safe");
+    if not_modified(headers, &tag) {
+        return Ok((StatusCode::NOT_MODIFIED, [(header::ETAG, value)]).into_response());
+    }
+    let kind = HeaderValue::from_static(content_type);
+    Ok((
+        StatusCode::OK,
+        [(header::ETAG, value), (header::CONTENT_TYPE, kind)],
+        make()?,
+    )
+        .into_response())
 }
 
 async fn route_not_found() -> ApiError {
@@ -514,7 +554,8 @@ async fn time_limit(
 }
 
 /// The service's router: every resource module's routes, the error-shaped
-/// fallbacks, the body limit, the request timeout and request tracing.
+/// fallbacks, the body limit, the request timeout, request tracing and the
+/// request metrics (outermost, so that they count 401s and 408s too).
 pub fn app(state: AppState) -> Router {
     let settings = *state.settings();
     Router::new()
@@ -524,6 +565,9 @@ pub fn app(state: AppState) -> Router {
         .merge(traverses::router())
         .merge(solution::router())
         .merge(plan::router())
+        .merge(export::router())
+        .merge(contract::router())
+        .merge(metrics::router())
         .fallback(route_not_found)
         .method_not_allowed_fallback(method_not_allowed)
         .layer(DefaultBodyLimit::max(settings.body_bytes))
@@ -536,5 +580,9 @@ pub fn app(state: AppState) -> Router {
             auth::require_token,
         ))
         .layer(crate::telemetry::trace_layer())
+        .layer(axum::middleware::from_fn_with_state(
+            state.clone(),
+            metrics::track,
+        ))
         .with_state(state)
 }

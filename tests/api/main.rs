@@ -3,9 +3,12 @@
 
 mod bad_input;
 mod concurrency;
+mod csv_in;
 mod dashboard;
+mod exchange;
 mod helpers;
 mod ingest;
+mod monitoring;
 mod openapi;
 mod planning;
 mod robustness;
