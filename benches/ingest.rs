@@ -12,14 +12,31 @@
 //! - over HTTP against the real `isnet serve` binary: per-traverse POST p50,
 //!   p99 and last-10 median, read p99 of `GET .../quality` and
 //!   `GET .../stations/{id}` from a reader polling during the ingestion, and
-//!   the server's peak RSS.
+//!   the server's peak RSS;
+//! - the peers on the same survey, in the same run (`peers.rs`, run by
+//!   `benches/peers.py`): SciPy SuperLU factorization + solve of the final
+//!   normal matrix (assembly not counted) and GTSAM iSAM2's `update` per
+//!   traverse (median of the last 10), with the ratios of the last-10 POST to
+//!   each.
+//!
+//! A second table says where the time of a write goes: the service's write
+//! path run in-process on the same survey (clone of the served state, engine,
+//! quality summary, the rest of the answer, journal append), each the median
+//! of the last 10 traverses, against the last-10 median POST.
 //!
 //! Run: `cargo bench --bench ingest`. `ISNET_BENCH_SIZES` picks the sizes
 //! (default `500,2k,5k,20k,50k`; `100k` also exists); `ISNET_BENCH_HTTP=0`
-//! skips the HTTP part. Machine facts go to the first lines of the output.
+//! skips the HTTP part, `ISNET_BENCH_PEERS=0` the peers,
+//! `ISNET_BENCH_BREAKDOWN=0` the in-process write path. The peers run in
+//! `ISNET_BENCH_PYTHON` (a Python with scipy and gtsam) or in the venv
+//! `target/bench-venv`, made on first use with pip; when they cannot run, the
+//! bench says why and prints its own numbers. `ISNET_BENCH_PLOT=FILE` writes
+//! an SVG plot. Machine facts go to the first lines of the output.
 
 #[path = "../tests/common/mod.rs"]
 mod common;
+#[path = "ingest/peers.rs"]
+mod peers;
 
 use faer::linalg::matmul::triangular::{BlockStructure, matmul};
 use faer::{Accum, Mat};
@@ -27,8 +44,10 @@ use isnet::batch::Observed;
 use isnet::dataset::Dataset;
 use isnet::model::{ControlRole, Traverse};
 use isnet::network::Network;
+use isnet::service::ServedNetwork;
 use isnet::simulate::{SurveyPlan, simulate};
 use isnet::solution::{Engine, Solution};
+use isnet::store::{JournalEntry, Store};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
@@ -170,6 +189,86 @@ fn http(ds: &Dataset) -> Http {
     }
 }
 
+/// Where the time of a write goes: the service's write path run in-process,
+/// phase by phase, per traverse (ms).
+struct Breakdown {
+    /// Copy-on-write clone of the served state, and the drop of the revision
+    /// it replaces.
+    clone: Vec<f64>,
+    /// `Network::add_validated_traverse` alone (the sequential update with
+    /// its re-linearization), measured on a copy.
+    engine: Vec<f64>,
+    /// `views::quality`, recomputed on the new revision: the summary each
+    /// write computes for its answer and its readers.
+    quality: Vec<f64>,
+    /// `ServedNetwork::add_traverse` as the server calls it: engine, history
+    /// (the largest station sigma), quality and the answer.
+    write: Vec<f64>,
+    /// `Store::append` of the journal entry (SQLite, `synchronous=FULL`).
+    journal: Vec<f64>,
+}
+
+fn breakdown(ds: &Dataset) -> Breakdown {
+    let dir = tempfile::tempdir().unwrap();
+    let store = Store::open(dir.path()).unwrap();
+    let at = "2026-01-01T00:00:00Z";
+    store
+        .create_network(&ds.network, &ds.config.model, at)
+        .unwrap();
+    let mut current = Arc::new(ServedNetwork::new(&ds.network, ds.config.model).unwrap());
+    for c in &ds.control {
+        let entry = JournalEntry::PutControl {
+            station: c.station.clone(),
+            control: c.body(),
+        };
+        let mut next = (*current).clone();
+        next.apply(&entry).unwrap();
+        store.append(&ds.network, at, &entry).unwrap();
+        current = Arc::new(next);
+    }
+    let n = ds.traverses.len();
+    let mut b = Breakdown {
+        clone: Vec::with_capacity(n),
+        engine: Vec::with_capacity(n),
+        quality: Vec::with_capacity(n),
+        write: Vec::with_capacity(n),
+        journal: Vec::with_capacity(n),
+    };
+    for input in &ds.traverses {
+        let traverse =
+            Traverse::from_input(input, |s| current.network.controls().contains_key(s)).unwrap();
+        let start = Instant::now();
+        let mut next = (*current).clone();
+        let mut clone = ms(start);
+        let mut probe = next.network.clone();
+        let start = Instant::now();
+        probe.add_validated_traverse(traverse.clone()).unwrap();
+        b.engine.push(ms(start));
+        drop(probe);
+        let start = Instant::now();
+        let result = next
+            .add_traverse(input.clone(), traverse.clone(), None)
+            .unwrap();
+        b.write.push(ms(start));
+        let start = Instant::now();
+        std::hint::black_box(isnet::views::quality(&next.network));
+        b.quality.push(ms(start));
+        let entry = JournalEntry::AddTraverse {
+            input: input.clone(),
+            traverse,
+            result,
+        };
+        let start = Instant::now();
+        store.append(&ds.network, at, &entry).unwrap();
+        b.journal.push(ms(start));
+        let start = Instant::now();
+        current = Arc::new(next);
+        clone += ms(start);
+        b.clone.push(clone);
+    }
+    b
+}
+
 fn kernel_ms(u: usize, k: usize) -> f64 {
     let mut q = Mat::<f64>::identity(u, u);
     let w = Mat::<f64>::from_fn(k, u, |i, j| ((i * 31 + j * 17) % 97) as f64 * 1e-3);
@@ -186,6 +285,80 @@ fn kernel_ms(u: usize, k: usize) -> f64 {
         faer::get_global_parallelism(),
     );
     ms(start)
+}
+
+/// The last-10 median POST over a peer's time.
+fn ratio(h: Option<&Http>, peer: Option<f64>) -> String {
+    match (h, peer) {
+        (Some(h), Some(p)) => format!("{:.2}", h.post_last10 / p),
+        _ => "-".into(),
+    }
+}
+
+/// What the peers did besides their times, and whether they solved isnet's
+/// problem.
+fn peer_note(u: usize, p: &peers::PeerRun) -> String {
+    let mut note = format!(
+        "peers at u = {u} (python {}, scipy {}, gtsam {}; N has {} entries):",
+        p.python,
+        p.scipy,
+        p.gtsam.as_deref().unwrap_or("-"),
+        p.normal_nnz
+    );
+    for s in p.superlu.values() {
+        note += &format!(
+            " SuperLU {} factor {} + solve {} ms, L+U {} entries, max |x - x_isnet| {:.1e};",
+            s.ordering,
+            fmt(Some(s.factor_ms)),
+            fmt(Some(s.solve_ms)),
+            s.fill_nnz,
+            s.max_diff
+        );
+    }
+    match (&p.isam2, &p.isam2_error) {
+        (Some(i), _) => {
+            let run = |i: &peers::Isam2| {
+                format!(
+                    "update p50 {} / p99 {} / last-10 {} ms, in the last 10 a median {} of {} keys re-linearized, fluid set {}, {} re-eliminated, max |x - x_isnet| {:.1e}",
+                    fmt(Some(i.p50_ms)),
+                    fmt(Some(percentile(&i.update_ms, 0.99))),
+                    fmt(Some(i.last10_ms)),
+                    i.last10_relinearized,
+                    i.keys,
+                    i.last10_marked,
+                    i.last10_reeliminated,
+                    i.max_diff
+                )
+            };
+            note += &format!(
+                " iSAM2 (threshold {}, skip {}) {}; calculateEstimate {} ms",
+                i.threshold,
+                i.skip,
+                run(i),
+                fmt(Some(i.estimate_ms)),
+            );
+            if let Some(off) = &i.without_relinearization {
+                note += &format!("; iSAM2 without re-linearization {}", run(off));
+            }
+        }
+        (None, Some(e)) => note += &format!(" iSAM2 not run ({e})"),
+        (None, None) => note += " iSAM2 not run",
+    }
+    let worst = p
+        .superlu
+        .values()
+        .map(|s| s.max_diff)
+        .chain(p.isam2.iter().flat_map(|i| {
+            std::iter::once(i.max_diff).chain(i.without_relinearization.iter().map(|o| o.max_diff))
+        }))
+        .fold(0.0, f64::max);
+    if worst > peers::SAME_SOLUTION {
+        note += &format!(
+            " WARNING: a peer's solution differs from isnet's by {worst:.1e} (> {:.0e}): it did not solve the same problem",
+            peers::SAME_SOLUTION
+        );
+    }
+    note
 }
 
 fn fmt(v: Option<f64>) -> String {
@@ -304,6 +477,15 @@ fn plot(series: &[Series], machine: &str) -> String {
 fn main() {
     let sizes = std::env::var("ISNET_BENCH_SIZES").unwrap_or_else(|_| "500,2k,5k,20k,50k".into());
     let with_http = std::env::var("ISNET_BENCH_HTTP").map_or(true, |v| v != "0");
+    let with_breakdown = std::env::var("ISNET_BENCH_BREAKDOWN").map_or(true, |v| v != "0");
+    let python = if std::env::var("ISNET_BENCH_PEERS").is_ok_and(|v| v == "0") {
+        Err("ISNET_BENCH_PEERS=0".to_string())
+    } else {
+        peers::python()
+    };
+    if let Err(e) = &python {
+        println!("peers: not run ({e})");
+    }
     let cpu = std::fs::read_to_string("/proc/cpuinfo")
         .unwrap_or_default()
         .lines()
@@ -324,11 +506,18 @@ fn main() {
         ("sparse batch, solution only", "#ff7f0e", Vec::new()),
         ("blocked batch, all cofactors", "#9467bd", Vec::new()),
         ("dense batch, all cofactors", "#8c564b", Vec::new()),
+        ("SciPy SuperLU factor + solve", "#17becf", Vec::new()),
+        ("GTSAM iSAM2 update", "#e377c2", Vec::new()),
     ];
+    // Said after the main table, so as not to break it.
+    let mut notes: Vec<String> = Vec::new();
+    let mut phases: Vec<String> = Vec::new();
     println!(
-        "| survey | u | u_J | runs | dense ingest p50 / p99 / last-10 (ms) | rank-k kernel (ms) | dense / kernel | blocked ingest p50 / p99 / last-10 (ms) | dense batch (ms) | blocked batch (ms) | sparse batch, solution only (ms) | HTTP POST p50 / p99 / last-10 (ms) | read p99 (ms, n) | peak RSS (MiB) |"
+        "| survey | u | u_J | runs | dense ingest p50 / p99 / last-10 (ms) | rank-k kernel (ms) | dense / kernel | blocked ingest p50 / p99 / last-10 (ms) | dense batch (ms) | blocked batch (ms) | sparse batch, solution only (ms) | HTTP POST p50 / p99 / last-10 (ms) | read p99 (ms, n) | peak RSS (MiB) | SuperLU factor + solve (ms) | iSAM2 update last-10 (ms) | POST / SuperLU | POST / iSAM2 |"
     );
-    println!("|---|---:|---:|---:|---|---:|---:|---|---:|---:|---:|---|---|---:|");
+    println!(
+        "|---|---:|---:|---:|---|---:|---:|---|---:|---:|---:|---|---|---:|---:|---:|---:|---:|"
+    );
     for size in sizes.split(',') {
         let (ns, ew, between) = match size {
             "500" => (8, 6, 1),
@@ -367,7 +556,7 @@ fn main() {
             ms(start)
         });
         let start = Instant::now();
-        isnet::blocked::adjust(net.model(), &items, Some(&blocked)).unwrap();
+        let (converged, _) = isnet::blocked::adjust(net.model(), &items, Some(&blocked)).unwrap();
         let blocked_batch = ms(start);
         let sparse: Vec<f64> = (0..3)
             .map(|_| {
@@ -378,7 +567,67 @@ fn main() {
             .collect();
         let sparse = percentile(&sparse, 0.5);
         let h = with_http.then(|| http(&ds));
+        let peer = python.as_ref().ok().and_then(|py| {
+            // ISNET_BENCH_PEER_DIR keeps the exported problems, to rerun
+            // `benches/peers.py` on them by hand.
+            let temp = tempfile::tempdir().unwrap();
+            let dir = std::env::var("ISNET_BENCH_PEER_DIR").map_or_else(
+                |_| temp.path().to_path_buf(),
+                |d| std::path::Path::new(&d).join(format!("u{u}")),
+            );
+            std::fs::create_dir_all(&dir).unwrap();
+            peers::export(&dir, net.model(), &items, &converged).unwrap();
+            match peers::run(py, &dir) {
+                Ok(p) => Some(p),
+                Err(e) => {
+                    notes.push(format!("peers at u = {u}: not run ({e})"));
+                    None
+                }
+            }
+        });
+        let superlu = peer.as_ref().and_then(|p| p.best_superlu());
+        let isam2 = peer.as_ref().and_then(|p| p.isam2.as_ref());
+        if let Some(p) = &peer {
+            notes.push(peer_note(u, p));
+        }
+        if with_breakdown {
+            let b = breakdown(&ds);
+            // Medians of the last 10 (fsyncs on a shared disk make means
+            // noisy); the total is the median of each write's sum.
+            let (clone, engine, quality, write, journal) = (
+                last10_median(&b.clone),
+                last10_median(&b.engine),
+                last10_median(&b.quality),
+                last10_median(&b.write),
+                last10_median(&b.journal),
+            );
+            let totals: Vec<f64> = (0..b.clone.len())
+                .map(|k| b.clone[k] + b.write[k] + b.journal[k])
+                .collect();
+            let total = last10_median(&totals);
+            // The answer and history: what the write does besides the engine
+            // and the summary (measured as the difference).
+            let rest_of_write = write - engine - quality;
+            phases.push(format!(
+                "| {u} | {} | {} | {} | {} | {} | {} | {} | {} |",
+                fmt(Some(clone)),
+                fmt(Some(engine)),
+                fmt(Some(quality)),
+                fmt(Some(rest_of_write)),
+                fmt(Some(journal)),
+                fmt(Some(total)),
+                h.as_ref().map_or("-".into(), |h| fmt(Some(h.post_last10))),
+                h.as_ref()
+                    .map_or("-".into(), |h| fmt(Some(h.post_last10 - total))),
+            ));
+        }
         let uf = u as f64;
+        if let Some(s) = superlu {
+            series[6].2.push((uf, s.total_ms));
+        }
+        if let Some(i) = isam2 {
+            series[7].2.push((uf, i.last10_ms));
+        }
         if let Some((t, ..)) = &dense {
             series[0].2.push((uf, last10_median(t)));
         }
@@ -400,7 +649,7 @@ fn main() {
             )
         };
         println!(
-            "| {size}: {ns} x {ew} routes, {between} between | {u} | {u_j} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+            "| {size}: {ns} x {ew} routes, {between} between | {u} | {u_j} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
             traverses.len(),
             dense.as_ref().map_or("-".into(), |(t, ..)| triple(t)),
             kernel.map_or("-".into(), |kern| format!("{} (k = {k})", fmt(Some(kern)))),
@@ -424,7 +673,26 @@ fn main() {
                 h.reads
             )),
             h.as_ref().map_or("-".into(), |h| fmt(Some(h.peak_rss_mib))),
+            fmt(superlu.map(|s| s.total_ms)),
+            fmt(isam2.map(|i| i.last10_ms)),
+            ratio(h.as_ref(), superlu.map(|s| s.total_ms)),
+            ratio(h.as_ref(), isam2.map(|i| i.last10_ms)),
         );
+    }
+    for note in &notes {
+        println!("{note}");
+    }
+    if !phases.is_empty() {
+        println!(
+            "\nWhere a write's time goes (in-process write path, median of the last 10 traverses, ms):\n"
+        );
+        println!(
+            "| u | clone + drop | engine | quality summary | history and answer | journal append | write path total | HTTP POST (last-10 median) | HTTP, parsing and the rest |"
+        );
+        println!("|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
+        for row in &phases {
+            println!("{row}");
+        }
     }
     for (label, _, points) in &series {
         if points.len() > 1 {
