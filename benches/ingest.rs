@@ -315,42 +315,32 @@ fn peer_note(u: usize, p: &peers::PeerRun) -> String {
             s.max_diff
         );
     }
-    match (&p.isam2, &p.isam2_error) {
-        (Some(i), _) => {
-            let run = |i: &peers::Isam2| {
-                format!(
-                    "update p50 {} / p99 {} / last-10 {} ms, in the last 10 a median {} of {} keys re-linearized, fluid set {}, {} re-eliminated, max |x - x_isnet| {:.1e}",
-                    fmt(Some(i.p50_ms)),
-                    fmt(Some(percentile(&i.update_ms, 0.99))),
-                    fmt(Some(i.last10_ms)),
-                    i.last10_relinearized,
-                    i.keys,
-                    i.last10_marked,
-                    i.last10_reeliminated,
-                    i.max_diff
-                )
-            };
-            note += &format!(
-                " iSAM2 (threshold {}, skip {}) {}; calculateEstimate {} ms",
-                i.threshold,
-                i.skip,
-                run(i),
-                fmt(Some(i.estimate_ms)),
-            );
-            if let Some(off) = &i.without_relinearization {
-                note += &format!("; iSAM2 without re-linearization {}", run(off));
-            }
-        }
-        (None, Some(e)) => note += &format!(" iSAM2 not run ({e})"),
-        (None, None) => note += " iSAM2 not run",
+    for i in &p.isam2 {
+        note += &format!(
+            " iSAM2 {} (re-linearization {}, threshold {}, skip {}): update p50 {} / p99 {} / last-10 {} ms, in the last 10 a median {} of {} keys re-linearized, fluid set {}, {} re-eliminated; calculateEstimate {} ms; max |x - x_isnet| {:.1e};",
+            i.variant,
+            if i.relinearization { "on" } else { "off" },
+            i.threshold,
+            i.skip,
+            fmt(Some(i.p50_ms)),
+            fmt(Some(percentile(&i.update_ms, 0.99))),
+            fmt(Some(i.last10_ms)),
+            i.last10_relinearized,
+            i.keys,
+            i.last10_marked,
+            i.last10_reeliminated,
+            fmt(Some(i.estimate_ms)),
+            i.max_diff
+        );
+    }
+    if let Some(e) = &p.isam2_error {
+        note += &format!(" iSAM2 not run ({e})");
     }
     let worst = p
         .superlu
         .values()
         .map(|s| s.max_diff)
-        .chain(p.isam2.iter().flat_map(|i| {
-            std::iter::once(i.max_diff).chain(i.without_relinearization.iter().map(|o| o.max_diff))
-        }))
+        .chain(p.isam2.iter().map(|i| i.max_diff))
         .fold(0.0, f64::max);
     if worst > peers::SAME_SOLUTION {
         note += &format!(
@@ -513,7 +503,7 @@ fn main() {
     let mut notes: Vec<String> = Vec::new();
     let mut phases: Vec<String> = Vec::new();
     println!(
-        "| survey | u | u_J | runs | dense ingest p50 / p99 / last-10 (ms) | rank-k kernel (ms) | dense / kernel | blocked ingest p50 / p99 / last-10 (ms) | dense batch (ms) | blocked batch (ms) | sparse batch, solution only (ms) | HTTP POST p50 / p99 / last-10 (ms) | read p99 (ms, n) | peak RSS (MiB) | SuperLU factor + solve (ms) | iSAM2 update last-10 (ms) | POST / SuperLU | POST / iSAM2 |"
+        "| survey | u | u_J | runs | dense ingest p50 / p99 / last-10 (ms) | rank-k kernel (ms) | dense / kernel | blocked ingest p50 / p99 / last-10 (ms) | dense batch (ms) | blocked batch (ms) | sparse batch, solution only (ms) | HTTP POST p50 / p99 / last-10 (ms) | read p99 (ms, n) | peak RSS (MiB) | SuperLU factor + solve (ms) | iSAM2 update last-10, GTSAM defaults (ms) | POST / SuperLU | POST / iSAM2 |"
     );
     println!(
         "|---|---:|---:|---:|---|---:|---:|---|---:|---:|---:|---|---|---:|---:|---:|---:|---:|"
@@ -577,7 +567,7 @@ fn main() {
             );
             std::fs::create_dir_all(&dir).unwrap();
             peers::export(&dir, net.model(), &items, &converged).unwrap();
-            match peers::run(py, &dir) {
+            match peers::run(py, &dir, u) {
                 Ok(p) => Some(p),
                 Err(e) => {
                     notes.push(format!("peers at u = {u}: not run ({e})"));
@@ -586,7 +576,7 @@ fn main() {
             }
         });
         let superlu = peer.as_ref().and_then(|p| p.best_superlu());
-        let isam2 = peer.as_ref().and_then(|p| p.isam2.as_ref());
+        let isam2 = peer.as_ref().and_then(|p| p.isam2.first());
         if let Some(p) = &peer {
             notes.push(peer_note(u, p));
         }

@@ -19,20 +19,26 @@ runs `python peers.py DIR`. This script times
   enter at 0, isnet's X0 (a station's first observation, system parameters
   at 0).
 
-Re-linearization on: `relinearizeThreshold` 0.1 (GTSAM's default, in the
-internal units: 0.1" is about 3 m for a station, 0.1 ppm for a scale or
-misalignment, 0.1" for the Schuler amplitude), `relinearizeSkip` 1 (checked
-at every update; GTSAM's default is 10). A key whose estimate has moved more
-than the threshold from its linearization point gets a new one, and every
-factor on it is re-linearized there and re-eliminated with every clique above
-it (fluid re-linearization). The factors are already linear, so a
+iSAM2 runs in the variants `ISNET_BENCH_ISAM2_VARIANTS` lists (the first is
+the measure the bench's table shows):
+
+- `default`: re-linearization on, as GTSAM ships it: `relinearizeThreshold`
+  0.1 (in the internal units: 0.1" is about 3 m for a station, 0.1 ppm for a
+  scale or misalignment, 0.1" for the Schuler amplitude), `relinearizeSkip`
+  10 (the check runs at every 10th update);
+- `every`: the same threshold, checked at every update (`relinearizeSkip` 1);
+- `off`: re-linearization off.
+
+When iSAM2 checks, a key whose estimate has moved more than the threshold
+from its linearization point gets a new one, and every factor on it is
+re-linearized there and re-eliminated with every clique above it (fluid
+re-linearization). The factors are already linear, so a
 LinearContainerFactor re-linearized at a new point keeps its Jacobian and
 moves its right-hand side: the answer is the same, and the cost is iSAM2's
 real re-linearization work except the evaluation of a nonlinear model
 (which custom Python factors would make far slower than GTSAM's own). Keys
 past the threshold are the new stations (their X0 is up to 2" off) and the
-system parameters the new traverse moves. The same run is repeated with
-re-linearization off, to show what it costs.
+system parameters the new traverse moves.
 
 and prints one line `PEERS_JSON {...}` that the bench parses. Both peers'
 solutions are compared with isnet's (max absolute difference in internal
@@ -91,7 +97,7 @@ def superlu(n_csc, rhs, x_isnet, repeats):
     return results
 
 
-def isam2(directory, meta, x_isnet, threshold, skip):
+def isam2(directory, meta, x_isnet, threshold, variants):
     """Builds each update's factors (not timed), then times iSAM2 with
     re-linearization on (the measure) and off (to show what it costs)."""
     import gtsam
@@ -155,16 +161,17 @@ def isam2(directory, meta, x_isnet, threshold, skip):
                 # New parameters enter at their X0, as in isnet.
                 new_values[u].insert(k, np.zeros(keys[k][1]))
 
-    on = run_isam2(graphs, new_values, keys, x_isnet, threshold, skip, True)
-    off = run_isam2(graphs, new_values, keys, x_isnet, threshold, skip, False)
-    on["without_relinearization"] = off
-    return on
+    return [run_isam2(graphs, new_values, keys, x_isnet, threshold, v) for v in variants]
 
 
-def run_isam2(graphs, new_values, keys, x_isnet, threshold, skip, relinearize):
+VARIANTS = {"default": (True, 10), "every": (True, 1), "off": (False, 10)}
+
+
+def run_isam2(graphs, new_values, keys, x_isnet, threshold, variant):
     """One iSAM2 run over the prepared updates; times and counts."""
     import gtsam
 
+    relinearize, skip = VARIANTS[variant]
     params = gtsam.ISAM2Params()
     params.enableRelinearization = relinearize
     params.setRelinearizeThreshold(threshold)
@@ -202,6 +209,7 @@ def run_isam2(graphs, new_values, keys, x_isnet, threshold, skip, relinearize):
         v = best.atVector(k)
         max_diff = max(max_diff, float(np.max(np.abs(v - x_isnet[first : first + dim]))))
     return {
+        "variant": variant,
         "update_ms": times,
         "last10_ms": statistics.median(times[-10:]),
         "p50_ms": statistics.median(times),
@@ -221,7 +229,10 @@ def main():
     directory = sys.argv[1]
     repeats = int(os.environ.get("ISNET_BENCH_PEER_REPEATS", "5"))
     threshold = float(os.environ.get("ISNET_BENCH_ISAM2_THRESHOLD", "0.1"))
-    skip = int(os.environ.get("ISNET_BENCH_ISAM2_SKIP", "1"))
+    variants = os.environ.get("ISNET_BENCH_ISAM2_VARIANTS", "default,every,off").split(",")
+    for v in variants:
+        if v not in VARIANTS:
+            raise SystemExit(f"unknown iSAM2 variant {v!r}; known: {', '.join(VARIANTS)}")
     with open(os.path.join(directory, "meta.json")) as f:
         meta = json.load(f)
     u = meta["u"]
@@ -251,7 +262,7 @@ def main():
         from importlib.metadata import version
 
         out["gtsam"] = version("gtsam")
-        out["isam2"] = isam2(directory, meta, x_isnet, threshold, skip)
+        out["isam2"] = isam2(directory, meta, x_isnet, threshold, variants)
     except ImportError as e:
         out["isam2_error"] = str(e)
     print("PEERS_JSON " + json.dumps(out), flush=True)

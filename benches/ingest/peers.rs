@@ -63,6 +63,10 @@ pub struct SuperLu {
 /// iSAM2's times (`benches/peers.py`).
 #[derive(Debug, Deserialize)]
 pub struct Isam2 {
+    /// Which settings (`default`, `every`, `off`; see `benches/peers.py`).
+    pub variant: String,
+    /// Whether re-linearization was on.
+    pub relinearization: bool,
     /// Time of each traverse's `update`, ms, in order of arrival.
     pub update_ms: Vec<f64>,
     /// Median of the last 10 updates, ms.
@@ -87,8 +91,6 @@ pub struct Isam2 {
     pub skip: usize,
     /// Largest |x - x_isnet| of the full back-substitution, internal units.
     pub max_diff: f64,
-    /// The same run with re-linearization off.
-    pub without_relinearization: Option<Box<Isam2>>,
 }
 
 /// What the peer script printed.
@@ -104,8 +106,10 @@ pub struct PeerRun {
     pub normal_nnz: usize,
     /// SuperLU by ordering.
     pub superlu: BTreeMap<String, SuperLu>,
-    /// iSAM2, when GTSAM imports.
-    pub isam2: Option<Isam2>,
+    /// iSAM2 in each variant run, the table's measure first; none when
+    /// GTSAM does not import.
+    #[serde(default)]
+    pub isam2: Vec<Isam2>,
     /// Why iSAM2 did not run.
     pub isam2_error: Option<String>,
 }
@@ -292,13 +296,27 @@ pub fn python() -> Result<PathBuf, String> {
     Ok(python)
 }
 
-/// Runs the peers on the problem in `dir`. The OpenBLAS overrides this
-/// machine may set slow a current numpy down; they are left out for the
-/// peers' command only.
-pub fn run(python: &Path, dir: &Path) -> Result<PeerRun, String> {
+/// Largest u at which iSAM2 also runs with the re-linearization check at
+/// every update: above it, an update takes seconds (2.4 s at u = 21,620).
+const EVERY_UPDATE_UP_TO: usize = 25_000;
+
+/// Runs the peers on the problem of `u` parameters in `dir`. The OpenBLAS
+/// overrides this machine may set slow a current numpy down; they are left
+/// out for the peers' command only. `ISNET_BENCH_ISAM2_VARIANTS`, when set,
+/// picks iSAM2's variants; otherwise GTSAM's defaults, then (up to
+/// [`EVERY_UPDATE_UP_TO`]) the check at every update, then none.
+pub fn run(python: &Path, dir: &Path, u: usize) -> Result<PeerRun, String> {
+    let variants = std::env::var("ISNET_BENCH_ISAM2_VARIANTS").unwrap_or_else(|_| {
+        if u <= EVERY_UPDATE_UP_TO {
+            "default,every,off".into()
+        } else {
+            "default,off".into()
+        }
+    });
     let out = Command::new(python)
         .arg(SCRIPT)
         .arg(dir)
+        .env("ISNET_BENCH_ISAM2_VARIANTS", variants)
         .env_remove("OPENBLAS_CORETYPE")
         .env_remove("OPENBLAS_L2_SIZE")
         .output()
