@@ -401,7 +401,7 @@ fn plot(series: &[Series], machine: &str) -> String {
     let mut svg = format!(
         r#"<svg xmlns="http://www.w3.org/2000/svg" width="{w}" height="{h}" font-family="sans-serif" font-size="12">
 <rect width="100%" height="100%" fill="white"/>
-<text x="{left}" y="18" font-size="14">Per-traverse time against parameters u (log-log); {machine}</text>
+<text x="{left}" y="18" font-size="14">Time per traverse or solve against parameters u (log-log); {machine}</text>
 "#
     );
     for d in (x0 as i32)..=(x1 as i32) {
@@ -465,6 +465,9 @@ fn plot(series: &[Series], machine: &str) -> String {
 }
 
 fn main() {
+    // As the server does first thing: the engine and the write path are
+    // measured with the server's allocator settings.
+    isnet::heap::release_large_blocks();
     let sizes = std::env::var("ISNET_BENCH_SIZES").unwrap_or_else(|_| "500,2k,5k,20k,50k".into());
     let with_http = std::env::var("ISNET_BENCH_HTTP").map_or(true, |v| v != "0");
     let with_breakdown = std::env::var("ISNET_BENCH_BREAKDOWN").map_or(true, |v| v != "0");
@@ -557,29 +560,6 @@ fn main() {
             .collect();
         let sparse = percentile(&sparse, 0.5);
         let h = with_http.then(|| http(&ds));
-        let peer = python.as_ref().ok().and_then(|py| {
-            // ISNET_BENCH_PEER_DIR keeps the exported problems, to rerun
-            // `benches/peers.py` on them by hand.
-            let temp = tempfile::tempdir().unwrap();
-            let dir = std::env::var("ISNET_BENCH_PEER_DIR").map_or_else(
-                |_| temp.path().to_path_buf(),
-                |d| std::path::Path::new(&d).join(format!("u{u}")),
-            );
-            std::fs::create_dir_all(&dir).unwrap();
-            peers::export(&dir, net.model(), &items, &converged).unwrap();
-            match peers::run(py, &dir, u) {
-                Ok(p) => Some(p),
-                Err(e) => {
-                    notes.push(format!("peers at u = {u}: not run ({e})"));
-                    None
-                }
-            }
-        });
-        let superlu = peer.as_ref().and_then(|p| p.best_superlu());
-        let isam2 = peer.as_ref().and_then(|p| p.isam2.first());
-        if let Some(p) = &peer {
-            notes.push(peer_note(u, p));
-        }
         if with_breakdown {
             let b = breakdown(&ds);
             // Medians of the last 10 (fsyncs on a shared disk make means
@@ -610,6 +590,29 @@ fn main() {
                 h.as_ref()
                     .map_or("-".into(), |h| fmt(Some(h.post_last10 - total))),
             ));
+        }
+        let peer = python.as_ref().ok().and_then(|py| {
+            // ISNET_BENCH_PEER_DIR keeps the exported problems, to rerun
+            // `benches/peers.py` on them by hand.
+            let temp = tempfile::tempdir().unwrap();
+            let dir = std::env::var("ISNET_BENCH_PEER_DIR").map_or_else(
+                |_| temp.path().to_path_buf(),
+                |d| std::path::Path::new(&d).join(format!("u{u}")),
+            );
+            std::fs::create_dir_all(&dir).unwrap();
+            peers::export(&dir, net.model(), &items, &converged).unwrap();
+            match peers::run(py, &dir, u) {
+                Ok(p) => Some(p),
+                Err(e) => {
+                    notes.push(format!("peers at u = {u}: not run ({e})"));
+                    None
+                }
+            }
+        });
+        let superlu = peer.as_ref().and_then(|p| p.best_superlu());
+        let isam2 = peer.as_ref().and_then(|p| p.isam2.first());
+        if let Some(p) = &peer {
+            notes.push(peer_note(u, p));
         }
         let uf = u as f64;
         if let Some(s) = superlu {

@@ -7,8 +7,11 @@ runs `python peers.py DIR`. This script times
 - SciPy SuperLU (`scipy.sparse.linalg.splu`): one factorization and one solve
   of the normal matrix N = A'PA + P2 that isnet assembled (assembly and the
   conversion to CSC are not counted), median of a few repeats, with the
-  default column ordering (COLAMD) and with SuperLU's setting for symmetric
-  positive definite matrices (MMD on A'+A, symmetric mode, no pivoting);
+  orderings `ISNET_BENCH_SUPERLU_ORDERINGS` lists: SuperLU's setting for
+  symmetric positive definite matrices (`MMD_AT_PLUS_A`: minimum degree on
+  A'+A, symmetric mode, no pivoting) and SciPy's default (`COLAMD`, which
+  fills in badly here: 31 million entries in L+U at u = 21,620, against 1.9
+  million);
 - GTSAM iSAM2: one `update` per traverse in the order of arrival (the
   constraints first), each with the traverse's factors: one JacobianFactor
   per observed point (its two whitened rows, on the keys of the point's
@@ -63,9 +66,9 @@ def load(directory, name, dtype):
     return np.fromfile(os.path.join(directory, name), dtype=dtype)
 
 
-def superlu(n_csc, rhs, x_isnet, repeats):
+def superlu(n_csc, rhs, x_isnet, repeats, orderings):
     """Median factor and solve times (ms) of splu with each ordering."""
-    settings = {
+    known = {
         "COLAMD": dict(permc_spec="COLAMD"),
         "MMD_AT_PLUS_A": dict(
             permc_spec="MMD_AT_PLUS_A",
@@ -74,7 +77,10 @@ def superlu(n_csc, rhs, x_isnet, repeats):
         ),
     }
     results = {}
-    for name, kwargs in settings.items():
+    for name in orderings:
+        if name not in known:
+            raise SystemExit(f"unknown SuperLU ordering {name!r}; known: {', '.join(known)}")
+        kwargs = known[name]
         factor, solve, total = [], [], []
         x = None
         for _ in range(repeats):
@@ -229,6 +235,7 @@ def main():
     directory = sys.argv[1]
     repeats = int(os.environ.get("ISNET_BENCH_PEER_REPEATS", "5"))
     threshold = float(os.environ.get("ISNET_BENCH_ISAM2_THRESHOLD", "0.1"))
+    orderings = os.environ.get("ISNET_BENCH_SUPERLU_ORDERINGS", "MMD_AT_PLUS_A,COLAMD").split(",")
     variants = os.environ.get("ISNET_BENCH_ISAM2_VARIANTS", "default,every,off").split(",")
     for v in variants:
         if v not in VARIANTS:
@@ -255,7 +262,7 @@ def main():
         "numpy": np.__version__,
         "u": u,
         "normal_nnz": int(n.nnz),
-        "superlu": superlu(n, rhs, x_isnet, repeats),
+        "superlu": superlu(n, rhs, x_isnet, repeats, orderings),
     }
     try:
         import gtsam  # noqa: F401

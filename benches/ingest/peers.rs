@@ -300,11 +300,17 @@ pub fn python() -> Result<PathBuf, String> {
 /// every update: above it, an update takes seconds (2.4 s at u = 21,620).
 const EVERY_UPDATE_UP_TO: usize = 25_000;
 
+/// Largest u at which SuperLU also runs with SciPy's default ordering,
+/// COLAMD: it takes 13 s a factorization at u = 21,620.
+const COLAMD_UP_TO: usize = 25_000;
+
 /// Runs the peers on the problem of `u` parameters in `dir`. The OpenBLAS
 /// overrides this machine may set slow a current numpy down; they are left
 /// out for the peers' command only. `ISNET_BENCH_ISAM2_VARIANTS`, when set,
 /// picks iSAM2's variants; otherwise GTSAM's defaults, then (up to
 /// [`EVERY_UPDATE_UP_TO`]) the check at every update, then none.
+/// `ISNET_BENCH_SUPERLU_ORDERINGS` likewise picks SuperLU's orderings;
+/// otherwise the symmetric one, then (up to [`COLAMD_UP_TO`]) COLAMD.
 pub fn run(python: &Path, dir: &Path, u: usize) -> Result<PeerRun, String> {
     let variants = std::env::var("ISNET_BENCH_ISAM2_VARIANTS").unwrap_or_else(|_| {
         if u <= EVERY_UPDATE_UP_TO {
@@ -313,10 +319,18 @@ pub fn run(python: &Path, dir: &Path, u: usize) -> Result<PeerRun, String> {
             "default,off".into()
         }
     });
+    let orderings = std::env::var("ISNET_BENCH_SUPERLU_ORDERINGS").unwrap_or_else(|_| {
+        if u <= COLAMD_UP_TO {
+            "MMD_AT_PLUS_A,COLAMD".into()
+        } else {
+            "MMD_AT_PLUS_A".into()
+        }
+    });
     let out = Command::new(python)
         .arg(SCRIPT)
         .arg(dir)
         .env("ISNET_BENCH_ISAM2_VARIANTS", variants)
+        .env("ISNET_BENCH_SUPERLU_ORDERINGS", orderings)
         .env_remove("OPENBLAS_CORETYPE")
         .env_remove("OPENBLAS_L2_SIZE")
         .output()
