@@ -12,7 +12,8 @@
 //! - over HTTP against the real `isnet serve` binary: per-traverse POST p50,
 //!   p99 and last-10 median, read p99 of `GET .../quality` and
 //!   `GET .../stations/{id}` from a reader polling during the ingestion, and
-//!   the server's peak RSS;
+//!   the server's peak RSS; when the peers run, once more with the server on
+//!   one thread (`RAYON_NUM_THREADS=1`), as the peers run;
 //! - the peers on the same survey, in the same run (`peers.rs`, run by
 //!   `benches/peers.py`): SciPy SuperLU factorization + solve of the final
 //!   normal matrix (assembly not counted) and GTSAM iSAM2's `update` per
@@ -109,9 +110,16 @@ fn peak_rss_mib(pid: u32) -> f64 {
         .map_or(f64::NAN, |kb| kb / 1024.0)
 }
 
-fn http(ds: &Dataset) -> Http {
+/// Posts `ds` to a fresh server, on all threads or (`one_thread`, as the
+/// peers run) on one: rayon's pool, which faer's kernels use too, of one
+/// thread.
+fn http(ds: &Dataset, one_thread: bool) -> Http {
     let dir = tempfile::tempdir().unwrap();
-    let (mut child, url) = common::start_binary(dir.path());
+    let mut command = std::process::Command::new(env!("CARGO_BIN_EXE_isnet"));
+    if one_thread {
+        command.env("RAYON_NUM_THREADS", "1");
+    }
+    let (mut child, url) = common::start_serve(command, dir.path());
     let agent = common::agent();
     let net = format!("{url}/v1/networks/{}", ds.network);
     let status = agent
@@ -559,7 +567,18 @@ fn main() {
             })
             .collect();
         let sparse = percentile(&sparse, 0.5);
-        let h = with_http.then(|| http(&ds));
+        let h = with_http.then(|| http(&ds, false));
+        // The peers use one core; isnet's POST on one as well, for fairness.
+        let h1 = (with_http && python.is_ok()).then(|| http(&ds, true));
+        if let Some(h1) = &h1 {
+            notes.push(format!(
+                "server on one thread at u = {u}: POST p50 / p99 / last-10 {} / {} / {} ms, read p99 {} ms",
+                fmt(Some(h1.post_p50)),
+                fmt(Some(h1.post_p99)),
+                fmt(Some(h1.post_last10)),
+                fmt(Some(h1.read_p99)),
+            ));
+        }
         if with_breakdown {
             let b = breakdown(&ds);
             // Medians of the last 10 (fsyncs on a shared disk make means
@@ -613,6 +632,13 @@ fn main() {
         let isam2 = peer.as_ref().and_then(|p| p.isam2.first());
         if let Some(p) = &peer {
             notes.push(peer_note(u, p));
+            if let Some(h1) = &h1 {
+                notes.push(format!(
+                    "one-thread POST at u = {u}: / SuperLU {}, / iSAM2 {}",
+                    ratio(Some(h1), superlu.map(|s| s.total_ms)),
+                    ratio(Some(h1), isam2.map(|i| i.last10_ms)),
+                ));
+            }
         }
         let uf = u as f64;
         if let Some(s) = superlu {
