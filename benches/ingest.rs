@@ -245,14 +245,16 @@ fn breakdown(ds: &Dataset) -> Breakdown {
     for input in &ds.traverses {
         let traverse =
             Traverse::from_input(input, |s| current.network.controls().contains_key(s)).unwrap();
-        let start = Instant::now();
-        let mut next = (*current).clone();
-        let mut clone = ms(start);
-        let mut probe = next.network.clone();
+        // The engine alone, on a copy made first, so that the write below
+        // follows its own clone as in the server (with the clone in cache).
+        let mut probe = current.network.clone();
         let start = Instant::now();
         probe.add_validated_traverse(traverse.clone()).unwrap();
         b.engine.push(ms(start));
         drop(probe);
+        let start = Instant::now();
+        let mut next = (*current).clone();
+        let mut clone = ms(start);
         let start = Instant::now();
         let result = next
             .add_traverse(input.clone(), traverse.clone(), None)
