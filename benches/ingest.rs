@@ -23,7 +23,7 @@
 //! A second table says where the time of a write goes: the service's write
 //! path run in-process on the same survey (clone of the served state, engine,
 //! quality summary, the rest of the answer, journal append), each the median
-//! of the last 10 traverses, against the last-10 median POST.
+//! of the last 10 traverses and its share of the write.
 //!
 //! Run: `cargo bench --bench ingest`. `ISNET_BENCH_SIZES` picks the sizes
 //! (default `500,2k,5k,20k,50k`; `100k` also exists); `ISNET_BENCH_HTTP=0`
@@ -583,33 +583,31 @@ fn main() {
         }
         if with_breakdown {
             let b = breakdown(&ds);
-            // Medians of the last 10 (fsyncs on a shared disk make means
-            // noisy); the total is the median of each write's sum.
-            let (clone, engine, quality, write, journal) = (
-                last10_median(&b.clone),
-                last10_median(&b.engine),
-                last10_median(&b.quality),
-                last10_median(&b.write),
-                last10_median(&b.journal),
-            );
-            let totals: Vec<f64> = (0..b.clone.len())
+            // Per write: the rest of `add_traverse` (history and answer) is
+            // the write less the engine and the summary, each measured on the
+            // same traverse; every column is the median of the last 10 (the
+            // fsyncs of a shared disk make means noisy), and the shares are
+            // of the median total.
+            let n = b.clone.len();
+            let total: Vec<f64> = (0..n)
                 .map(|k| b.clone[k] + b.write[k] + b.journal[k])
                 .collect();
-            let total = last10_median(&totals);
-            // The answer and history: what the write does besides the engine
-            // and the summary (measured as the difference).
-            let rest_of_write = write - engine - quality;
+            let rest: Vec<f64> = (0..n)
+                .map(|k| b.write[k] - b.engine[k] - b.quality[k])
+                .collect();
+            let t = last10_median(&total);
+            let cell = |v: &[f64]| {
+                let m = last10_median(v);
+                format!("{} ({:.0} %)", fmt(Some(m)), 100.0 * m / t)
+            };
             phases.push(format!(
-                "| {u} | {} | {} | {} | {} | {} | {} | {} | {} |",
-                fmt(Some(clone)),
-                fmt(Some(engine)),
-                fmt(Some(quality)),
-                fmt(Some(rest_of_write)),
-                fmt(Some(journal)),
-                fmt(Some(total)),
-                h.as_ref().map_or("-".into(), |h| fmt(Some(h.post_last10))),
-                h.as_ref()
-                    .map_or("-".into(), |h| fmt(Some(h.post_last10 - total))),
+                "| {u} | {} | {} | {} | {} | {} | {} |",
+                cell(&b.clone),
+                cell(&b.engine),
+                cell(&b.quality),
+                cell(&rest),
+                cell(&b.journal),
+                fmt(Some(t)),
             ));
         }
         let peer = python.as_ref().ok().and_then(|py| {
@@ -708,9 +706,9 @@ fn main() {
             "\nWhere a write's time goes (in-process write path, median of the last 10 traverses, ms):\n"
         );
         println!(
-            "| u | clone + drop | engine | quality summary | history and answer | journal append | write path total | HTTP POST (last-10 median) | HTTP, parsing and the rest |"
+            "| u | clone + drop | engine | quality summary | history and answer | journal append | write path total |"
         );
-        println!("|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
+        println!("|---:|---:|---:|---:|---:|---:|---:|");
         for row in &phases {
             println!("{row}");
         }
