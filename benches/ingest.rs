@@ -21,9 +21,10 @@
 //!   each.
 //!
 //! A second table says where the time of a write goes: the service's write
-//! path run in-process on the same survey (clone of the served state, engine,
-//! quality summary, the rest of the answer, journal append), each the median
-//! of the last 10 traverses and its share of the write.
+//! path run in-process on the same survey (clone of the served state,
+//! `ServedNetwork::add_traverse` and within it the engine and the quality
+//! summary, journal append), each the median of the last 10 traverses and
+//! its share of the write.
 //!
 //! Run: `cargo bench --bench ingest`. `ISNET_BENCH_SIZES` picks the sizes
 //! (default `500,2k,5k,20k,50k`; `100k` also exists); `ISNET_BENCH_HTTP=0`
@@ -31,8 +32,13 @@
 //! `ISNET_BENCH_BREAKDOWN=0` the in-process write path. The peers run in
 //! `ISNET_BENCH_PYTHON` (a Python with scipy and gtsam) or in the venv
 //! `target/bench-venv`, made on first use with pip; when they cannot run, the
-//! bench says why and prints its own numbers. `ISNET_BENCH_PLOT=FILE` writes
-//! an SVG plot. Machine facts go to the first lines of the output.
+//! bench says why and prints its own numbers; `benches/peers.py` says what
+//! its settings are and which variables change them
+//! (`ISNET_BENCH_ISAM2_VARIANTS`, `ISNET_BENCH_SUPERLU_ORDERINGS`, ...), and
+//! `ISNET_BENCH_PEER_DIR=DIR` keeps the problems it was given.
+//! `ISNET_BENCH_PLOT=FILE` writes an SVG plot. Machine facts go to the first
+//! lines of the output. The bench sets the server's allocator settings
+//! (`isnet::heap`) first, so that in-process times are the server's.
 
 #[path = "../tests/common/mod.rs"]
 mod common;
@@ -583,17 +589,14 @@ fn main() {
         }
         if with_breakdown {
             let b = breakdown(&ds);
-            // Per write: the rest of `add_traverse` (history and answer) is
-            // the write less the engine and the summary, each measured on the
-            // same traverse; every column is the median of the last 10 (the
-            // fsyncs of a shared disk make means noisy), and the shares are
-            // of the median total.
+            // Every column is the median of the last 10 (the fsyncs of a
+            // shared disk make means noisy) with its share of the median
+            // total; the engine and the summary are parts of
+            // `add_traverse`, each measured on its own (on a copy, and
+            // again), not subtracted.
             let n = b.clone.len();
             let total: Vec<f64> = (0..n)
                 .map(|k| b.clone[k] + b.write[k] + b.journal[k])
-                .collect();
-            let rest: Vec<f64> = (0..n)
-                .map(|k| b.write[k] - b.engine[k] - b.quality[k])
                 .collect();
             let t = last10_median(&total);
             let cell = |v: &[f64]| {
@@ -603,9 +606,9 @@ fn main() {
             phases.push(format!(
                 "| {u} | {} | {} | {} | {} | {} | {} |",
                 cell(&b.clone),
+                cell(&b.write),
                 cell(&b.engine),
                 cell(&b.quality),
-                cell(&rest),
                 cell(&b.journal),
                 fmt(Some(t)),
             ));
@@ -706,7 +709,7 @@ fn main() {
             "\nWhere a write's time goes (in-process write path, median of the last 10 traverses, ms):\n"
         );
         println!(
-            "| u | clone + drop | engine | quality summary | history and answer | journal append | write path total |"
+            "| u | clone + drop | add_traverse | of which engine | of which quality summary | journal append | write path total |"
         );
         println!("|---:|---:|---:|---:|---:|---:|---:|");
         for row in &phases {

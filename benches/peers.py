@@ -16,7 +16,8 @@ runs `python peers.py DIR`. This script times
   constraints first), each with the traverse's factors: one JacobianFactor
   per observed point (its two whitened rows, on the keys of the point's
   station, the traverse's origin station and the traverse's system
-  parameters) and one for the five system-parameter priors, each wrapped in a
+  parameters), one for the five system-parameter priors and one per
+  constraint (update 0, not timed), each wrapped in a
   LinearContainerFactor so that iSAM2 can re-linearize it. Keys are
   `gtsam.Vector` values: 2 components per station, 5 per traverse. New keys
   enter at 0, isnet's X0 (a station's first observation, system parameters
@@ -43,7 +44,9 @@ real re-linearization work except the evaluation of a nonlinear model
 past the threshold are the new stations (their X0 is up to 2" off) and the
 system parameters the new traverse moves.
 
-and prints one line `PEERS_JSON {...}` that the bench parses. Both peers'
+`ISNET_BENCH_PEER_REPEATS` (default 5) sets SuperLU's repeats and
+`ISNET_BENCH_ISAM2_THRESHOLD` (default 0.1) iSAM2's threshold. The script
+prints one line `PEERS_JSON {...}` that the bench parses. Both peers'
 solutions are compared with isnet's (max absolute difference in internal
 units: arcseconds for stations, ppm or arcseconds for system parameters), so
 that a peer that solved another problem shows up.
