@@ -483,7 +483,8 @@ fn plot(series: &[Series], machine: &str) -> String {
 fn main() {
     // As the server does first thing: the engine and the write path are
     // measured with the server's allocator settings.
-    isnet::heap::release_large_blocks();
+    // SAFETY: the first thing main does, before any thread exists.
+    unsafe { isnet::heap::release_large_blocks() };
     let sizes = std::env::var("ISNET_BENCH_SIZES").unwrap_or_else(|_| "500,2k,5k,20k,50k".into());
     let with_http = std::env::var("ISNET_BENCH_HTTP").map_or(true, |v| v != "0");
     let with_breakdown = std::env::var("ISNET_BENCH_BREAKDOWN").map_or(true, |v| v != "0");
