@@ -16,20 +16,28 @@
 //! dx = Q g,  X <- X - dx,     v'Pv <- e'Pe - g' Q g
 //! ```
 //!
-//! repeated until the step moves no station and no adjusted observation by
-//! more than a tolerance (metres). The gradient `g` is that of the batch
-//! objective itself, so the only fixed point is the batch solution; `Q` is
+//! repeated until the error the last step leaves is predicted below
+//! [`ASSUMED_CONTRACTION`] times a tolerance (metres): the first step when it
+//! moves no station and no adjusted observation by more than the tolerance,
+//! a later one when it times its ratio to the step before is below that
+//! (a stopping rule on the predicted next change, which saves the confirming
+//! step of a reverse run at 100,000 parameters). The gradient `g` is that of
+//! the batch objective itself, so the only fixed point is the batch solution; `Q` is
 //! the solution's cofactor matrix, the inverse of a normal matrix whose rows
 //! were linearized where each traverse arrived, and serves as the
 //! (quasi-Newton) metric. It differs from the batch `N^-1` only in that
 //! linearization point: design coefficients such as `phi_j - phi_s` move by
-//! metres in hundreds of kilometres, `1 + S` by parts per million, so each
-//! step shrinks the remaining error by that relative difference (1e-4 or
-//! less). One step usually suffices; a second confirms.
+//! metres in hundreds of kilometres, `1 + S` by up to the scale factor's
+//! change since arrival (1e-4), so each step shrinks the remaining error by
+//! a large factor: the second step was 0.015 to 0.03 of the first on area
+//! surveys of 20,000 to 100,000 parameters, and a third smaller again by
+//! 1e-4. After a direct run one step is usually enough, after a reverse run
+//! (which moves the network by millimetres) two.
 //!
 //! `Q` itself is kept as it is: the sigmas it gives differ from the batch
-//! ones by the same relative 1e-4 or less, inside the 0.1 % DESIGN.md
-//! section 5 allows (the tests hold it). `POST .../solve` replaces it by the
+//! ones by that staleness of the design, up to 3.7e-4 relative on 300
+//! random surveys at every revision, inside the 0.1 % DESIGN.md section 5
+//! allows (the property tests hold it). `POST .../solve` replaces it by the
 //! batch inverse.
 //!
 //! The cost per write is one evaluation of every row (O(n)) and one product
@@ -45,11 +53,19 @@ use crate::solution::Solution;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-/// Default tolerance, metres: a step that moves no station and no adjusted
-/// observation by more than this is the last one. The error left after it is
-/// that step times the contraction (1e-4 or less), far inside DESIGN.md's
-/// 1 mm.
+/// Default tolerance, metres. A first step that moves no station and no
+/// adjusted observation by more than this is the last one; the error it
+/// leaves is that step times the contraction (measured 0.015 to 0.03 at
+/// 20,000 to 100,000 parameters), a few micrometres, far inside DESIGN.md's
+/// 1 mm and 0.1 % of sigma.
 pub const DEFAULT_TOLERANCE_M: f64 = 1e-4;
+
+/// The contraction assumed before two steps have measured one: the error a
+/// step leaves is taken as this times the step. It sets what the stopping
+/// rule aims at, `ASSUMED_CONTRACTION * tolerance` (5 micrometres at the
+/// default), so that a later step is the last when the step it predicts
+/// next is below that.
+pub const ASSUMED_CONTRACTION: f64 = 0.05;
 
 /// Most correction steps after one update. Each divides the remaining error
 /// by 1e4 or more, so hitting this limit means something is badly wrong (a
@@ -66,8 +82,7 @@ const METRES_PER_ARCSEC_MAX: f64 = 31.0;
 pub struct Relinearization {
     /// Correction steps taken.
     pub steps: usize,
-    /// Whether the last step was below the tolerance (false: stopped at
-    /// [`MAX_STEPS`]).
+    /// Whether the stopping rule was met (false: stopped at [`MAX_STEPS`]).
     pub converged: bool,
     /// Size of the first step, metres: how far the sequential update alone
     /// was from the batch solution.
@@ -147,12 +162,18 @@ impl Solution {
             // v'Pv after the step is e'Pe minus the decrease g'Qg.
             vtpv = (epe - gqg).max(0.0);
             let step = self.step_metres(&rows, &dx, &x);
-            if report.steps == 0 {
+            // The error this step leaves is about the next step: this one
+            // times the contraction, measured from the last two steps once
+            // there are two (the stopping rule on the predicted next change).
+            let contraction = if report.steps == 0 {
                 report.first_step_m = step;
-            }
+                ASSUMED_CONTRACTION
+            } else {
+                (step / report.last_step_m).min(1.0)
+            };
             report.steps += 1;
             report.last_step_m = step;
-            if step < tolerance_m {
+            if contraction * step < ASSUMED_CONTRACTION * tolerance_m {
                 report.converged = true;
                 break;
             }
