@@ -277,6 +277,30 @@ paths:
               schema: {$ref: '#/components/schemas/Station'}
         '304': {$ref: '#/components/responses/NotModified'}
         '404': {$ref: '#/components/responses/Error'}
+  /v1/networks/{network}/reliability:
+    parameters:
+      - $ref: '#/components/parameters/network'
+    get:
+      summary: How well each station's observations are checked
+      description: >
+        One entry per station, in the order of `GET .../stations`: the
+        largest |w| and the largest minimal detectable bias over its
+        observations in every traverse through it (the `w_lat`, `w_lon`,
+        `mdb_lat_m` and `mdb_lon_m` of `GET .../traverses/{id}`), null when
+        none of them is controlled. The dashboard colours its map by them.
+      parameters:
+        - $ref: '#/components/parameters/ifNoneMatch'
+      responses:
+        '200':
+          description: Stations in order of entry
+          headers: {ETag: {$ref: '#/components/headers/ETag'}}
+          content:
+            application/json:
+              schema:
+                type: array
+                items: {$ref: '#/components/schemas/StationReliability'}
+        '304': {$ref: '#/components/responses/NotModified'}
+        '404': {$ref: '#/components/responses/Error'}
   /v1/networks/{network}/covariance:
     parameters:
       - $ref: '#/components/parameters/network'
@@ -760,6 +784,15 @@ components:
         misalignment_n: {$ref: '#/components/schemas/Estimate'}
         misalignment_e: {$ref: '#/components/schemas/Estimate'}
         schuler_amplitude: {$ref: '#/components/schemas/AngleEstimate'}
+    StationReliability:
+      type: object
+      required: [station, max_abs_w, max_mdb_m, observations, uncontrolled]
+      properties:
+        station: {type: string}
+        max_abs_w: {type: number, nullable: true, minimum: 0, description: 'Largest |w| of its observations; null when none is controlled'}
+        max_mdb_m: {type: number, nullable: true, minimum: 0, description: 'Largest minimal detectable bias of its observations, metres (north for latitude, east for longitude); null when none is controlled'}
+        observations: {type: integer, minimum: 0, description: 'Its observations, two per traverse point'}
+        uncontrolled: {type: integer, minimum: 0, description: 'Of those, the ones whose w is null'}
     Residual:
       type: object
       description: Adjusted observation minus observed, with w-tests (null where uncontrolled)

@@ -426,6 +426,114 @@ pub fn residuals(net: &Network, id: &str) -> Option<Vec<Residual>> {
     )
 }
 
+/// How well the observations of one station are checked: the colour field
+/// of the dashboard shows it per station (`GET .../reliability`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StationReliability {
+    /// Station id.
+    pub station: String,
+    /// Largest |w| of its observations; null when none is controlled.
+    pub max_abs_w: Option<f64>,
+    /// Largest minimal detectable bias of its observations, metres (north
+    /// for latitude, east for longitude); null when none is controlled.
+    pub max_mdb_m: Option<f64>,
+    /// Its observations: two (latitude, longitude) per traverse point.
+    pub observations: usize,
+    /// Of those, the ones no other observation checks (w is null).
+    pub uncontrolled: usize,
+}
+
+impl StationReliability {
+    /// A station before any of its observations is counted.
+    fn unobserved(station: &str) -> Self {
+        Self {
+            station: station.into(),
+            max_abs_w: None,
+            max_mdb_m: None,
+            observations: 0,
+            uncontrolled: 0,
+        }
+    }
+}
+
+/// One tested row as the reliability of its station needs it.
+#[derive(Debug, Clone, Copy)]
+struct RowReliability<'a> {
+    /// Station of the observed point.
+    station: &'a str,
+    /// |w|; `None` where uncontrolled.
+    abs_w: Option<f64>,
+    /// Minimal detectable bias, metres north or east; `None` where uncontrolled.
+    mdb_m: Option<f64>,
+}
+
+/// The larger of two optional values; `None` only when both are.
+fn larger(a: Option<f64>, b: Option<f64>) -> Option<f64> {
+    match (a, b) {
+        (Some(a), Some(b)) => Some(a.max(b)),
+        (a, b) => a.or(b),
+    }
+}
+
+/// The reliability of every station, in the order of [`stations`]: its
+/// largest |w| and MDB over the observations of every traverse through it,
+/// from the same tested rows as [`residuals`] and [`quality`].
+pub fn reliability(net: &Network) -> Vec<StationReliability> {
+    let s = net.solution();
+    // Every row's w needs its cofactor: the traverses are tested in
+    // parallel, one station, |w| and MDB in metres per row.
+    let traverses: Vec<&Traverse> = net.traverses().collect();
+    let rows: Vec<Vec<RowReliability>> = traverses
+        .par_iter()
+        .map(|t| {
+            tested_rows(net, t)
+                .into_iter()
+                .map(|row| {
+                    let station = t.points[row.point].station.as_str();
+                    let i = s
+                        .params()
+                        .station(station)
+                        .expect("station of a stored traverse");
+                    let (north, east) = metres_per_arcsec(s.value(i) / 3600.0);
+                    let metres = match row.component {
+                        Component::Lat => north,
+                        Component::Lon => east,
+                    };
+                    RowReliability {
+                        station,
+                        abs_w: row.w.map(f64::abs),
+                        mdb_m: row.mdb.map(|m| m * metres),
+                    }
+                })
+                .collect()
+        })
+        .collect();
+    let mut by_station: HashMap<&str, StationReliability> = HashMap::new();
+    for RowReliability {
+        station,
+        abs_w: w,
+        mdb_m: mdb,
+    } in rows.into_iter().flatten()
+    {
+        let entry = by_station
+            .entry(station)
+            .or_insert_with(|| StationReliability::unobserved(station));
+        entry.max_abs_w = larger(entry.max_abs_w, w);
+        entry.max_mdb_m = larger(entry.max_mdb_m, mdb);
+        entry.observations += 1;
+        entry.uncontrolled += usize::from(w.is_none());
+    }
+    s.params()
+        .stations()
+        .iter()
+        .map(|id| {
+            by_station
+                .remove(&**id)
+                .unwrap_or_else(|| StationReliability::unobserved(id))
+        })
+        .collect()
+}
+
 /// The estimated system parameters of a traverse in model units.
 pub fn system_parameters(net: &Network, id: &str) -> Option<SystemParameters> {
     let s = net.solution();

@@ -6,7 +6,10 @@ const SVG = "http://www.w3.org/2000/svg";
 const POLL_MS = 2000;
 // view: the map's viewBox (zoom and pan); zoomed: the user chose it;
 // map: the projection and scales of the last drawn map.
-const state = { network: null, etag: null, revision: null, stations: [], byId: new Map(), selected: null, view: null, zoomed: false, map: null, dragged: false };
+// fieldQuantity: what the colour field shows (sigma, w or mdb);
+// reliability: GET .../reliability by station, read at reliabilityRevision.
+const state = { network: null, etag: null, revision: null, stations: [], byId: new Map(), selected: null, view: null, zoomed: false, map: null, dragged: false,
+  fieldQuantity: "sigma", reliability: new Map(), reliabilityRevision: null };
 
 function el(name, attrs = {}, parent = null) {
   const e = document.createElementNS(SVG, name);
@@ -46,7 +49,7 @@ function projection(stations, width) {
 }
 
 // Level of detail: a network of this many stations or more is drawn as runs
-// and a colour field of station sigma until the view holds fewer than this
+// and a colour field (station sigma, largest |w| or largest MDB) until the view holds fewer than this
 // many stations; smaller networks always draw every station.
 const LOD_LIMIT = 2000;
 const FIELD_COLUMNS = 64;
@@ -86,8 +89,7 @@ function drawMap(stations, traverses, checkpoints) {
   // Check-point residual vectors (published minus adjusted), like the paper's Fig. 3.
   const maxVec = Math.max(...checkpoints.points.map(c => Math.hypot(c.d_north_m, c.d_east_m)), 1e-6);
   const vecScale = 60 / maxVec; // px per metre
-  const sigmas = stations.map(stationSigma);
-  state.map = { p, full, checkpoints, exaggeration, vecScale, maxSigma: Math.max(...sigmas, 1e-9), minSigma: Math.min(...sigmas) };
+  state.map = { p, full, checkpoints, exaggeration, vecScale, field: fieldRange(stations) };
   drawDetail();
   applyView();
 
@@ -97,7 +99,7 @@ function drawMap(stations, traverses, checkpoints) {
   el("line", { x1: 40, y1: yb, x2: 40 + bar * vecScale, y2: yb, stroke: "var(--check)", "stroke-width": 3 }, svg);
   el("text", { x: 40, y: yb + 14, "font-size": 12 }, svg).textContent = `${bar} m (check-point vectors)`;
 
-  const m = state.map;
+  document.getElementById("field-choice").hidden = stations.length < LOD_LIMIT;
   document.getElementById("legend").innerHTML =
     `<span><svg width="24" height="8"><line x1="0" y1="4" x2="24" y2="4" stroke="var(--ns)" stroke-width="3"/></svg>north-south run</span>` +
     `<span><svg width="24" height="8"><line x1="0" y1="4" x2="24" y2="4" stroke="var(--ew)" stroke-width="3"/></svg>east-west run</span>` +
@@ -105,9 +107,64 @@ function drawMap(stations, traverses, checkpoints) {
     `<span><svg width="14" height="14"><circle cx="7" cy="7" r="5" fill="white" stroke="var(--check)" stroke-width="2"/></svg>check point (vector: published − adjusted)</span>` +
     `<span><svg width="14" height="14"><circle cx="7" cy="7" r="3" fill="#333"/></svg>station</span>` +
     `<span id="ellipse-legend"><svg width="20" height="14"><ellipse cx="10" cy="7" rx="9" ry="5" fill="none" stroke="var(--ellipse)"/></svg>standard error ellipses ×${exaggeration}</span>` +
-    (stations.length >= LOD_LIMIT
-      ? `<span id="field-legend">station σ (largest of north, east) when zoomed out: <svg width="80" height="10"><defs><linearGradient id="ramp"><stop offset="0" stop-color="${fieldColour(0)}"/><stop offset="1" stop-color="${fieldColour(1)}"/></linearGradient></defs><rect width="80" height="10" fill="url(#ramp)"/></svg> ${fmt(m.minSigma, 2)} – ${fmt(m.maxSigma, 2)} m</span>`
-      : "");
+    (stations.length >= LOD_LIMIT ? fieldLegend() : "");
+}
+
+// What the colour field can show: a label, the unit and a station's value
+// (null where it has none: no controlled observation).
+const FIELD_QUANTITIES = {
+  sigma: { label: "station σ (largest of north, east)", unit: "m", value: s => stationSigma(s) },
+  w: { label: "largest |w| of the station's observations", unit: "", value: s => state.reliability.get(s.station)?.max_abs_w ?? null },
+  mdb: { label: "largest MDB of the station's observations", unit: "m", value: s => state.reliability.get(s.station)?.max_mdb_m ?? null },
+};
+const W_CRITICAL = 3.29;
+const NO_VALUE_COLOUR = "#b0b0b0";
+
+// The range of the chosen quantity over the stations.
+function fieldRange(stations) {
+  const q = FIELD_QUANTITIES[state.fieldQuantity];
+  let min = Infinity, max = -Infinity, missing = 0;
+  for (const s of stations) {
+    const v = q.value(s);
+    if (v === null) { missing++; continue; }
+    if (v < min) min = v;
+    if (v > max) max = v;
+  }
+  if (min > max) { min = 0; max = 0; }
+  return { quantity: state.fieldQuantity, min, max, missing };
+}
+
+function fieldLegend() {
+  const f = state.map.field, q = FIELD_QUANTITIES[f.quantity];
+  const unit = q.unit ? ` ${q.unit}` : "";
+  // For |w| the ramp carries a tick at the critical value when it is in range.
+  const span = Math.max(f.max - f.min, 1e-9);
+  const tick = f.quantity === "w" && W_CRITICAL > f.min && W_CRITICAL < f.max
+    ? `<line x1="${(80 * (W_CRITICAL - f.min) / span).toFixed(1)}" y1="0" x2="${(80 * (W_CRITICAL - f.min) / span).toFixed(1)}" y2="10" stroke="black" stroke-width="2"/>` : "";
+  const critical = f.quantity === "w" ? ` (critical value ${W_CRITICAL}: above it an observation is flagged)` : "";
+  const grey = f.missing ? ` <svg width="10" height="10"><rect width="10" height="10" fill="${NO_VALUE_COLOUR}"/></svg> grey: no controlled observation (${f.missing} stations)` : "";
+  return `<span id="field-legend" data-quantity="${f.quantity}">${q.label} when zoomed out: <svg width="80" height="10"><defs><linearGradient id="ramp"><stop offset="0" stop-color="${fieldColour(0)}"/><stop offset="1" stop-color="${fieldColour(1)}"/></linearGradient></defs><rect width="80" height="10" fill="url(#ramp)"/>${tick}</svg> ${fmt(f.min, 2)} – ${fmt(f.max, 2)}${unit}${critical}${grey}</span>`;
+}
+
+// Reads the stations' reliability once per revision.
+async function loadReliability() {
+  if (state.reliabilityRevision === state.revision) return;
+  const revision = state.revision;
+  const list = await getJson(`/v1/networks/${encodeURIComponent(state.network)}/reliability`);
+  state.reliability = new Map(list.map(e => [e.station, e]));
+  state.reliabilityRevision = revision;
+}
+
+// Redraws the colour field and its legend for the chosen quantity.
+async function chooseFieldQuantity(quantity) {
+  if (quantity !== "sigma") {
+    try { await loadReliability(); } catch (e) { setStatus(`reliability: ${e.message}`); return; }
+  }
+  state.fieldQuantity = quantity;
+  if (!state.map || state.stations.length < LOD_LIMIT) return;
+  state.map.field = fieldRange(state.stations);
+  document.getElementById("field-legend").outerHTML = fieldLegend();
+  drawDetail();
 }
 
 function stationSigma(s) {
@@ -131,7 +188,7 @@ function inView(s, v) {
 
 // The per-station layers for the current view: every station of a small
 // network; for a large one the stations in view once they are fewer than
-// LOD_LIMIT, else a colour field of station sigma (and the selected station).
+// LOD_LIMIT, else the colour field (and the selected station).
 function drawDetail() {
   if (!state.map) return;
   const { p, checkpoints, exaggeration, vecScale } = state.map;
@@ -180,21 +237,25 @@ function drawDetail() {
   }
 }
 
-// Cells of the view coloured by the largest station sigma in them.
+// Cells of the view coloured by the largest value of the chosen quantity
+// in them; a cell whose stations have no value is grey.
 function drawField(g, stations) {
-  const { p, maxSigma, minSigma } = state.map;
+  const { p, field } = state.map;
+  const value = FIELD_QUANTITIES[field.quantity].value;
   const v = state.view;
   const cell = v.w / FIELD_COLUMNS;
   const cells = new Map();
   for (const s of stations) {
     const [x, y] = p.xy(s.lat, s.lon);
     const key = `${Math.floor((x - v.x) / cell)},${Math.floor((y - v.y) / cell)}`;
-    cells.set(key, Math.max(cells.get(key) ?? 0, stationSigma(s)));
+    const q = value(s), had = cells.get(key);
+    cells.set(key, had === undefined || had === null ? q : q === null ? had : Math.max(had, q));
   }
-  const span = Math.max(maxSigma - minSigma, 1e-9);
-  for (const [key, sigma] of cells) {
+  const span = Math.max(field.max - field.min, 1e-9);
+  for (const [key, q] of cells) {
     const [i, j] = key.split(",").map(Number);
-    el("rect", { x: v.x + i * cell, y: v.y + j * cell, width: cell, height: cell, fill: fieldColour((sigma - minSigma) / span), opacity: 0.8, "data-sigma-m": sigma.toFixed(3) }, g);
+    el("rect", { x: v.x + i * cell, y: v.y + j * cell, width: cell, height: cell, fill: q === null ? NO_VALUE_COLOUR : fieldColour((q - field.min) / span), opacity: 0.8,
+      "data-quantity": field.quantity, "data-value": q === null ? "none" : q.toFixed(3) }, g);
   }
 }
 
@@ -453,6 +514,10 @@ async function redraw() {
   state.stations = stations;
   state.byId = new Map(stations.map(s => [s.station, s]));
   state.revision = quality.revision;
+  if (state.fieldQuantity !== "sigma") {
+    // The field keeps showing the chosen quantity at the new revision.
+    await loadReliability().catch(e => setStatus(`reliability: ${e.message}`));
+  }
   drawMap(stations, traverses, checkpoints);
   drawQuality(quality, history);
   drawProblems(traverses, quality).catch(e => setStatus(`problems: ${e.message}`));
@@ -496,6 +561,9 @@ async function main() {
   select.value = state.network;
   select.addEventListener("change", () => { location.search = `?network=${encodeURIComponent(select.value)}`; });
   setUpMapControls();
+  const quantity = document.getElementById("field-quantity");
+  quantity.value = "sigma";
+  quantity.addEventListener("change", () => chooseFieldQuantity(quantity.value));
   await redraw();
   poll();
 }

@@ -56,6 +56,7 @@ pub const ROUTES: &[(&str, &str)] = &[
     ("GET", "/v1/networks/{network}/stations"),
     ("GET", "/v1/networks/{network}/stations/{station}"),
     ("GET", "/v1/networks/{network}/covariance"),
+    ("GET", "/v1/networks/{network}/reliability"),
     ("GET", "/v1/networks/{network}/quality"),
     ("GET", "/v1/networks/{network}/checkpoints"),
     ("GET", "/v1/networks/{network}/history"),

@@ -1,5 +1,5 @@
-//! Reads of the solution (stations, covariance, quality, check points,
-//! history) and `POST .../solve`.
+//! Reads of the solution (stations, covariance, station reliability,
+//! quality, check points, history) and `POST .../solve`.
 
 use super::{ApiError, AppPath, AppState, tagged};
 use crate::store::JournalEntry;
@@ -18,6 +18,7 @@ pub fn router() -> Router<AppState> {
         .route("/v1/networks/{network}/stations", get(stations))
         .route("/v1/networks/{network}/stations/{station}", get(station))
         .route("/v1/networks/{network}/covariance", get(covariance))
+        .route("/v1/networks/{network}/reliability", get(reliability))
         .route("/v1/networks/{network}/quality", get(quality))
         .route("/v1/networks/{network}/checkpoints", get(checkpoints))
         .route("/v1/networks/{network}/history", get(history))
@@ -108,6 +109,18 @@ async fn covariance(
         .with_details(json!({"param": n})),
     })?;
     Ok(tagged(&headers, &snap, || block))
+}
+
+#[tracing::instrument(skip(state, headers))]
+async fn reliability(
+    State(state): State<AppState>,
+    AppPath(network): AppPath<String>,
+    headers: HeaderMap,
+) -> Result<Response, ApiError> {
+    let snap = state.snapshot(&network)?;
+    Ok(tagged(&headers, &snap, || {
+        views::reliability(&snap.network)
+    }))
 }
 
 #[tracing::instrument(skip(state, headers))]

@@ -11,6 +11,7 @@ mod ingest;
 mod monitoring;
 mod openapi;
 mod planning;
+mod reliability;
 mod robustness;
 mod security;
 mod semantics;

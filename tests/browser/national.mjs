@@ -40,6 +40,22 @@ try {
   if (seen.markersWhole > 1) failures.push(`the whole network draws ${seen.markersWhole} markers`);
   if (seen.fieldCells === 0) failures.push("no colour field at low zoom");
   if (!(await page.locator("#field-legend").count())) failures.push("the colour field has no legend");
+  seen.fieldQuantities = {};
+  // The colour field shows station sigma, largest |w| or largest MDB, as
+  // chosen; the legend and every cell follow the choice.
+  for (const [quantity, words] of [["w", ["|w|", "3.29"]], ["mdb", ["MDB", " m"]], ["sigma", ["σ", " m"]]]) {
+    const chosen = Date.now();
+    await page.locator("#field-quantity").selectOption(quantity);
+    await page.waitForSelector(`#field-legend[data-quantity="${quantity}"]`, { state: "attached", timeout: 60000 });
+    const legend = (await page.locator("#field-legend").textContent()).trim();
+    const cells = await page.locator("#field rect").count();
+    const cellsOfIt = await page.locator(`#field rect[data-quantity="${quantity}"]`).count();
+    const valued = await page.locator(`#field rect[data-quantity="${quantity}"]:not([data-value="none"])`).count();
+    seen.fieldQuantities[quantity] = { legend, cells, valued, ms: Date.now() - chosen };
+    for (const w of words) if (!legend.includes(w)) failures.push(`${quantity}: the legend "${legend}" does not say ${w}`);
+    if (cells === 0 || cellsOfIt !== cells) failures.push(`${quantity}: ${cellsOfIt} of ${cells} field cells show it`);
+    if (valued === 0) failures.push(`${quantity}: no field cell has a value`);
+  }
 
   // Panning: frame intervals while dragging across the map.
   const box = await page.locator("#map").boundingBox();
