@@ -360,16 +360,28 @@ function setUpMapControls() {
 
 // Failed innovation tests and flagged observations (|w| > 3.29), each a
 // link to its traverse or station. Residuals come from every traverse of a
-// network of up to 100 traverses, else from those that failed and the one
-// with the largest |w|.
+// network of up to 100 traverses; in a larger one from the traverses that
+// failed and those through a station whose largest |w| (GET .../reliability,
+// one read per revision) is over the critical value, so that the list is
+// complete at any size and costs reads in proportion to the problems.
 async function drawProblems(traverses, quality) {
   const list = document.getElementById("problems");
   const items = [];
   for (const t of traverses) {
     if (!t.innovation.passed) items.push(`<li><a href="#" data-problem-traverse="${t.id}">traverse ${t.id}</a>: innovation test failed (p ${fmt(t.innovation.p_value, 3)})</li>`);
   }
-  const worst = quality.max_abs_w ? quality.max_abs_w.traverse : null;
-  const look = traverses.length <= 100 ? traverses : traverses.filter(t => !t.innovation.passed || t.id === worst);
+  let look = traverses;
+  if (traverses.length > 100) {
+    const ids = new Set(traverses.filter(t => !t.innovation.passed).map(t => t.id));
+    if (quality.max_abs_w) ids.add(quality.max_abs_w.traverse);
+    await loadReliability();
+    for (const e of state.reliability.values()) {
+      if (e.max_abs_w !== null && e.max_abs_w > W_CRITICAL) {
+        for (const t of (state.byId.get(e.station)?.traverses || [])) ids.add(t);
+      }
+    }
+    look = traverses.filter(t => ids.has(t.id));
+  }
   const base = `/v1/networks/${encodeURIComponent(state.network)}`;
   const views = await Promise.all(look.map(t => getJson(`${base}/traverses/${encodeURIComponent(t.id)}`).catch(() => null)));
   for (const v of views.filter(Boolean)) {

@@ -57,6 +57,18 @@ try {
     if (valued === 0) failures.push(`${quantity}: no field cell has a value`);
   }
 
+  // The problems list names every station with a flagged observation (its
+  // largest |w| over 3.29), at any size, not only those of failed traverses.
+  const reliability = await (await fetch(`${url}/v1/networks/${encodeURIComponent(network)}/reliability`)).json();
+  const flagged = reliability.filter(e => e.max_abs_w !== null && e.max_abs_w > 3.29).map(e => e.station);
+  await page.waitForFunction((n) => document.querySelectorAll("#problems [data-problem-station]").length >= n, flagged.length, { timeout: 60000 })
+    .catch(() => {});
+  const listed = new Set(await page.locator("#problems [data-problem-station]").evaluateAll(as => as.map(a => a.dataset.problemStation)));
+  seen.flaggedStations = flagged.length;
+  seen.problemItems = await page.locator("#problems li").count();
+  const missing = flagged.filter(s => !listed.has(s));
+  if (missing.length) failures.push(`the problems list misses flagged stations ${missing.slice(0, 5).join(", ")} (${missing.length} of ${flagged.length})`);
+
   // Panning: frame intervals while dragging across the map.
   const box = await page.locator("#map").boundingBox();
   await page.evaluate(() => {
