@@ -20,6 +20,16 @@ use std::sync::{Arc, Mutex};
 const MANITOBA: &str = include_str!("../fixtures/manitoba-like.json");
 
 /// The server of the stream: a snapshot after every journal entry, at once.
+/// Kills and reaps a server when dropped, also when the test panics.
+struct Reaper(std::process::Child);
+
+impl Drop for Reaper {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
 fn start(dir: &std::path::Path) -> (std::process::Child, String) {
     common::start_binary_with(dir, &["--snapshot-every", "1", "--snapshot-after-ms", "0"])
 }
@@ -306,11 +316,13 @@ fn sigkill_at_random_moments_loses_nothing_acknowledged() {
     // Finish the stream and compare with the batch solution of exactly what
     // the server acknowledged (all traverses, the moved check point does not
     // enter the adjustment).
-    let (_, url) = {
+    let (last, url) = {
         child.kill().unwrap();
         child.wait().unwrap();
         start(dir.path())
     };
+    // Ended when the test ends, passed or failed (a dropped Child runs on).
+    let _last = Reaper(last);
     let a = agent();
     let done = acked.lock().unwrap().traverses.len();
     for t in &ds.traverses[done..] {
@@ -341,8 +353,8 @@ fn sigkill_at_random_moments_loses_nothing_acknowledged() {
         worst = worst.max((st["lat"].as_f64().unwrap() * 3600.0 - batch.value(i)).abs() * north);
     }
     assert!(
-        worst < 0.01,
-        "final solution {worst} m from the batch solution (DESIGN.md: 1 cm)"
+        worst < 1e-3,
+        "final solution {worst} m from the batch solution (DESIGN.md: 1 mm)"
     );
     if kills >= 2 {
         assert!(
