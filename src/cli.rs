@@ -352,6 +352,11 @@ fn progress_bar(total: u64, quiet: bool) -> ProgressBar {
     bar
 }
 
+/// A text file's contents, or the message that names the file.
+fn read(path: &PathBuf) -> Result<String, String> {
+    std::fs::read_to_string(path).map_err(|e| format!("cannot read {}: {e}", path.display()))
+}
+
 /// Options of `isnet plan` beyond its two files.
 struct PlanOptions {
     withhold: bool,
@@ -376,9 +381,6 @@ fn plan_command(
     options: &PlanOptions,
 ) -> Result<PlanOutput, String> {
     use crate::planning::plan;
-    let read = |p: &PathBuf| {
-        std::fs::read_to_string(p).map_err(|e| format!("cannot read {}: {e}", p.display()))
-    };
     let mut ds =
         Dataset::from_json(&read(dataset)?).map_err(|e| format!("{}: {e}", dataset.display()))?;
     let input: crate::planning::PlanInput =
@@ -714,9 +716,6 @@ pub fn run(cli: Cli) -> ExitCode {
             truth,
             out,
         } => {
-            let read = |p: &PathBuf| {
-                std::fs::read_to_string(p).map_err(|e| format!("cannot read {}: {e}", p.display()))
-            };
             let mut source = dataset.display().to_string();
             if let Some(p) = &truth {
                 source.push_str(&format!(" --truth {}", p.display()));

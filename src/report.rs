@@ -219,7 +219,8 @@ pub fn plan_map(
     planned: &[crate::model::Traverse],
     plan: &crate::planning::Plan,
 ) -> String {
-    let mut points: Vec<(f64, f64)> = positions(&views::stations(net));
+    let before = views::stations(net);
+    let mut points: Vec<(f64, f64)> = positions(&before);
     points.extend(
         planned
             .iter()
@@ -252,7 +253,7 @@ pub fn plan_map(
         .stations
         .iter()
         .map(|s| s.ellipse.semi_major_m)
-        .chain(views::stations(net).iter().map(|s| s.ellipse.semi_major_m))
+        .chain(before.iter().map(|s| s.ellipse.semi_major_m))
         .fold(1e-9, f64::max);
     let metres_per_px = largest / 40.0;
     // The map's own scale is about px_per_deg per 111 km of latitude.
@@ -271,7 +272,7 @@ pub fn plan_map(
             e.azimuth_deg
         );
     };
-    for s in views::stations(net) {
+    for s in &before {
         ellipse(
             &mut svg,
             s.lat,
@@ -288,7 +289,6 @@ pub fn plan_map(
                 .map(|p| (p.station.as_str(), (p.lat, p.lon)))
         })
         .collect();
-    let before = views::stations(net);
     let known: std::collections::HashMap<&str, (f64, f64)> = before
         .iter()
         .map(|s| (s.station.as_str(), (s.lat, s.lon)))
