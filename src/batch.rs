@@ -5,9 +5,10 @@
 //! converged estimate. It is the reference the sequential engine must equal
 //! and the re-solve that re-linearizes a network.
 
+use crate::correlation::weighted_traverse_rows;
 use crate::error::{AdjustmentError, Result};
 use crate::model::{ControlPoint, ModelConfig, Traverse};
-use crate::observation::{ObservationRow, constraint_rows, system_prior_rows, traverse_rows};
+use crate::observation::{ObservationRow, constraint_rows, system_prior_rows};
 use crate::params::ParameterSet;
 use crate::solution::Solution;
 use faer::linalg::solvers::{DenseSolveCore, Solve};
@@ -63,22 +64,23 @@ pub fn initial_parameters(items: &[Observed<'_>]) -> ParameterSet {
 }
 
 /// Every observation row (traverses, system priors, constraints) at `value`,
-/// with the number of traverse rows n1 and of prior rows n2.
+/// with the number of traverse rows n1 and of prior rows n2. Traverse rows
+/// are whitened when the model is correlated.
 pub fn all_rows(
     model: &ModelConfig,
     items: &[Observed<'_>],
     params: &ParameterSet,
     value: impl Fn(usize) -> f64 + Copy,
-) -> (Vec<ObservationRow>, usize, usize) {
+) -> Result<(Vec<ObservationRow>, usize, usize)> {
     let mut rows = Vec::new();
     let (mut n1, mut n2) = (0, 0);
     for item in items {
-        let (r, k1, k2) = item_rows(model, item, params, value);
+        let (r, k1, k2) = item_rows(model, item, params, value)?;
         rows.extend(r);
         n1 += k1;
         n2 += k2;
     }
-    (rows, n1, n2)
+    Ok((rows, n1, n2))
 }
 
 /// The observation rows of one item at `value`: a constraint's two, or a
@@ -89,14 +91,14 @@ pub fn item_rows(
     item: &Observed<'_>,
     params: &ParameterSet,
     value: impl Fn(usize) -> f64 + Copy,
-) -> (Vec<ObservationRow>, usize, usize) {
-    match item {
+) -> Result<(Vec<ObservationRow>, usize, usize)> {
+    Ok(match item {
         Observed::Constraint(c) => {
             let i = params.station(&c.station).expect("constrained station");
             (constraint_rows(c, i, value).to_vec(), 0, 2)
         }
         Observed::Traverse(t) => {
-            let mut rows = traverse_rows(model, t, params, value);
+            let mut rows = weighted_traverse_rows(model, t, params, value)?;
             let n1 = rows.len();
             rows.extend(system_prior_rows(
                 model,
@@ -105,7 +107,7 @@ pub fn item_rows(
             ));
             (rows, n1, 5)
         }
-    }
+    })
 }
 
 /// Adjusts `items` from `start` (its parameters and estimate; the initial
@@ -140,7 +142,7 @@ pub fn adjust(
     let mut last_step = f64::INFINITY;
     for iteration in 1..=MAX_ITERATIONS {
         let value = |i: usize| params.x0(i) + x[i];
-        let (rows, n1, n2) = all_rows(model, items, &params, value);
+        let (rows, n1, n2) = all_rows(model, items, &params, value)?;
         let (n, rhs) = normal_equations(&rows, u)?;
         let llt = n
             .llt(Side::Lower)
@@ -160,7 +162,7 @@ pub fn adjust(
         if last_step < CONVERGENCE {
             // Residuals and v'Pv at the converged estimate; Q from the last
             // normal matrix, whose linearization point differs by < CONVERGENCE.
-            let vtpv = vtpv_at(model, items, &params, &x);
+            let vtpv = vtpv_at(model, items, &params, &x)?;
             let q = llt.inverse();
             let solution = Solution {
                 params,
@@ -193,9 +195,9 @@ pub(crate) fn vtpv_at(
     items: &[Observed<'_>],
     params: &ParameterSet,
     x: &[f64],
-) -> f64 {
-    let (rows, _, _) = all_rows(model, items, params, |i| params.x0(i) + x[i]);
-    rows.iter().map(|r| (r.misclosure / r.sigma).powi(2)).sum()
+) -> Result<f64> {
+    let (rows, _, _) = all_rows(model, items, params, |i| params.x0(i) + x[i])?;
+    Ok(rows.iter().map(|r| (r.misclosure / r.sigma).powi(2)).sum())
 }
 
 /// The weight 1/sigma^2 of a row; a sigma that is not a positive number is
@@ -265,7 +267,7 @@ pub fn sparse_step(
 ) -> Result<Vec<f64>> {
     use faer::sparse::{SparseColMat, Triplet};
     let u = start.params.len();
-    let (rows, _, _) = all_rows(model, items, &start.params, |i| start.value(i));
+    let (rows, _, _) = all_rows(model, items, &start.params, |i| start.value(i))?;
     let mut triplets = Vec::with_capacity(rows.len() * 28);
     let mut rhs = Mat::<f64>::zeros(u, 1);
     normal_entries(&rows, &mut rhs, |i, j, v| {

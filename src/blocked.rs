@@ -695,7 +695,7 @@ pub fn adjust(
     let mut last_step = f64::INFINITY;
     for iteration in 1..=MAX_ITERATIONS {
         let value = |i: usize| params.x0(i) + x[i];
-        let (rows, n1, n2) = all_rows(model, items, &params, value);
+        let (rows, n1, n2) = all_rows(model, items, &params, value)?;
         let system = Normal::assemble(&rows, &place, h)?;
         let (schur, rhs, stations) = system.eliminate_inner(&params)?;
         let llt = schur
@@ -727,7 +727,7 @@ pub fn adjust(
             step(*lat + 1, c.cof[1][0] * v[0] + c.cof[1][1] * v[1])?;
         }
         if last_step < CONVERGENCE {
-            let vtpv = vtpv_at(model, items, &params, &x);
+            let vtpv = vtpv_at(model, items, &params, &x)?;
             let mut jparams = ParameterSet::default();
             for &g in &global_of {
                 match params.key(g) {

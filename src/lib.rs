@@ -18,6 +18,8 @@
 //! - [`params`]: the unknowns, their names and internal units.
 //! - [`geodesy`]: GRS80 radii, metres per arcsecond, error ellipses.
 //! - [`observation`]: the paper's observation equations, linearized into rows.
+//! - [`correlation`]: the correlated model of DESIGN.md section 8: each
+//!   traverse's covariance in time, whitened rows, correlated w-tests.
 //! - [`solution`]: estimate, cofactor matrix and v'Pv bookkeeping.
 //! - [`sequential`]: the sequential (Uotila) update of a [`solution::Solution`].
 //! - [`batch`]: the batch Gauss-Newton adjustment.
@@ -62,6 +64,7 @@ pub mod blocked;
 pub mod cli;
 pub mod client;
 pub mod codec;
+pub mod correlation;
 pub mod csv_in;
 pub mod dataset;
 pub mod diagnostics;

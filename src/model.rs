@@ -95,6 +95,40 @@ pub struct ModelConfig {
     pub schuler_period_minutes: f64,
     /// Sigma of a control coordinate when its record gives none.
     pub control_sigma_arcsec: f64,
+    /// Correlation in time of each traverse's observations (DESIGN.md
+    /// section 8); off, the paper's diagonal weights. Left out of the JSON
+    /// when off, so that the model of every network made before it reads
+    /// and answers exactly as it did.
+    #[serde(skip_serializing_if = "Correlation::is_off")]
+    pub correlation: Correlation,
+}
+
+/// Longest accepted correlation time, minutes: about a week. Far beyond any
+/// traverse, where the model is the paper's fully correlated drift.
+pub const MAX_TAU_MINUTES: f64 = 1e4;
+
+/// The correlated model's setting: `Sigma_ij = delta_ij sigma_o^2 +
+/// omega^2 t_i t_j exp(-|t_i - t_j| / tau)` within each traverse and
+/// component (DESIGN.md section 8).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Correlation {
+    /// Correlation time tau, minutes; `None` (null or absent) for the
+    /// diagonal model.
+    pub tau_minutes: Option<f64>,
+}
+
+impl Correlation {
+    /// Whether the diagonal model is in force.
+    pub fn is_off(&self) -> bool {
+        self.tau_minutes.is_none()
+    }
+
+    /// The correlation time in hours, the unit of `t` in section 8's
+    /// covariance; `None` for the diagonal model.
+    pub fn tau_hours(&self) -> Option<f64> {
+        self.tau_minutes.map(|m| m / 60.0)
+    }
 }
 
 impl Default for ModelConfig {
@@ -105,6 +139,7 @@ impl Default for ModelConfig {
             prior_sigma: PriorSigma::default(),
             schuler_period_minutes: 84.4,
             control_sigma_arcsec: 0.01,
+            correlation: Correlation::default(),
         }
     }
 }
@@ -167,12 +202,40 @@ impl ModelConfig {
             (1.0, 1e5),
         )?;
         in_range("control_sigma_arcsec", self.control_sigma_arcsec, sigma)?;
+        if let Some(tau) = self.correlation.tau_minutes
+            && !(tau.is_finite() && tau > 0.0 && tau <= MAX_TAU_MINUTES)
+        {
+            // Zero or less is no correlation time (null is the diagonal
+            // model); beyond a week is no traverse's.
+            return Err(AdjustmentError::InvalidModel {
+                field: "correlation.tau_minutes".into(),
+                reason: format!("must be above 0 and at most {MAX_TAU_MINUTES}, got {tau}"),
+            });
+        }
         Ok(())
     }
 
     /// Schuler angular frequency omega_s, radians per second.
     pub fn schuler_omega_per_s(&self) -> f64 {
         2.0 * std::f64::consts::PI / (self.schuler_period_minutes * 60.0)
+    }
+
+    /// The two terms of DESIGN.md section 3's weights: the origin's sigma
+    /// sigma_o (arcseconds) and the drift rates omega of latitude and
+    /// longitude (arcseconds per hour) for a traverse of `direction`
+    /// starting on an `origin`.
+    pub fn error_terms(&self, direction: Direction, origin: Origin) -> (f64, [f64; 2]) {
+        let sigma_o = match origin {
+            Origin::Control => self.origin_sigma_arcsec.control,
+            Origin::Smoothed => self.origin_sigma_arcsec.smoothed,
+        };
+        let along = self.drift_arcsec_per_hour.along;
+        let across = self.drift_arcsec_per_hour.across;
+        let omega = match direction {
+            Direction::NS => [along, across],
+            Direction::EW => [across, along],
+        };
+        (sigma_o, omega)
     }
 
     /// A priori sigmas (arcseconds) of the latitude and longitude observed
@@ -192,20 +255,7 @@ impl ModelConfig {
         origin: Origin,
         elapsed_s: f64,
     ) -> (f64, f64) {
-        let sigma_o = match origin {
-            Origin::Control => self.origin_sigma_arcsec.control,
-            Origin::Smoothed => self.origin_sigma_arcsec.smoothed,
-        };
-        let (omega_lat, omega_lon) = match direction {
-            Direction::NS => (
-                self.drift_arcsec_per_hour.along,
-                self.drift_arcsec_per_hour.across,
-            ),
-            Direction::EW => (
-                self.drift_arcsec_per_hour.across,
-                self.drift_arcsec_per_hour.along,
-            ),
-        };
+        let (sigma_o, [omega_lat, omega_lon]) = self.error_terms(direction, origin);
         let hours = elapsed_s / 3600.0;
         (
             (sigma_o * sigma_o + (omega_lat * hours).powi(2)).sqrt(),

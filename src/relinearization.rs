@@ -45,6 +45,7 @@
 //! [`crate::blocked`]), against O(u^2 k) and O(u_J^2 k) for the update.
 
 use crate::batch::{Observed, item_rows};
+use crate::error::Result;
 use crate::geodesy::metres_per_arcsec;
 use crate::model::ModelConfig;
 use crate::observation::ObservationRow;
@@ -136,10 +137,14 @@ impl Solution {
             // depend on the thread count.
             let params = &self.params;
             let x_now = &x;
-            let rows: Vec<Vec<ObservationRow>> = items
+            let rows: Result<Vec<Vec<ObservationRow>>> = items
                 .par_iter()
-                .map(|item| item_rows(model, item, params, |i| params.x0(i) + x_now[i]).0)
+                .map(|item| Ok(item_rows(model, item, params, |i| params.x0(i) + x_now[i])?.0))
                 .collect();
+            // The rows' covariances depend on the times alone, and every
+            // item's were factored when it was absorbed: they cannot fail
+            // now, and if they did the estimate would stay where it is.
+            let Ok(rows) = rows else { break };
             let mut g = vec![0.0; u];
             let mut epe = 0.0;
             for row in rows.iter().flatten() {

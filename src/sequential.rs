@@ -179,7 +179,13 @@ impl Solution {
         // parameters, so the update below is the same gain-form update; only
         // the second-order error of a single linearization goes away.
         let mut offset: HashMap<usize, f64> = HashMap::new();
-        let mut rows = self.rows_at(model, traverse, first_new, &offset);
+        let mut rows = match self.rows_at(model, traverse, first_new, &offset) {
+            Ok(r) => r,
+            Err(e) => {
+                self.truncate(u_old);
+                return Err(e);
+            }
+        };
         let mut local = LocalLinearization::default();
         let mut previous_change = f64::INFINITY;
         for _ in 0..MAX_RELINEARIZATIONS {
@@ -207,7 +213,13 @@ impl Solution {
                 self.params.set_x0(i, self.params.x0(i) + d);
                 change = change.max(d.abs());
             }
-            rows = self.rows_at(model, traverse, first_new, &offset);
+            rows = match self.rows_at(model, traverse, first_new, &offset) {
+                Ok(r) => r,
+                Err(e) => {
+                    self.truncate(u_old);
+                    return Err(e);
+                }
+            };
             local.iterations += 1;
             // Convergence is linear once the point is close (the changes seen
             // go 165, 0.82, 1.9e-4, 1e-6, 4.7e-10), so the next change is
@@ -296,14 +308,16 @@ impl Solution {
 
     /// Rows of `traverse` linearized at the current estimate moved by `offset`
     /// (old parameters) and at X0 (new ones), with the misclosures referred
-    /// back to the current estimate of the old parameters.
+    /// back to the current estimate of the old parameters; whitened when the
+    /// model is correlated (the referral is linear, so it commutes with the
+    /// whitening).
     fn rows_at(
         &self,
         model: &ModelConfig,
         traverse: &Traverse,
         first_new: usize,
         offset: &HashMap<usize, f64>,
-    ) -> Vec<ObservationRow> {
+    ) -> Result<Vec<ObservationRow>> {
         let mut rows = traverse_rows(model, traverse, &self.params, |i| {
             if i < first_new {
                 self.value(i) + offset.get(&i).copied().unwrap_or(0.0)
@@ -318,7 +332,7 @@ impl Solution {
                 }
             }
         }
-        rows
+        crate::correlation::whiten(model, traverse, rows)
     }
 
     /// Steps 3 of DESIGN.md section 5: whitening and the exact elimination of

@@ -32,6 +32,23 @@ pub fn minimal_detectable_bias(r: f64, sigma: f64) -> Option<f64> {
     (r >= MIN_REDUNDANCY).then(|| MDB_DELTA_0 * sigma / r.sqrt())
 }
 
+/// Minimal detectable bias of an observation with correlated neighbours
+/// (DESIGN.md section 9): `delta_0 / sqrt((P Q_vv P)_ii)`, in the unit of the
+/// observation when `pqvvp` is in its inverse square; `None` when it is
+/// uncontrolled (redundancy `r` below [`MIN_REDUNDANCY`]). For a diagonal
+/// P it is [`minimal_detectable_bias`]: `(P Q_vv P)_ii = r / sigma^2`.
+///
+/// ```
+/// use isnet::stats::{minimal_detectable_bias, minimal_detectable_bias_correlated};
+/// let (r, sigma) = (0.3, 1.5);
+/// let diagonal = minimal_detectable_bias(r, sigma).unwrap();
+/// let general = minimal_detectable_bias_correlated(r, r / (sigma * sigma)).unwrap();
+/// assert!((diagonal - general).abs() < 1e-12 * diagonal);
+/// ```
+pub fn minimal_detectable_bias_correlated(r: f64, pqvvp: f64) -> Option<f64> {
+    (r >= MIN_REDUNDANCY && pqvvp > 0.0).then(|| MDB_DELTA_0 / pqvvp.sqrt())
+}
+
 /// Upper-tail probability P(chi2_dof > value); 1 for dof 0.
 ///
 /// ```

@@ -6,12 +6,19 @@
 //! summary gives sigma0^2 for scaling. North and east metres use GRS80 radii
 //! of curvature at the station's adjusted latitude.
 
+use crate::correlation;
 use crate::geodesy::{ErrorEllipse, metres_per_arcsec};
-use crate::model::{ControlRole, Direction, Origin, Traverse};
+use crate::model::{ControlRole, Direction, ModelConfig, Origin, Traverse};
 use crate::network::Network;
 use crate::observation::{ObservationRow, traverse_rows};
 use crate::params::{Component, PPM, ParamKey, SystemParameter};
-use crate::stats::{GlobalTest, Innovation, MIN_REDUNDANCY, W_CRITICAL, minimal_detectable_bias};
+use crate::solution::Solution;
+
+use crate::stats::{
+    GlobalTest, Innovation, MIN_REDUNDANCY, W_CRITICAL, minimal_detectable_bias,
+    minimal_detectable_bias_correlated,
+};
+use faer::Mat;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::collections::HashMap;
@@ -368,6 +375,22 @@ impl TestedRow {
             mdb: minimal_detectable_bias(r, row.sigma),
         }
     }
+
+    /// The test of `row` in the correlated forms of DESIGN.md section 8,
+    /// given `(P v)_i`, its variance `(P Q_vv P)_ii` and `r_i = (Q_vv P)_ii`.
+    fn correlated(row: &ObservationRow, pv: f64, pqvvp: f64, r: f64) -> Self {
+        let controlled = r >= MIN_REDUNDANCY && pqvvp > 0.0;
+        Self {
+            point: row.point,
+            component: row.component,
+            v: row.misclosure,
+            w: controlled.then(|| pv / pqvvp.sqrt()),
+            r: controlled.then_some(r),
+            mdb: controlled
+                .then(|| minimal_detectable_bias_correlated(r, pqvvp))
+                .flatten(),
+        }
+    }
 }
 
 /// The rows of a traverse (2j latitude, 2j+1 longitude of point j) tested
@@ -375,6 +398,9 @@ impl TestedRow {
 fn tested_rows(net: &Network, t: &Traverse) -> Vec<TestedRow> {
     let s = net.solution();
     let rows = traverse_rows(net.model(), t, s.params(), |i| s.value(i));
+    if !net.model().correlation.is_off() {
+        return correlated_tested_rows(net.model(), s, t, &rows);
+    }
     let coefficients: Vec<&[(usize, f64)]> =
         rows.iter().map(|r| r.coefficients.as_slice()).collect();
     let aqa = s.quadratic_forms(&coefficients);
@@ -382,6 +408,54 @@ fn tested_rows(net: &Network, t: &Traverse) -> Vec<TestedRow> {
         .zip(aqa)
         .map(|(row, aqa)| TestedRow::new(row, aqa))
         .collect()
+}
+
+/// [`tested_rows`] under the correlated model: per component, `A Q A'` of
+/// the traverse's rows from the cofactors of the parameters they touch, and
+/// the tests of [`correlation::block_test`].
+fn correlated_tested_rows(
+    model: &ModelConfig,
+    s: &Solution,
+    t: &Traverse,
+    rows: &[ObservationRow],
+) -> Vec<TestedRow> {
+    let mut touched: Vec<usize> = rows
+        .iter()
+        .flat_map(|r| r.coefficients.iter().map(|&(i, _)| i))
+        .collect();
+    touched.sort_unstable();
+    touched.dedup();
+    let k = touched.len();
+    let q = Mat::from_fn(k, k, |a, b| s.cofactor(touched[a], touched[b]));
+    let mut tested: Vec<TestedRow> = rows.iter().map(|row| TestedRow::new(row, 0.0)).collect();
+    for (c, component) in [Component::Lat, Component::Lon].into_iter().enumerate() {
+        let block: Vec<&ObservationRow> = rows.iter().skip(c).step_by(2).collect();
+        let a = Mat::from_fn(block.len(), k, |j, col| {
+            block[j]
+                .coefficients
+                .iter()
+                .find(|e| e.0 == touched[col])
+                .map_or(0.0, |e| e.1)
+        });
+        let aqa = &a * &q * a.transpose();
+        let v: Vec<f64> = block.iter().map(|r| r.misclosure).collect();
+        // The covariance was factored when the traverse was absorbed, from
+        // its times alone; were it to fail now, its rows would show as
+        // uncontrolled rather than with numbers from another model.
+        let test = correlation::block_test(model, t, component, &v, &aqa).ok();
+        for (j, row) in block.into_iter().enumerate() {
+            tested[2 * j + c] = match &test {
+                Some(test) => TestedRow::correlated(row, test.pv[j], test.pqvvp[j], test.r[j]),
+                None => TestedRow {
+                    w: None,
+                    r: None,
+                    mdb: None,
+                    ..TestedRow::new(row, 0.0)
+                },
+            };
+        }
+    }
+    tested
 }
 
 /// The residuals of a traverse at the current estimate, with w-tests.

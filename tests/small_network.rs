@@ -3,6 +3,9 @@
 //! (section 2) and DESIGN.md's weights: its own JSON reading, its own time
 //! arithmetic, a Jacobian by central differences instead of the engine's
 //! analytic partials, and nalgebra instead of faer for the normal equations.
+//! The same network is adjusted with the diagonal weights and with the
+//! correlated model of DESIGN.md section 8; the reference builds the full
+//! covariance of every observation and whitens with its own Cholesky factor.
 
 use chrono::DateTime;
 use isnet::dataset::{Dataset, adjust};
@@ -31,6 +34,10 @@ struct Obs {
     lon: f64,
     sigma_lat: f64,
     sigma_lon: f64,
+    /// Hours since the traverse's first point and the drift rates of
+    /// latitude and longitude, for the correlated covariance.
+    hours: f64,
+    drift: (f64, f64),
 }
 
 /// Parameters: station k at 2k (lat, arcsec) and 2k+1 (lon, arcsec); traverse
@@ -66,17 +73,46 @@ fn model(p: &Problem, x: &DVector<f64>, o: &Obs) -> (f64, f64) {
     (lat, lon)
 }
 
-fn residuals(p: &Problem, x: &DVector<f64>) -> DVector<f64> {
+/// Raw residuals f(x) - L: two per point (latitude, longitude), then the
+/// priors; in arcseconds (priors in their own units).
+fn raw_residuals(p: &Problem, x: &DVector<f64>) -> DVector<f64> {
     let mut v = Vec::new();
     for o in &p.obs {
         let (lat, lon) = model(p, x, o);
-        v.push((lat - o.lat) / o.sigma_lat);
-        v.push((lon - o.lon) / o.sigma_lon);
+        v.push(lat - o.lat);
+        v.push(lon - o.lon);
     }
-    for &(i, value, sigma) in &p.priors {
-        v.push((x[i] - value) / sigma);
+    for &(i, value, _) in &p.priors {
+        v.push(x[i] - value);
     }
     DVector::from_vec(v)
+}
+
+/// The covariance of every raw residual: DESIGN.md section 8 written out,
+/// `delta_ij sigma_o^2 + omega^2 t_i t_j exp(-|t_i - t_j| / tau)` between
+/// the same component of points of one traverse, the paper's diagonal
+/// sigma^2 without `tau`; the priors' sigmas squared.
+fn covariance(p: &Problem, tau_hours: Option<f64>) -> DMatrix<f64> {
+    let m = 2 * p.obs.len() + p.priors.len();
+    let mut sigma = DMatrix::zeros(m, m);
+    for (a, oa) in p.obs.iter().enumerate() {
+        sigma[(2 * a, 2 * a)] = oa.sigma_lat.powi(2);
+        sigma[(2 * a + 1, 2 * a + 1)] = oa.sigma_lon.powi(2);
+        let Some(tau) = tau_hours else { continue };
+        for (b, ob) in p.obs.iter().enumerate() {
+            if a == b || oa.traverse != ob.traverse {
+                continue;
+            }
+            let decay = (-(oa.hours - ob.hours).abs() / tau).exp() * oa.hours * ob.hours;
+            sigma[(2 * a, 2 * b)] = oa.drift.0.powi(2) * decay;
+            sigma[(2 * a + 1, 2 * b + 1)] = oa.drift.1.powi(2) * decay;
+        }
+    }
+    for (k, &(_, _, s)) in p.priors.iter().enumerate() {
+        let i = 2 * p.obs.len() + k;
+        sigma[(i, i)] = s * s;
+    }
+    sigma
 }
 
 fn build() -> Problem {
@@ -148,6 +184,8 @@ fn build() -> Problem {
                 lon: p["lon"].as_f64().unwrap() * 3600.0,
                 sigma_lat: (sigma_o.powi(2) + (w_lat * h).powi(2)).sqrt(),
                 sigma_lon: (sigma_o.powi(2) + (w_lon * h).powi(2)).sqrt(),
+                hours: h,
+                drift: (w_lat, w_lon),
             });
         }
     }
@@ -174,8 +212,28 @@ fn build() -> Problem {
 
 #[test]
 fn engine_matches_an_independent_adjustment_of_the_small_network() {
+    check_small_network(None);
+}
+
+/// The correlated model, with a correlation time shorter than the point
+/// spacing (weakly correlated) and one longer than the traverses.
+#[test]
+fn engine_matches_an_independent_correlated_adjustment_of_the_small_network() {
+    check_small_network(Some(20.0));
+    check_small_network(Some(600.0));
+}
+
+fn check_small_network(tau_minutes: Option<f64>) {
     let p = build();
     let u = p.x0.len();
+    let sigma = covariance(&p, tau_minutes.map(|t| t / 60.0));
+    let chol = sigma.clone().cholesky().expect("a covariance");
+    // Whitened residuals L^-1 (f(x) - L_b).
+    let residuals = |p: &Problem, x: &DVector<f64>| {
+        chol.l()
+            .solve_lower_triangular(&raw_residuals(p, x))
+            .unwrap()
+    };
     let mut x = p.x0.clone();
     let mut jac = DMatrix::zeros(0, 0);
     for _ in 0..20 {
@@ -202,7 +260,8 @@ fn engine_matches_an_independent_adjustment_of_the_small_network() {
     let q = (jac.transpose() * &jac).try_inverse().unwrap();
     let dof = r.len() as i64 - u as i64;
 
-    let ds = Dataset::from_json(DATA).unwrap();
+    let mut ds = Dataset::from_json(DATA).unwrap();
+    ds.config.model.correlation.tau_minutes = tau_minutes;
     let (net, _) = adjust(&ds, |_, _| {}).unwrap();
     let s = net.solution();
     assert_eq!(s.dof(), dof);
@@ -227,11 +286,18 @@ fn engine_matches_an_independent_adjustment_of_the_small_network() {
             assert!((se - sr).abs() < 1e-6 * sr, "{id}[{c}] sigma {se} vs {sr}");
         }
     }
-    // Reliability (DESIGN.md sections 6 and 9), from the whitened Jacobian:
-    // redundancy r = 1 - (J Q J')_ii, MDB = 4.13 sigma / sqrt(r), metres by
-    // GRS80's radii restated here. The engine's rows are analytic, these are
-    // central differences (rounding ~1e-8 relative), so 1e-6 relative.
-    let hat = &jac * &q * jac.transpose();
+    // Reliability (DESIGN.md sections 6, 8 and 9) in the general forms, from
+    // the raw Jacobian J = L J_w and the covariance: Q_vv = Sigma - J Q J',
+    // P = Sigma^-1, w = (P v)_i / sqrt((P Q_vv P)_ii), r = (Q_vv P)_ii,
+    // MDB = 4.13 / sqrt((P Q_vv P)_ii); metres by GRS80's radii restated here.
+    // The engine's rows are analytic, these are central differences
+    // (rounding ~1e-8 relative), so 1e-6 relative.
+    let raw_jac = chol.l() * &jac;
+    let qvv = &sigma - &raw_jac * &q * raw_jac.transpose();
+    let weight = sigma.clone().try_inverse().unwrap();
+    let pqvvp = &weight * &qvv * &weight;
+    let qvvp = &qvv * &weight;
+    let pv = &weight * raw_residuals(&p, &x);
     let metres = |lat_arcsec: f64| {
         let (a, f): (f64, f64) = (6_378_137.0, 1.0 / 298.257_222_101);
         let e2 = f * (2.0 - f);
@@ -249,22 +315,30 @@ fn engine_matches_an_independent_adjustment_of_the_small_network() {
         for res in &view {
             let o = &p.obs[k / 2];
             let (north, east) = metres(x[2 * o.station]);
-            for (row, r_api, mdb_api, sigma, scale) in [
-                (k, res.r_lat, res.mdb_lat_m, o.sigma_lat, north),
-                (k + 1, res.r_lon, res.mdb_lon_m, o.sigma_lon, east),
+            for (row, w_api, r_api, mdb_api, scale) in [
+                (k, res.w_lat, res.r_lat, res.mdb_lat_m, north),
+                (k + 1, res.w_lon, res.r_lon, res.mdb_lon_m, east),
             ] {
-                let r = 1.0 - hat[(row, row)];
+                let r = qvvp[(row, row)];
                 if r < 1e-6 {
                     assert_eq!((r_api, mdb_api), (None, None), "uncontrolled row {row}");
+                    assert_eq!(w_api, None, "uncontrolled row {row}");
                     continue;
                 }
                 controlled += 1;
-                let (r_api, mdb_api) = (r_api.unwrap(), mdb_api.unwrap());
+                let (w_api, r_api, mdb_api) = (w_api.unwrap(), r_api.unwrap(), mdb_api.unwrap());
                 assert!((r_api - r).abs() < 1e-6, "row {row}: r {r_api} vs {r}");
-                let mdb = 4.13 * sigma / r.sqrt() * scale;
+                let mdb = 4.13 / pqvvp[(row, row)].sqrt() * scale;
                 assert!(
                     (mdb_api - mdb).abs() < 1e-6 * mdb,
                     "row {row}: MDB {mdb_api} vs {mdb}"
+                );
+                let w = pv[row] / pqvvp[(row, row)].sqrt();
+                // w of a residual near zero is itself near zero: an
+                // absolute floor of 1e-6 with the relative bound.
+                assert!(
+                    (w_api - w).abs() < 1e-6 * w.abs().max(1.0),
+                    "row {row}: w {w_api} vs {w}"
                 );
             }
             k += 2;

@@ -201,7 +201,8 @@ pub fn export(
         if matches!(item, Observed::Traverse(_)) {
             update += 1;
         }
-        let (rows, _, _) = all_rows(model, std::slice::from_ref(item), params, |i| at.value(i));
+        let (rows, _, _) = all_rows(model, std::slice::from_ref(item), params, |i| at.value(i))
+            .expect("simulated traverses whiten");
         // One factor per set of keys within the item.
         let mut factors: BTreeMap<Vec<u32>, u32> = BTreeMap::new();
         for row in &rows {
