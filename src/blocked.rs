@@ -8,29 +8,48 @@
 //! diagonal over them, and eliminating them leaves a dense system over the
 //! junctions alone. That is the ordering of Helmert's blocking method for
 //! continental networks, and the one a fill-reducing ordering finds for this
-//! structure. A blocked solution keeps
+//! structure.
+//!
+//! With correlated observations (DESIGN.md section 8) a traverse's whitened
+//! rows tie all of its stations together, so the inner parameters come in
+//! *groups*: sets of inner stations that rows tie together, no row touching
+//! inner stations of two groups. With the diagonal model every group is one
+//! station. A blocked solution keeps
 //!
 //! - the dense cofactor matrix `Q_JJ` of the junctions, and
-//! - for each inner station its conditional given them: information `N_ii`
-//!   (2 x 2), coupling `N_iJ` and gain `G_i = N_ii^-1 N_iJ`, so that
-//!   `x_i = x_i* - G_i (x_J - x_J*)`.
+//! - for each group g its conditional given them: information `N_gg` (dense,
+//!   2 x 2 for one station), coupling `N_gJ` and gain `G_g = N_gg^-1 N_gJ`,
+//!   so that `x_g = x_g* - G_g (x_J - x_J*)`.
 //!
 //! Every cofactor follows exactly, by the Takahashi recurrence on this
 //! ordering:
 //!
 //! ```text
-//! Q_iJ = -G_i Q_JJ,    Q_ij = delta_ij N_ii^-1 + G_i Q_JJ G_j'.
+//! Q_gJ = -G_g Q_JJ,    Q_gh = delta_gh N_gg^-1 + G_g Q_JJ G_h'.
 //! ```
 //!
-//! A traverse arrives: each old inner station it visits is *promoted* into
-//! the junction set with its exact marginal and cross cofactors; the dense
-//! engine ([`crate::sequential`]) absorbs the traverse in the junction space
+//! A traverse arrives: each group it visits is *promoted* into the junction
+//! set with its exact marginal and cross cofactors; the dense engine
+//! ([`crate::sequential`]) absorbs the traverse in the junction space
 //! exactly as it would in the full one; then every station of the traverse
-//! but its origin is *demoted* again, its conditional updated with the rows it
-//! got. The update costs what the dense one costs at the size of the
-//! junction set (u_J^2 k instead of u^2 k), and the memory is u_J^2 instead
-//! of u^2; u_J is the five parameters of each traverse plus two per origin,
-//! a few per cent of u in an area survey.
+//! but its origin, and the rest of the promoted groups, are *demoted* again,
+//! grouped as the rows and the old groups tie them, each group's
+//! information the old one plus the rows'. The update costs what the dense
+//! one costs at the size of the junction set (u_J^2 k instead of u^2 k),
+//! and the memory is u_J^2 instead of u^2; with the diagonal model u_J is
+//! the five parameters of each traverse plus two per origin, a few per cent
+//! of u in an area survey.
+//!
+//! With correlated rows a traverse that visits only a few stations of an
+//! old group (a crossing route visits one station of each route it
+//! crosses) would merge the groups into one ever larger group. Instead the
+//! stations it shares with such a group are *split* off it for good: they
+//! become junctions (their exact cofactors appended to `Q_JJ`), and the
+//! group keeps the rest, now conditioned on them too (its coupling gains
+//! the information entries between the two parts). A traverse that visits
+//! at least half of a group's stations (the reverse run of a route) joins
+//! it. In an area survey the crossings become junctions and each route's
+//! other stations one group.
 
 mod codec;
 
@@ -41,8 +60,9 @@ use crate::observation::{ObservationRow, constraint_rows};
 use crate::params::{Component, ParamKey, ParameterSet};
 use crate::sequential::{Absorbed, TraverseUpdate};
 use crate::solution::Solution;
+use faer::linalg::matmul::matmul;
 use faer::linalg::solvers::{DenseSolveCore, Solve};
-use faer::{Mat, Side};
+use faer::{Accum, Mat, MatRef, Par, Side};
 use std::collections::{HashMap, HashSet};
 use std::sync::Arc;
 
@@ -51,9 +71,10 @@ use std::sync::Arc;
 enum Place {
     /// In the junction set, at this index of its dense solution.
     Junction(usize),
-    /// Coordinate `component` (0 latitude, 1 longitude) of the inner station
-    /// whose latitude has global index `lat`.
-    Inner { lat: usize, component: usize },
+    /// Local parameter `local` of the group keyed `group` (the global
+    /// latitude index of its first station): coordinate c (0 latitude, 1
+    /// longitude) of the group's p-th station is local 2p + c.
+    Inner { group: usize, local: usize },
 }
 
 /// The blocked form of a solution's cofactors (see the module docs).
@@ -66,62 +87,122 @@ pub struct Blocks {
     place: Vec<Place>,
     /// Global index of each junction parameter.
     global_of: Vec<usize>,
-    /// Conditional of each inner station, by the global index of its
-    /// latitude; shared, so that cloning a solution (the service does, per
-    /// write) copies no station's coupling and gain.
-    inner: HashMap<usize, Arc<Conditional>>,
+    /// Conditional of each group, by the global latitude index of its
+    /// smallest station; shared, so that cloning a solution (the service
+    /// does, per write) copies no group's coupling and gain.
+    groups: HashMap<usize, Arc<Group>>,
 }
 
-/// An inner station's conditional given the junctions.
+/// A group of inner stations and its conditional given the junctions.
+/// Matrices are column-major: entry (a, b) of a k-row matrix at `b * k + a`.
 #[derive(Debug, Clone)]
-struct Conditional {
-    /// Information `N_ii`: what the rows of this station say about it alone.
-    info: [[f64; 2]; 2],
-    /// `N_ii^-1`, its cofactor were the junctions known.
-    cof: [[f64; 2]; 2],
-    /// Coupling `N_iJ`, by junction index: kept so that the conditional can
-    /// take more rows when a later traverse visits the station.
-    coupling: Vec<(usize, [f64; 2])>,
-    /// Gain `G_i = N_ii^-1 N_iJ`, by junction index.
-    gain: Vec<(usize, [f64; 2])>,
+struct Group {
+    /// Global latitude index of each station, ascending; the group's key is
+    /// the first.
+    stations: Vec<usize>,
+    /// Information `N_gg` (k x k, k = 2 per station): what the rows of these
+    /// stations say about them alone.
+    info: Vec<f64>,
+    /// `N_gg^-1`, their cofactor were the junctions known (k x k).
+    cof: Vec<f64>,
+    /// Junction index of each column of the coupling and the gain.
+    cols: Vec<usize>,
+    /// Coupling `N_gJ` (k x cols): kept so that the conditional can take
+    /// more rows when a later traverse visits the group.
+    coupling: Vec<f64>,
+    /// Gain `G_g = N_gg^-1 N_gJ` (k x cols).
+    gain: Vec<f64>,
 }
 
-impl Conditional {
-    /// The conditional of information `info` and coupling `coupling`; `name`
-    /// names the station's latitude, and is called only for the error.
+/// The not-positive-definite error of a group's information.
+fn not_positive_definite(name: String) -> AdjustmentError {
+    AdjustmentError::NotPositiveDefinite {
+        context: format!("conditional information of `{name}`"),
+    }
+}
+
+impl Group {
+    /// The conditional of information `info` and coupling `coupling` (over
+    /// the junctions `cols`) of `stations` (ascending); `name` names the
+    /// first station's latitude, and is called only for the error.
     fn new(
-        info: [[f64; 2]; 2],
-        coupling: Vec<(usize, [f64; 2])>,
+        stations: Vec<usize>,
+        info: Vec<f64>,
+        cols: Vec<usize>,
+        coupling: Vec<f64>,
         name: impl FnOnce() -> String,
     ) -> Result<Self> {
-        let det = info[0][0] * info[1][1] - info[0][1] * info[1][0];
-        if !(det.is_finite() && det > 0.0 && info[0][0] > 0.0) {
-            return Err(AdjustmentError::NotPositiveDefinite {
-                context: format!("conditional information of `{}`", name()),
-            });
-        }
-        let cof = [
-            [info[1][1] / det, -info[0][1] / det],
-            [-info[1][0] / det, info[0][0] / det],
-        ];
-        let gain = coupling
-            .iter()
-            .map(|&(k, c)| {
-                (
-                    k,
+        let k = 2 * stations.len();
+        let nc = cols.len();
+        debug_assert!(info.len() == k * k && coupling.len() == k * nc);
+        debug_assert!(stations.windows(2).all(|w| w[0] < w[1]));
+        let (cof, gain) = if k == 2 {
+            // One station: the explicit 2 x 2 inverse.
+            let (i00, i10, i01, i11) = (info[0], info[1], info[2], info[3]);
+            let det = i00 * i11 - i01 * i10;
+            if !(det.is_finite() && det > 0.0 && i00 > 0.0) {
+                return Err(not_positive_definite(name()));
+            }
+            let c = [[i11 / det, -i01 / det], [-i10 / det, i00 / det]];
+            let gain = coupling
+                .chunks_exact(2)
+                .flat_map(|v| {
                     [
-                        cof[0][0] * c[0] + cof[0][1] * c[1],
-                        cof[1][0] * c[0] + cof[1][1] * c[1],
-                    ],
-                )
-            })
-            .collect();
+                        c[0][0] * v[0] + c[0][1] * v[1],
+                        c[1][0] * v[0] + c[1][1] * v[1],
+                    ]
+                })
+                .collect();
+            (vec![c[0][0], c[1][0], c[0][1], c[1][1]], gain)
+        } else {
+            let n = MatRef::from_column_major_slice(&info, k, k);
+            let llt = n
+                .llt(Side::Lower)
+                .map_err(|_| not_positive_definite(name()))?;
+            let inv = llt.inverse();
+            let mut cof = vec![0.0; k * k];
+            for b in 0..k {
+                for a in b..k {
+                    let v = inv[(a, b)];
+                    cof[b * k + a] = v;
+                    cof[a * k + b] = v;
+                }
+            }
+            let g = llt.solve(MatRef::from_column_major_slice(&coupling, k, nc));
+            let mut gain = Vec::with_capacity(k * nc);
+            for c in 0..nc {
+                gain.extend(g.col(c).iter().copied());
+            }
+            if !(cof.iter().chain(&gain).all(|v| v.is_finite())) {
+                return Err(AdjustmentError::NotFinite(
+                    "conditional of an inner group".into(),
+                ));
+            }
+            (cof, gain)
+        };
         Ok(Self {
+            stations,
             info,
             cof,
+            cols,
             coupling,
             gain,
         })
+    }
+
+    /// Number of parameters k (two per station).
+    fn k(&self) -> usize {
+        2 * self.stations.len()
+    }
+
+    /// The group's key: the latitude index of its first station.
+    fn key(&self) -> usize {
+        self.stations[0]
+    }
+
+    /// Global index of local parameter `local`.
+    fn global(&self, local: usize) -> usize {
+        self.stations[local / 2] + local % 2
     }
 }
 
@@ -143,9 +224,6 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
     acc[0] + acc[1] + acc[2] + acc[3] + tail
 }
 
-/// A station's information `N_ii` and coupling `N_iJ` being accumulated.
-type Information = ([[f64; 2]; 2], Vec<(usize, Pair)>);
-
 /// Adds `value` to the entry `k` of a short sparse vector.
 fn add_entry<T: Copy + std::ops::AddAssign>(v: &mut Vec<(usize, T)>, k: usize, value: T) {
     match v.iter_mut().find(|(i, _)| *i == k) {
@@ -154,15 +232,75 @@ fn add_entry<T: Copy + std::ops::AddAssign>(v: &mut Vec<(usize, T)>, k: usize, v
     }
 }
 
-/// A two-vector that sums (for [`add_entry`]).
-#[derive(Debug, Clone, Copy, Default)]
-struct Pair([f64; 2]);
-
-impl std::ops::AddAssign for Pair {
-    fn add_assign(&mut self, o: Self) {
-        self.0[0] += o.0[0];
-        self.0[1] += o.0[1];
+/// Parallelism for a kernel of about `flops` floating point operations.
+fn par_for(flops: f64) -> Par {
+    if flops > 2e7 {
+        faer::get_global_parallelism()
+    } else {
+        Par::Seq
     }
+}
+
+/// Whether the rows of one traverse tie its stations together: with the
+/// correlated model of DESIGN.md section 8 (whitened rows).
+fn ties_stations(model: &ModelConfig) -> bool {
+    !model.correlation.is_off()
+}
+
+/// A group's information and coupling being accumulated: k x k, and k x 1
+/// per coupling column, by junction index (columns in order of first
+/// appearance).
+#[derive(Debug)]
+struct Accumulator {
+    k: usize,
+    info: Vec<f64>,
+    cols: Vec<usize>,
+    col_at: HashMap<usize, usize>,
+    coupling: Vec<f64>,
+}
+
+impl Accumulator {
+    fn new(k: usize) -> Self {
+        Self {
+            k,
+            info: vec![0.0; k * k],
+            cols: Vec::new(),
+            col_at: HashMap::new(),
+            coupling: Vec::new(),
+        }
+    }
+
+    /// Adds `values` (k of them) to the coupling column of junction `j`; a
+    /// new column takes them as they are.
+    fn add_column(&mut self, j: usize, values: &[f64]) {
+        debug_assert_eq!(values.len(), self.k);
+        match self.col_at.get(&j) {
+            Some(&c) => {
+                for (e, v) in self.coupling[c * self.k..(c + 1) * self.k]
+                    .iter_mut()
+                    .zip(values)
+                {
+                    *e += v;
+                }
+            }
+            None => {
+                self.col_at.insert(j, self.cols.len());
+                self.cols.push(j);
+                self.coupling.extend_from_slice(values);
+            }
+        }
+    }
+}
+
+/// What a sequential update changed for good before the dense update
+/// (stations split off their groups), to restore if that update fails.
+#[derive(Debug)]
+struct Undo {
+    junctions: usize,
+    global_of: usize,
+    removed: Vec<(usize, Arc<Group>)>,
+    added: Vec<usize>,
+    places: Vec<(usize, Place)>,
 }
 
 impl Blocks {
@@ -173,38 +311,38 @@ impl Blocks {
         if a >= b { q[(a, b)] } else { q[(b, a)] }
     }
 
-    fn conditional(&self, lat: usize) -> &Conditional {
-        self.inner
-            .get(&lat)
-            .expect("every inner station has a conditional")
+    fn group(&self, key: usize) -> &Group {
+        self.groups
+            .get(&key)
+            .expect("every inner group has a conditional")
     }
 
     /// Element (i, j) of the full cofactor matrix, global indices.
     pub(crate) fn cofactor(&self, i: usize, j: usize) -> f64 {
         match (self.place[i], self.place[j]) {
             (Place::Junction(a), Place::Junction(b)) => self.q(a, b),
-            (Place::Inner { lat, component }, Place::Junction(b))
-            | (Place::Junction(b), Place::Inner { lat, component }) => -self
-                .conditional(lat)
-                .gain
-                .iter()
-                .map(|&(k, g)| g[component] * self.q(k, b))
-                .sum::<f64>(),
-            (
-                Place::Inner {
-                    lat: s,
-                    component: a,
-                },
-                Place::Inner {
-                    lat: t,
-                    component: b,
-                },
-            ) => {
-                let (cs, ct) = (self.conditional(s), self.conditional(t));
-                let mut v = if s == t { cs.cof[a][b] } else { 0.0 };
-                for &(k, gk) in &cs.gain {
-                    let row: f64 = ct.gain.iter().map(|&(l, gl)| self.q(k, l) * gl[b]).sum();
-                    v += gk[a] * row;
+            (Place::Inner { group, local }, Place::Junction(b))
+            | (Place::Junction(b), Place::Inner { group, local }) => {
+                let g = self.group(group);
+                let k = g.k();
+                -g.cols
+                    .iter()
+                    .enumerate()
+                    .map(|(c, &kc)| g.gain[c * k + local] * self.q(kc, b))
+                    .sum::<f64>()
+            }
+            (Place::Inner { group: s, local: a }, Place::Inner { group: t, local: b }) => {
+                let (cs, ct) = (self.group(s), self.group(t));
+                let (ks, kt) = (cs.k(), ct.k());
+                let mut v = if s == t { cs.cof[b * ks + a] } else { 0.0 };
+                for (c, &kc) in cs.cols.iter().enumerate() {
+                    let row: f64 = ct
+                        .cols
+                        .iter()
+                        .enumerate()
+                        .map(|(d, &l)| self.q(kc, l) * ct.gain[d * kt + b])
+                        .sum();
+                    v += cs.gain[c * ks + a] * row;
                 }
                 v
             }
@@ -218,12 +356,19 @@ impl Blocks {
                 let off = self.q(a + 1, a);
                 [[self.q(a, a), off], [off, self.q(a + 1, a + 1)]]
             }
-            Place::Inner { lat, .. } => {
-                let c = self.conditional(lat);
-                let mut m = c.cof;
-                for &(k, gk) in &c.gain {
-                    for &(l, gl) in &c.gain {
-                        let q = self.q(k, l);
+            Place::Inner { group, local } => {
+                let c = self.group(group);
+                let k = c.k();
+                let l = local;
+                let mut m = [
+                    [c.cof[l * k + l], c.cof[(l + 1) * k + l]],
+                    [c.cof[l * k + l + 1], c.cof[(l + 1) * k + l + 1]],
+                ];
+                for (ci, &kc) in c.cols.iter().enumerate() {
+                    let gk = [c.gain[ci * k + l], c.gain[ci * k + l + 1]];
+                    for (di, &lc) in c.cols.iter().enumerate() {
+                        let gl = [c.gain[di * k + l], c.gain[di * k + l + 1]];
+                        let q = self.q(kc, lc);
                         for (a, row) in m.iter_mut().enumerate() {
                             for (b, e) in row.iter_mut().enumerate() {
                                 *e += gk[a] * q * gl[b];
@@ -236,20 +381,33 @@ impl Blocks {
         }
     }
 
+    /// The groups in key order (a map's order differs per process; sums
+    /// over groups must come out the same bits on a replay).
+    fn sorted_groups(&self) -> Vec<&Arc<Group>> {
+        let mut groups: Vec<&Arc<Group>> = self.groups.values().collect();
+        groups.sort_unstable_by_key(|g| g.key());
+        groups
+    }
+
     /// `Q g` of the full cofactor matrix, global indices: with
-    /// `h = g_J - sum_i G_i' g_i`, `(Q g)_J = Q_JJ h` and
-    /// `(Q g)_i = N_ii^-1 g_i - G_i (Q g)_J` (the recurrence of the module
-    /// docs applied to a vector), O(u_J^2 + u).
+    /// `h = g_J - sum_g G_g' g_g`, `(Q g)_J = Q_JJ h` and
+    /// `(Q g)_g = N_gg^-1 g_g - G_g (Q g)_J` (the recurrence of the module
+    /// docs applied to a vector), O(u_J^2 + sum of k (k + cols)).
     pub(crate) fn cofactor_product(&self, g: &[f64]) -> Vec<f64> {
         let mut h: Vec<f64> = self.global_of.iter().map(|&i| g[i]).collect();
-        // In index order, not the map's (which differs per process), so that
-        // a replay after a restart sums in the same order and gives the same
-        // bits.
-        let mut inner: Vec<(&usize, &Arc<Conditional>)> = self.inner.iter().collect();
-        inner.sort_unstable_by_key(|(lat, _)| **lat);
-        for (&lat, c) in inner {
-            for &(k, gk) in &c.gain {
-                h[k] -= gk[0] * g[lat] + gk[1] * g[lat + 1];
+        let groups = self.sorted_groups();
+        let mut gi: Vec<f64> = Vec::new();
+        for c in &groups {
+            let k = c.k();
+            gi.clear();
+            gi.extend((0..k).map(|a| g[c.global(a)]));
+            for (ci, &kc) in c.cols.iter().enumerate() {
+                let col = &c.gain[ci * k..(ci + 1) * k];
+                let mut s = col[0] * gi[0];
+                for a in 1..k {
+                    s += col[a] * gi[a];
+                }
+                h[kc] -= s;
             }
         }
         let qh = self.junctions.cofactor_product(&h);
@@ -257,12 +415,22 @@ impl Blocks {
         for (&i, &v) in self.global_of.iter().zip(&qh) {
             y[i] = v;
         }
-        for (&lat, c) in &self.inner {
-            let gi = [g[lat], g[lat + 1]];
-            for a in 0..2 {
-                let own = c.cof[a][0] * gi[0] + c.cof[a][1] * gi[1];
-                let carried: f64 = c.gain.iter().map(|&(k, gk)| gk[a] * qh[k]).sum();
-                y[lat + a] = own - carried;
+        for c in &groups {
+            let k = c.k();
+            gi.clear();
+            gi.extend((0..k).map(|a| g[c.global(a)]));
+            for a in 0..k {
+                let mut own = c.cof[a] * gi[0];
+                for (b, gb) in gi.iter().enumerate().skip(1) {
+                    own += c.cof[b * k + a] * gb;
+                }
+                let carried: f64 = c
+                    .cols
+                    .iter()
+                    .enumerate()
+                    .map(|(ci, &kc)| c.gain[ci * k + a] * qh[kc])
+                    .sum();
+                y[c.global(a)] = own - carried;
             }
         }
         y
@@ -275,20 +443,21 @@ impl Blocks {
         }
     }
 
-    /// a Q a' of sparse rows: each row's inner stations' own part plus a
-    /// quadratic form in `Q_JJ` of the row carried over to the junctions
-    /// (`z = a_J - G' a_i`). Consecutive rows over the same junctions (the
-    /// two rows of a point, the points between two crossings) share one
-    /// gathered block of `Q_JJ`, which is where the time goes.
+    /// a Q a' of sparse rows: each row's groups' own part plus a quadratic
+    /// form in `Q_JJ` of the row carried over to the junctions
+    /// (`z = a_J - sum_g G_g' a_g`). Consecutive rows over the same
+    /// junctions (the two rows of a point, the points between two crossings,
+    /// the whitened rows of a traverse) share one gathered block of `Q_JJ`,
+    /// which is where the time goes.
     pub(crate) fn quadratic_forms(&self, rows: &[&[(usize, f64)]]) -> Vec<f64> {
         let mut index: Vec<usize> = Vec::new();
         let mut block: Vec<f64> = Vec::new();
         let mut z: Vec<(usize, f64)> = Vec::with_capacity(48);
         let mut zv: Vec<f64> = Vec::with_capacity(48);
-        let mut stations: Vec<(usize, Pair)> = Vec::new();
+        let mut scratch = Carry::default();
         rows.iter()
             .map(|row| {
-                let mut s = self.carry(row, &mut z, &mut stations);
+                let mut s = self.carry(row, &mut z, &mut scratch);
                 z.sort_unstable_by_key(|e| e.0);
                 let n = z.len();
                 if index.len() != n || index.iter().zip(&z).any(|(i, e)| *i != e.0) {
@@ -314,90 +483,256 @@ impl Blocks {
             .collect()
     }
 
-    /// A row carried over to the junctions: the inner stations' own part of
-    /// a Q a' and the junction row `z`.
-    fn carry(
-        &self,
-        row: &[(usize, f64)],
-        z: &mut Vec<(usize, f64)>,
-        stations: &mut Vec<(usize, Pair)>,
-    ) -> f64 {
+    /// A row carried over to the junctions: the groups' own part of a Q a'
+    /// and the junction row `z`.
+    fn carry(&self, row: &[(usize, f64)], z: &mut Vec<(usize, f64)>, sc: &mut Carry) -> f64 {
         z.clear();
-        stations.clear();
+        sc.touched.clear();
+        sc.dense.clear();
         for &(i, a) in row {
             match self.place[i] {
                 Place::Junction(k) => add_entry(z, k, a),
-                Place::Inner { lat, component } => {
-                    let mut p = Pair::default();
-                    p.0[component] = a;
-                    add_entry(stations, lat, p);
+                Place::Inner { group, local } => {
+                    let off = match sc.touched.iter().find(|(g, _)| *g == group) {
+                        Some(&(_, off)) => off,
+                        None => {
+                            let off = sc.dense.len();
+                            sc.dense.resize(off + self.group(group).k(), 0.0);
+                            sc.touched.push((group, off));
+                            off
+                        }
+                    };
+                    sc.dense[off + local] += a;
                 }
             }
         }
         let mut s = 0.0;
-        for (lat, Pair(a)) in stations.iter() {
-            let c = self.conditional(*lat);
-            for (i, ai) in a.iter().enumerate() {
-                for (j, aj) in a.iter().enumerate() {
-                    s += ai * c.cof[i][j] * aj;
+        for &(key, off) in &sc.touched {
+            let c = self.group(key);
+            let k = c.k();
+            let a = &sc.dense[off..off + k];
+            sc.nonzero.clear();
+            if k == 2 {
+                sc.nonzero.extend([0, 1]);
+            } else {
+                sc.nonzero.extend((0..k).filter(|&l| a[l] != 0.0));
+            }
+            for &i in &sc.nonzero {
+                for &j in &sc.nonzero {
+                    s += a[i] * c.cof[j * k + i] * a[j];
                 }
             }
             // A gain's entries are distinct, so each needs merging only
             // with the entries there before it.
             let before = z.len();
-            for &(k, g) in &c.gain {
-                let v = -(g[0] * a[0] + g[1] * a[1]);
-                match z[..before].iter_mut().find(|(i, _)| *i == k) {
+            for (ci, &kc) in c.cols.iter().enumerate() {
+                let col = &c.gain[ci * k..(ci + 1) * k];
+                let mut t = col[sc.nonzero[0]] * a[sc.nonzero[0]];
+                for &l in &sc.nonzero[1..] {
+                    t += col[l] * a[l];
+                }
+                let v = -t;
+                match z[..before].iter_mut().find(|(i, _)| *i == kc) {
                     Some((_, e)) => *e += v,
-                    None => z.push((k, v)),
+                    None => z.push((kc, v)),
                 }
             }
         }
         s
     }
 
-    /// Moves the inner station with latitude `lat` into the junction set
-    /// with its exact cofactors: `Q_iJ = -G_i Q_JJ`, `Q_ii = N_ii^-1 + G_i
-    /// Q_JJ G_i'`. Its conditional stays until [`Blocks::settle`].
-    fn promote(&mut self, lat: usize, id: &str, x0: [f64; 2], x: [f64; 2]) {
-        let c = self
-            .inner
-            .get(&lat)
-            .expect("every inner station has a conditional");
-        let jn = &mut self.junctions;
+    /// The marginal cofactors of local parameters `locals` of the group
+    /// `key` (whole stations): `P = G_I Q_JC` (rows `locals` of the gain
+    /// times the rows of `Q_JJ` its columns name, so `Q_IJ = -P`) and
+    /// `Q_II = N^-1_II + G_I Q_CC G_I'`.
+    fn marginal(&self, key: usize, locals: &[usize]) -> (Mat<f64>, Mat<f64>) {
+        let g = self.group(key);
+        let (k, nc, m) = (g.k(), g.cols.len(), locals.len());
+        let jn = &self.junctions;
         let n = jn.params.len();
-        let mut p = vec![[0.0f64; 2]; n]; // Q_JJ G_i'
-        for &(k, g) in &c.gain {
-            for (r, pr) in p.iter_mut().enumerate() {
-                let q = jn.cofactor(r, k);
-                pr[0] += q * g[0];
-                pr[1] += q * g[1];
+        let gi = Mat::from_fn(m, nc, |r, c| g.gain[c * k + locals[r]]);
+        let qct = Mat::from_fn(nc, n, |c, r| self.q(g.cols[c], r));
+        let mut p = Mat::<f64>::zeros(m, n);
+        matmul(
+            p.as_mut(),
+            Accum::Replace,
+            gi.as_ref(),
+            qct.as_ref(),
+            1.0,
+            par_for(2.0 * (m * nc * n) as f64),
+        );
+        let mut qii = Mat::from_fn(m, m, |a, b| g.cof[locals[b] * k + locals[a]]);
+        let pc = Mat::from_fn(m, nc, |a, c| p[(a, g.cols[c])]);
+        matmul(
+            qii.as_mut(),
+            Accum::Add,
+            pc.as_ref(),
+            gi.transpose(),
+            1.0,
+            Par::Seq,
+        );
+        (p, qii)
+    }
+
+    /// Appends to the junction set the stations at `positions` of group
+    /// `key`, with their exact cofactors (`Q_IJ = -G_I Q_JJ`, `Q_II =
+    /// N^-1_II + G_I Q_JJ G_I'`) and estimates. The group itself stays until
+    /// [`Blocks::settle`] or [`Blocks::split`] replaces it. Returns the
+    /// junction index of the first appended parameter.
+    fn promote(
+        &mut self,
+        key: usize,
+        positions: &[usize],
+        params: &ParameterSet,
+        x: &[f64],
+    ) -> usize {
+        let g = Arc::clone(self.groups.get(&key).expect("a promoted group"));
+        let n = self.junctions.params.len();
+        if g.k() == 2 {
+            // One station: the scalar recurrence.
+            let jn = &mut self.junctions;
+            let mut p = vec![[0.0f64; 2]; n]; // Q_JJ G_i'
+            for (ci, &k) in g.cols.iter().enumerate() {
+                let gk = [g.gain[2 * ci], g.gain[2 * ci + 1]];
+                for (r, pr) in p.iter_mut().enumerate() {
+                    let q = jn.cofactor(r, k);
+                    pr[0] += q * gk[0];
+                    pr[1] += q * gk[1];
+                }
             }
-        }
-        let mut qii = c.cof;
-        for &(k, g) in &c.gain {
-            for (a, row) in qii.iter_mut().enumerate() {
-                for (b, e) in row.iter_mut().enumerate() {
-                    *e += g[a] * p[k][b];
+            let mut qii = [[g.cof[0], g.cof[2]], [g.cof[1], g.cof[3]]];
+            for (ci, &k) in g.cols.iter().enumerate() {
+                let gk = [g.gain[2 * ci], g.gain[2 * ci + 1]];
+                for (a, row) in qii.iter_mut().enumerate() {
+                    for (b, e) in row.iter_mut().enumerate() {
+                        *e += gk[a] * p[k][b];
+                    }
+                }
+            }
+            jn.grow(n + 2);
+            for (r, pr) in p.iter().enumerate() {
+                jn.q[(n, r)] = -pr[0];
+                jn.q[(n + 1, r)] = -pr[1];
+            }
+            jn.q[(n, n)] = qii[0][0];
+            jn.q[(n + 1, n)] = 0.5 * (qii[0][1] + qii[1][0]);
+            jn.q[(n + 1, n + 1)] = qii[1][1];
+        } else {
+            let locals: Vec<usize> = positions.iter().flat_map(|&p| [2 * p, 2 * p + 1]).collect();
+            let (p, qii) = self.marginal(key, &locals);
+            let m = locals.len();
+            let jn = &mut self.junctions;
+            jn.grow(n + m);
+            for r in 0..n {
+                for a in 0..m {
+                    jn.q[(n + a, r)] = -p[(a, r)];
+                }
+            }
+            for b in 0..m {
+                for a in b..m {
+                    jn.q[(n + a, n + b)] = 0.5 * (qii[(a, b)] + qii[(b, a)]);
                 }
             }
         }
-        jn.grow(n + 2);
-        for (r, pr) in p.iter().enumerate() {
-            jn.q[(n, r)] = -pr[0];
-            jn.q[(n + 1, r)] = -pr[1];
+        let jn = &mut self.junctions;
+        for (t, &p) in positions.iter().enumerate() {
+            let lat = g.stations[p];
+            let ParamKey::Station(id, _) = params.key(lat) else {
+                unreachable!("a group holds stations")
+            };
+            jn.params
+                .push_station_at(id, params.x0(lat), params.x0(lat + 1));
+            jn.x[n + 2 * t] = x[lat];
+            jn.x[n + 2 * t + 1] = x[lat + 1];
         }
-        jn.q[(n, n)] = qii[0][0];
-        jn.q[(n + 1, n)] = 0.5 * (qii[0][1] + qii[1][0]);
-        jn.q[(n + 1, n + 1)] = qii[1][1];
-        jn.params.push_station_at(id, x0[0], x0[1]);
-        jn.x[n] = x[0];
-        jn.x[n + 1] = x[1];
+        n
+    }
+
+    /// Makes the stations at `positions` (ascending) of group `key`
+    /// junctions for good; the group keeps its other stations, conditioned
+    /// on these too: its information restricted to them, its coupling
+    /// extended by the information entries between the two parts.
+    fn split(
+        &mut self,
+        key: usize,
+        positions: &[usize],
+        params: &ParameterSet,
+        x: &[f64],
+        undo: &mut Undo,
+    ) -> Result<()> {
+        let g = Arc::clone(self.groups.get(&key).expect("a split group"));
+        let base = self.promote(key, positions, params, x);
+        self.groups.remove(&key);
+        undo.removed.push((key, Arc::clone(&g)));
+        for (t, &p) in positions.iter().enumerate() {
+            let lat = g.stations[p];
+            for c in 0..2 {
+                undo.places.push((lat + c, self.place[lat + c]));
+                self.place[lat + c] = Place::Junction(base + 2 * t + c);
+                self.global_of.push(lat + c);
+            }
+        }
+        let (k, nc) = (g.k(), g.cols.len());
+        let split_off: HashSet<usize> = positions.iter().copied().collect();
+        let rest: Vec<usize> = (0..g.stations.len())
+            .filter(|p| !split_off.contains(p))
+            .collect();
+        if rest.is_empty() {
+            return Ok(());
+        }
+        let r: Vec<usize> = rest.iter().flat_map(|&p| [2 * p, 2 * p + 1]).collect();
+        let s: Vec<usize> = positions.iter().flat_map(|&p| [2 * p, 2 * p + 1]).collect();
+        let kr = r.len();
+        let mut info = Vec::with_capacity(kr * kr);
+        for &b in &r {
+            info.extend(r.iter().map(|&a| g.info[b * k + a]));
+        }
+        let mut cols = g.cols.clone();
+        let mut coupling = Vec::with_capacity(kr * (nc + s.len()));
+        for c in 0..nc {
+            coupling.extend(r.iter().map(|&a| g.coupling[c * k + a]));
+        }
+        for (t, &b) in s.iter().enumerate() {
+            cols.push(base + t);
+            coupling.extend(r.iter().map(|&a| g.info[b * k + a]));
+        }
+        let stations: Vec<usize> = rest.iter().map(|&p| g.stations[p]).collect();
+        let first = stations[0];
+        let h = Group::new(stations, info, cols, coupling, || params.key(first).name())?;
+        for (p, &lat) in h.stations.iter().enumerate() {
+            for c in 0..2 {
+                undo.places.push((lat + c, self.place[lat + c]));
+                self.place[lat + c] = Place::Inner {
+                    group: first,
+                    local: 2 * p + c,
+                };
+            }
+        }
+        undo.added.push(first);
+        self.groups.insert(first, Arc::new(h));
+        Ok(())
+    }
+
+    /// Restores what [`Blocks::split`] changed (the dense update failed).
+    fn restore(&mut self, undo: Undo) {
+        self.junctions.truncate(undo.junctions);
+        self.global_of.truncate(undo.global_of);
+        for key in undo.added {
+            self.groups.remove(&key);
+        }
+        for (key, g) in undo.removed {
+            self.groups.insert(key, g);
+        }
+        for (i, p) in undo.places.into_iter().rev() {
+            self.place[i] = p;
+        }
     }
 
     /// After the junction solution absorbed `rows`: demotes the junction
     /// parameters from `h0` on whose `keep` is false (station coordinates),
-    /// with their conditionals updated by the rows, and brings every
+    /// grouped as the rows and the `promoted` groups (each with the junction
+    /// index its parameters were appended at) tie them, each new group's
+    /// information the promoted groups' plus the rows'; brings every
     /// estimate and place up to date. `before` is the junction estimate
     /// before the update, `global_tail` the global index of each junction
     /// parameter from `h0` on.
@@ -411,11 +746,14 @@ impl Blocks {
         global_tail: &[usize],
         keep: &[bool],
         rows: &[ObservationRow],
+        promoted: &[(usize, Arc<Group>)],
     ) -> Result<()> {
         let jn = &self.junctions;
         // Demoted coordinates: junction index -> (global latitude, component).
         let mut demoted: HashMap<usize, (usize, usize)> = HashMap::new();
         let mut kept_at: HashMap<usize, usize> = HashMap::new();
+        // Demoted stations in junction order.
+        let mut order: Vec<usize> = Vec::new();
         let mut next = h0;
         for (t, (&g, &k)) in global_tail.iter().zip(keep).enumerate() {
             if k {
@@ -427,71 +765,198 @@ impl Blocks {
                     ParamKey::Station(_, Component::Lon)
                 ));
                 demoted.insert(h0 + t, (g - component, component));
+                if component == 0 {
+                    order.push(g);
+                }
             }
         }
-        // Their information: the old conditional plus the rows' own.
-        let mut acc: HashMap<usize, Information> = HashMap::new();
-        for &(lat, _) in demoted.values() {
-            acc.entry(lat)
-                .or_insert_with(|| match self.inner.get(&lat) {
-                    Some(c) => (
-                        c.info,
-                        c.coupling.iter().map(|&(k, v)| (k, Pair(v))).collect(),
-                    ),
-                    None => ([[0.0; 2]; 2], Vec::new()),
-                });
+        // Tie the demoted stations: those of one promoted group, and those
+        // of one row.
+        let mut parent: HashMap<usize, usize> = order.iter().map(|&s| (s, s)).collect();
+        fn root(parent: &mut HashMap<usize, usize>, mut s: usize) -> usize {
+            while parent[&s] != s {
+                let up = parent[&parent[&s]];
+                parent.insert(s, up);
+                s = up;
+            }
+            s
+        }
+        let tie = |parent: &mut HashMap<usize, usize>, a: usize, b: usize| {
+            let (ra, rb) = (root(parent, a), root(parent, b));
+            if ra != rb {
+                parent.insert(ra.max(rb), ra.min(rb));
+            }
+        };
+        for (base, g) in promoted {
+            let mut first = None;
+            for (p, &lat) in g.stations.iter().enumerate() {
+                if demoted.contains_key(&(base + 2 * p)) {
+                    match first {
+                        None => first = Some(lat),
+                        Some(f) => tie(&mut parent, f, lat),
+                    }
+                }
+            }
         }
         for row in rows {
-            let mut a = [0.0; 2];
-            let mut station = None;
-            for &(j, v) in &row.coefficients {
-                if let Some(&(lat, c)) = demoted.get(&j) {
-                    debug_assert!(station.is_none_or(|s| s == lat), "one inner station a row");
-                    station = Some(lat);
-                    a[c] += v;
+            let mut first = None;
+            for &(j, _) in &row.coefficients {
+                if let Some(&(lat, _)) = demoted.get(&j) {
+                    match first {
+                        None => first = Some(lat),
+                        Some(f) if f != lat => tie(&mut parent, f, lat),
+                        Some(_) => {}
+                    }
                 }
             }
-            let Some(lat) = station else { continue };
+        }
+        // The new groups, their stations ascending.
+        let mut members: Vec<Vec<usize>> = Vec::new();
+        let mut member_of: HashMap<usize, usize> = HashMap::new();
+        for &s in &order {
+            let r = root(&mut parent, s);
+            let m = *member_of.entry(r).or_insert_with(|| {
+                members.push(Vec::new());
+                members.len() - 1
+            });
+            members[m].push(s);
+        }
+        let mut position: HashMap<usize, (usize, usize)> = HashMap::new();
+        for (m, stations) in members.iter_mut().enumerate() {
+            stations.sort_unstable();
+            for (p, &lat) in stations.iter().enumerate() {
+                position.insert(lat, (m, p));
+            }
+        }
+        // Junction index -> (new group, local).
+        let at: HashMap<usize, (usize, usize)> = demoted
+            .iter()
+            .map(|(&j, &(lat, c))| {
+                let (m, p) = position[&lat];
+                (j, (m, 2 * p + c))
+            })
+            .collect();
+        let mut acc: Vec<Accumulator> = members
+            .iter()
+            .map(|s| Accumulator::new(2 * s.len()))
+            .collect();
+        // The promoted groups' information and coupling.
+        for (base, g) in promoted {
+            let k = g.k();
+            let locs: Vec<Option<(usize, usize)>> =
+                (0..k).map(|a| at.get(&(base + a)).copied()).collect();
+            let Some(m) = locs.iter().flatten().map(|l| l.0).next() else {
+                continue;
+            };
+            let a_m = &mut acc[m];
+            let km = a_m.k;
+            let mut values = vec![0.0; km];
+            for (b, lb) in locs.iter().enumerate() {
+                let column = &g.info[b * k..(b + 1) * k];
+                match lb {
+                    Some((_, lb)) => {
+                        for (la, v) in locs.iter().zip(column) {
+                            if let Some((_, la)) = la {
+                                a_m.info[lb * km + la] += v;
+                            }
+                        }
+                    }
+                    None => {
+                        // Kept (the origin): the entries become coupling.
+                        values.fill(0.0);
+                        for (la, v) in locs.iter().zip(column) {
+                            if let Some((_, la)) = la {
+                                values[*la] = *v;
+                            }
+                        }
+                        a_m.add_column(base + b, &values);
+                    }
+                }
+            }
+            for (c, &kc) in g.cols.iter().enumerate() {
+                values.fill(0.0);
+                for (la, v) in locs.iter().zip(&g.coupling[c * k..(c + 1) * k]) {
+                    if let Some((_, la)) = la {
+                        values[*la] = *v;
+                    }
+                }
+                a_m.add_column(kc, &values);
+            }
+        }
+        // The rows'.
+        let mut a: Vec<f64> = Vec::new();
+        let mut nonzero: Vec<usize> = Vec::new();
+        let mut values: Vec<f64> = Vec::new();
+        for row in rows {
+            let Some(m) = row
+                .coefficients
+                .iter()
+                .find_map(|(j, _)| at.get(j).map(|l| l.0))
+            else {
+                continue;
+            };
+            let a_m = &mut acc[m];
+            let km = a_m.k;
+            a.clear();
+            a.resize(km, 0.0);
+            for &(j, v) in &row.coefficients {
+                if let Some(&(g, l)) = at.get(&j) {
+                    debug_assert_eq!(g, m, "a row ties one group");
+                    a[l] += v;
+                }
+            }
             let w = 1.0 / (row.sigma * row.sigma);
-            let (info, coupling) = acc.get_mut(&lat).expect("accumulated station");
-            for (i, ai) in a.iter().enumerate() {
-                for (j, aj) in a.iter().enumerate() {
-                    info[i][j] += w * ai * aj;
+            nonzero.clear();
+            if km == 2 {
+                nonzero.extend([0, 1]);
+            } else {
+                nonzero.extend((0..km).filter(|&l| a[l] != 0.0));
+            }
+            for &i in &nonzero {
+                for &j in &nonzero {
+                    a_m.info[j * km + i] += w * a[i] * a[j];
                 }
             }
             for &(j, v) in &row.coefficients {
-                if !demoted.contains_key(&j) {
-                    add_entry(coupling, j, Pair([w * v * a[0], w * v * a[1]]));
+                if !at.contains_key(&j) {
+                    values.clear();
+                    values.extend(a.iter().map(|&al| w * v * al));
+                    a_m.add_column(j, &values);
                 }
             }
         }
         let mut conditionals = Vec::with_capacity(acc.len());
-        for (lat, (info, coupling)) in acc {
-            let coupling = coupling
-                .into_iter()
-                .map(|(j, Pair(v))| (kept_at.get(&j).copied().unwrap_or(j), v))
+        for (stations, a_m) in members.into_iter().zip(acc) {
+            let cols = a_m
+                .cols
+                .iter()
+                .map(|j| kept_at.get(j).copied().unwrap_or(*j))
                 .collect();
-            let c = Conditional::new(info, coupling, || params.key(lat).name())?;
-            conditionals.push((lat, c));
+            let first = stations[0];
+            let c = Group::new(stations, a_m.info, cols, a_m.coupling, || {
+                params.key(first).name()
+            })?;
+            conditionals.push(c);
         }
-        // Estimates: the demoted from the joint update, the untouched inner
-        // stations along their gains, the junctions as they are.
+        // Estimates: the demoted from the joint update, the untouched groups
+        // along their gains, the junctions as they are.
         for (&j, &(lat, c)) in &demoted {
             x[lat + c] = jn.x[j];
         }
         let d: Vec<f64> = (0..h0).map(|k| jn.x[k] - before[k]).collect();
-        let replaced: HashSet<usize> = conditionals.iter().map(|(lat, _)| *lat).collect();
-        for (&lat, c) in &self.inner {
-            if replaced.contains(&lat) {
+        let replaced: HashSet<usize> = promoted.iter().map(|(_, g)| g.key()).collect();
+        for (key, g) in &self.groups {
+            if replaced.contains(key) {
                 continue;
             }
-            let (mut d0, mut d1) = (0.0, 0.0);
-            for &(k, g) in &c.gain {
-                d0 += g[0] * d[k];
-                d1 += g[1] * d[k];
+            let k = g.k();
+            for a in 0..k {
+                let mut s = 0.0;
+                for (c, &kc) in g.cols.iter().enumerate() {
+                    s += g.gain[c * k + a] * d[kc];
+                }
+                x[g.global(a)] -= s;
             }
-            x[lat] -= d0;
-            x[lat + 1] -= d1;
         }
         self.junctions.retain_tail(h0, keep);
         self.global_of.truncate(h0);
@@ -502,17 +967,33 @@ impl Blocks {
                 self.global_of.push(g);
             }
         }
-        for &(lat, c) in demoted.values() {
-            self.place[lat + c] = Place::Inner { lat, component: c };
-        }
         for (p, &g) in self.global_of.iter().enumerate() {
             x[g] = self.junctions.x[p];
         }
-        for (lat, c) in conditionals {
-            self.inner.insert(lat, Arc::new(c));
+        for key in &replaced {
+            self.groups.remove(key);
+        }
+        for c in conditionals {
+            let key = c.key();
+            for a in 0..c.k() {
+                self.place[c.global(a)] = Place::Inner {
+                    group: key,
+                    local: a,
+                };
+            }
+            self.groups.insert(key, Arc::new(c));
         }
         Ok(())
     }
+}
+
+/// Scratch space of [`Blocks::carry`].
+#[derive(Debug, Default)]
+struct Carry {
+    /// Groups a row touches, with the offset of their dense part in `dense`.
+    touched: Vec<(usize, usize)>,
+    dense: Vec<f64>,
+    nonzero: Vec<usize>,
 }
 
 /// Global index of a junction solution's parameter.
@@ -536,27 +1017,61 @@ impl Solution {
             params, x, blocks, ..
         } = self;
         let b = blocks.as_mut().expect("a blocked solution");
-        let h0 = b.junctions.params.len();
-        let before = b.junctions.x.clone();
-        let mut promoted: Vec<usize> = Vec::new();
+        // The groups the traverse visits, with the positions of the stations
+        // it visits in each, in order of the first visit.
+        let mut visits: Vec<(usize, Vec<usize>)> = Vec::new();
+        let mut seen: HashSet<usize> = HashSet::new();
         for p in &traverse.points {
             if let Some(lat) = params.station(&p.station)
-                && matches!(b.place[lat], Place::Inner { .. })
-                && !promoted.contains(&lat)
+                && let Place::Inner { group, local } = b.place[lat]
+                && seen.insert(lat)
             {
-                b.promote(
-                    lat,
-                    &p.station,
-                    [params.x0(lat), params.x0(lat + 1)],
-                    [x[lat], x[lat + 1]],
-                );
-                promoted.push(lat);
+                match visits.iter_mut().find(|(g, _)| *g == group) {
+                    Some((_, positions)) => positions.push(local / 2),
+                    None => visits.push((group, vec![local / 2])),
+                }
             }
+        }
+        // Promoted whole (and merged with the traverse's stations) or, when
+        // the rows tie the stations and the traverse visits less than half
+        // of the group, split (module docs).
+        let ties = ties_stations(model);
+        let mut whole = Vec::new();
+        let mut splits = Vec::new();
+        for (key, mut positions) in visits {
+            if !ties || 2 * positions.len() >= b.group(key).stations.len() {
+                whole.push(key);
+            } else {
+                positions.sort_unstable();
+                splits.push((key, positions));
+            }
+        }
+        let mut undo = Undo {
+            junctions: b.junctions.params.len(),
+            global_of: b.global_of.len(),
+            removed: Vec::new(),
+            added: Vec::new(),
+            places: Vec::new(),
+        };
+        for (key, positions) in &splits {
+            if let Err(e) = b.split(*key, positions, params, x, &mut undo) {
+                b.restore(undo);
+                return Err(e);
+            }
+        }
+        let h0 = b.junctions.params.len();
+        let before = b.junctions.x.clone();
+        let mut promoted: Vec<(usize, Arc<Group>)> = Vec::with_capacity(whole.len());
+        for key in whole {
+            let g = Arc::clone(b.groups.get(&key).expect("a visited group"));
+            let positions: Vec<usize> = (0..g.stations.len()).collect();
+            let base = b.promote(key, &positions, params, x);
+            promoted.push((base, g));
         }
         let (update, rows) = match b.junctions.add_traverse_dense(model, traverse) {
             Ok(r) => r,
             Err(e) => {
-                b.junctions.truncate(h0);
+                b.restore(undo);
                 return Err(e);
             }
         };
@@ -580,11 +1095,16 @@ impl Solution {
                 ParamKey::Station(id, _) => params.station(id) == Some(origin),
             })
             .collect();
-        if promoted.contains(&origin) {
-            // Promoted for good: its conditional gives way to its junction.
-            b.inner.remove(&origin);
-        }
-        b.settle(params, x, h0, &before, &global_tail, &keep, &rows)?;
+        b.settle(
+            params,
+            x,
+            h0,
+            &before,
+            &global_tail,
+            &keep,
+            &rows,
+            &promoted,
+        )?;
         self.vtpv += update.innovation.vtpv;
         self.n1 += update.observations;
         self.n2 += 5;
@@ -598,30 +1118,43 @@ impl Solution {
         } = self;
         let b = blocks.as_mut().expect("a blocked solution");
         let Some(lat) = params.station(&control.station) else {
-            // A station no traverse has reached: inner, its prior its conditional.
+            // A station no traverse has reached: a group of its own, its
+            // prior its conditional.
             let lat = params.push_station(&control.station, control.lat, control.lon);
             x.resize(params.len(), 0.0);
-            let info = [
-                [control.sigma_lat_arcsec.powi(-2), 0.0],
-                [0.0, control.sigma_lon_arcsec.powi(-2)],
+            let info = vec![
+                control.sigma_lat_arcsec.powi(-2),
+                0.0,
+                0.0,
+                control.sigma_lon_arcsec.powi(-2),
             ];
-            let c = Conditional::new(info, Vec::new(), || params.key(lat).name())?;
-            b.inner.insert(lat, Arc::new(c));
-            b.place.push(Place::Inner { lat, component: 0 });
-            b.place.push(Place::Inner { lat, component: 1 });
+            let c = Group::new(vec![lat], info, Vec::new(), Vec::new(), || {
+                params.key(lat).name()
+            })?;
+            b.groups.insert(lat, Arc::new(c));
+            b.place.push(Place::Inner {
+                group: lat,
+                local: 0,
+            });
+            b.place.push(Place::Inner {
+                group: lat,
+                local: 1,
+            });
             self.n2 += 2;
             return Ok(Absorbed { vtpv: 0.0, dof: 0 });
         };
         let h0 = b.junctions.params.len();
         let before = b.junctions.x.clone();
-        let inner = matches!(b.place[lat], Place::Inner { .. });
-        if inner {
-            b.promote(
-                lat,
-                &control.station,
-                [params.x0(lat), params.x0(lat + 1)],
-                [x[lat], x[lat + 1]],
-            );
+        let mut promoted = Vec::new();
+        let mut station_at = None;
+        if let Place::Inner { group, local } = b.place[lat] {
+            // The whole group: the constraint's rows then touch junctions
+            // only, and the group is demoted again with them.
+            let g = Arc::clone(b.groups.get(&group).expect("the station's group"));
+            let positions: Vec<usize> = (0..g.stations.len()).collect();
+            let base = b.promote(group, &positions, params, x);
+            station_at = Some(base + local);
+            promoted.push((base, g));
         }
         let absorbed = match b.junctions.add_constraint(control) {
             Ok(a) => a,
@@ -630,14 +1163,17 @@ impl Solution {
                 return Err(e);
             }
         };
-        let (tail, keep, rows) = if inner {
-            let jn = &b.junctions;
-            let rows = constraint_rows(control, h0, |k| jn.value(k)).to_vec();
-            (vec![lat, lat + 1], vec![false, false], rows)
-        } else {
-            (Vec::new(), Vec::new(), Vec::new())
+        let (tail, keep, rows) = match (&promoted[..], station_at) {
+            ([(_, g)], Some(at)) => {
+                let jn = &b.junctions;
+                let rows = constraint_rows(control, at, |k| jn.value(k)).to_vec();
+                let tail: Vec<usize> = (0..g.k()).map(|a| g.global(a)).collect();
+                let keep = vec![false; tail.len()];
+                (tail, keep, rows)
+            }
+            _ => (Vec::new(), Vec::new(), Vec::new()),
         };
-        b.settle(params, x, h0, &before, &tail, &keep, &rows)?;
+        b.settle(params, x, h0, &before, &tail, &keep, &rows, &promoted)?;
         self.vtpv += absorbed.vtpv;
         self.n2 += 2;
         Ok(absorbed)
@@ -645,11 +1181,12 @@ impl Solution {
 }
 
 /// Batch Gauss-Newton adjustment in blocked form: the normal equations by
-/// station and junction, the inner stations eliminated (the Schur complement
-/// `N_JJ - N_Ji N_ii^-1 N_iJ`), a dense Cholesky of the junction system, back
-/// substitution, iterated to convergence; `Q_JJ` is the inverse of the last
-/// Schur complement. The junctions are the system parameters and the
-/// traverses' origins.
+/// group and junction, the groups eliminated (the Schur complement
+/// `N_JJ - N_Jg N_gg^-1 N_gJ`), a dense Cholesky of the junction system,
+/// back substitution, iterated to convergence; `Q_JJ` is the inverse of the
+/// last Schur complement. The junctions are the system parameters and the
+/// traverses' origins, and with correlated rows the stations [`partition`]
+/// splits off (in an area survey, the crossings).
 pub fn adjust(
     model: &ModelConfig,
     items: &[Observed<'_>],
@@ -663,41 +1200,14 @@ pub fn adjust(
             (p, vec![0.0; n])
         }
     };
-    let u = params.len();
-    let origins: HashSet<usize> = items
-        .iter()
-        .filter_map(|item| match item {
-            Observed::Traverse(t) => params.station(&t.points[0].station),
-            Observed::Constraint(_) => None,
-        })
-        .collect();
-    let mut place = Vec::with_capacity(u);
-    let mut global_of = Vec::new();
-    for g in 0..u {
-        match params.key(g) {
-            ParamKey::Station(id, c) => {
-                let lat = params.station(id).expect("station");
-                if origins.contains(&lat) {
-                    place.push(Place::Junction(global_of.len()));
-                    global_of.push(g);
-                } else {
-                    let component = usize::from(*c == Component::Lon);
-                    place.push(Place::Inner { lat, component });
-                }
-            }
-            ParamKey::System(..) => {
-                place.push(Place::Junction(global_of.len()));
-                global_of.push(g);
-            }
-        }
-    }
+    let (place, global_of, members) = partition(model, items, &params);
     let h = global_of.len();
     let mut last_step = f64::INFINITY;
     for iteration in 1..=MAX_ITERATIONS {
         let value = |i: usize| params.x0(i) + x[i];
         let (rows, n1, n2) = all_rows(model, items, &params, value)?;
-        let system = Normal::assemble(&rows, &place, h)?;
-        let (schur, rhs, stations) = system.eliminate_inner(&params)?;
+        let system = Normal::assemble(&rows, &place, h, &members)?;
+        let (schur, rhs, groups) = system.eliminate_inner(&params, &members)?;
         let llt = schur
             .llt(Side::Lower)
             .map_err(|_| AdjustmentError::NotPositiveDefinite {
@@ -716,15 +1226,22 @@ pub fn adjust(
         for (p, &g) in global_of.iter().enumerate() {
             step(g, d_j[(p, 0)])?;
         }
-        for (lat, (c, r)) in &stations {
-            // d_i = N_ii^-1 (r_i - N_iJ d_J)
-            let mut v = *r;
-            for &(k, cv) in &c.coupling {
-                v[0] -= cv[0] * d_j[(k, 0)];
-                v[1] -= cv[1] * d_j[(k, 0)];
+        for (c, r) in groups.values() {
+            // d_g = N_gg^-1 (r_g - N_gJ d_J)
+            let k = c.k();
+            let mut v = r.clone();
+            for (ci, &kc) in c.cols.iter().enumerate() {
+                for (a, va) in v.iter_mut().enumerate() {
+                    *va -= c.coupling[ci * k + a] * d_j[(kc, 0)];
+                }
             }
-            step(*lat, c.cof[0][0] * v[0] + c.cof[0][1] * v[1])?;
-            step(*lat + 1, c.cof[1][0] * v[0] + c.cof[1][1] * v[1])?;
+            for a in 0..k {
+                let mut d = c.cof[a] * v[0];
+                for (b, vb) in v.iter().enumerate().skip(1) {
+                    d += c.cof[b * k + a] * vb;
+                }
+                step(c.global(a), d)?;
+            }
         }
         if last_step < CONVERGENCE {
             let vtpv = vtpv_at(model, items, &params, &x)?;
@@ -755,9 +1272,9 @@ pub fn adjust(
                 junctions,
                 place,
                 global_of,
-                inner: stations
+                groups: groups
                     .into_iter()
-                    .map(|(lat, (c, _))| (lat, Arc::new(c)))
+                    .map(|(key, (c, _))| (key, Arc::new(c)))
                     .collect(),
             };
             let solution = Solution {
@@ -785,36 +1302,195 @@ pub fn adjust(
     })
 }
 
-/// Normal equations split by inner station and junction.
+/// The junctions and groups of a batch adjustment of `items` over `params`:
+/// the place of every parameter, the global index of every junction, and
+/// each group's stations (ascending) by key. The junctions are the system
+/// parameters and the origins; with the diagonal model every other station
+/// is a group of its own. With correlated rows the traverses are taken in
+/// order as the sequential engine takes them: one that visits at least half
+/// of a group's stations joins it, the stations it shares with any other
+/// group become junctions, so that no traverse's rows touch two groups.
+fn partition(
+    model: &ModelConfig,
+    items: &[Observed<'_>],
+    params: &ParameterSet,
+) -> (Vec<Place>, Vec<usize>, HashMap<usize, Vec<usize>>) {
+    let origins: HashSet<usize> = items
+        .iter()
+        .filter_map(|item| match item {
+            Observed::Traverse(t) => params.station(&t.points[0].station),
+            Observed::Constraint(_) => None,
+        })
+        .collect();
+    let mut junction = origins;
+    // Union-find over the stations that have been in a group; `size` counts
+    // the members of a root that are not junctions.
+    let mut parent: HashMap<usize, usize> = HashMap::new();
+    let mut size: HashMap<usize, usize> = HashMap::new();
+    fn root(parent: &mut HashMap<usize, usize>, mut s: usize) -> usize {
+        while parent[&s] != s {
+            let up = parent[&parent[&s]];
+            parent.insert(s, up);
+            s = up;
+        }
+        s
+    }
+    if ties_stations(model) {
+        for item in items {
+            let Observed::Traverse(t) = item else {
+                continue;
+            };
+            let mut stations: Vec<usize> = Vec::new();
+            for p in &t.points {
+                if let Some(lat) = params.station(&p.station)
+                    && !junction.contains(&lat)
+                    && !stations.contains(&lat)
+                {
+                    stations.push(lat);
+                }
+            }
+            let mut visited: Vec<(usize, Vec<usize>)> = Vec::new();
+            let mut together: Vec<usize> = Vec::new();
+            for &s in &stations {
+                if let std::collections::hash_map::Entry::Vacant(e) = parent.entry(s) {
+                    e.insert(s);
+                    size.insert(s, 1);
+                    together.push(s);
+                } else {
+                    let r = root(&mut parent, s);
+                    match visited.iter_mut().find(|(g, _)| *g == r) {
+                        Some((_, v)) => v.push(s),
+                        None => visited.push((r, vec![s])),
+                    }
+                }
+            }
+            for (r, v) in visited {
+                if 2 * v.len() >= size[&r] {
+                    together.push(r);
+                } else {
+                    *size.get_mut(&r).expect("a root's size") -= v.len();
+                    junction.extend(v);
+                }
+            }
+            for pair in together.windows(2) {
+                let (a, b) = (root(&mut parent, pair[0]), root(&mut parent, pair[1]));
+                if a != b {
+                    let (lo, hi) = (a.min(b), a.max(b));
+                    parent.insert(hi, lo);
+                    let merged = size[&lo] + size[&hi];
+                    size.insert(lo, merged);
+                }
+            }
+        }
+    }
+    let mut members: HashMap<usize, Vec<usize>> = HashMap::new();
+    let mut key_of: HashMap<usize, usize> = HashMap::new();
+    let mut roots: HashMap<usize, Vec<usize>> = HashMap::new();
+    for id in params.stations() {
+        let lat = params.station(id).expect("listed station");
+        if junction.contains(&lat) {
+            continue;
+        }
+        if parent.contains_key(&lat) {
+            let r = root(&mut parent, lat);
+            roots.entry(r).or_default().push(lat);
+        } else {
+            roots.insert(lat, vec![lat]);
+        }
+    }
+    for (_, mut stations) in roots {
+        stations.sort_unstable();
+        let key = stations[0];
+        for &s in &stations {
+            key_of.insert(s, key);
+        }
+        members.insert(key, stations);
+    }
+    let u = params.len();
+    let mut place = Vec::with_capacity(u);
+    let mut global_of = Vec::new();
+    for g in 0..u {
+        match params.key(g) {
+            ParamKey::Station(id, c) => {
+                let lat = params.station(id).expect("station");
+                if junction.contains(&lat) {
+                    place.push(Place::Junction(global_of.len()));
+                    global_of.push(g);
+                } else {
+                    let key = key_of[&lat];
+                    let p = members[&key]
+                        .binary_search(&lat)
+                        .expect("a member of its group");
+                    let component = usize::from(*c == Component::Lon);
+                    place.push(Place::Inner {
+                        group: key,
+                        local: 2 * p + component,
+                    });
+                }
+            }
+            ParamKey::System(..) => {
+                place.push(Place::Junction(global_of.len()));
+                global_of.push(g);
+            }
+        }
+    }
+    (place, global_of, members)
+}
+
+/// Normal equations split by group and junction.
 struct Normal {
     /// `N_JJ`, lower triangle.
     jj: Mat<f64>,
     /// `A_J' P l`.
     rhs: Mat<f64>,
-    /// Per inner station (global latitude): `N_ii`, `N_iJ`, `A_i' P l`.
-    stations: HashMap<usize, (Information, [f64; 2])>,
+    /// Per group (by key): `N_gg` and `N_gJ`, and `A_g' P l`.
+    groups: HashMap<usize, (Accumulator, Vec<f64>)>,
 }
 
 impl Normal {
-    fn assemble(rows: &[ObservationRow], place: &[Place], h: usize) -> Result<Self> {
+    fn assemble(
+        rows: &[ObservationRow],
+        place: &[Place],
+        h: usize,
+        members: &HashMap<usize, Vec<usize>>,
+    ) -> Result<Self> {
         let mut n = Normal {
             jj: Mat::zeros(h, h),
             rhs: Mat::zeros(h, 1),
-            stations: HashMap::new(),
+            groups: HashMap::new(),
         };
+        let group_of = |row: &ObservationRow| {
+            row.coefficients.iter().find_map(|&(i, _)| match place[i] {
+                Place::Inner { group, .. } => Some(group),
+                Place::Junction(_) => None,
+            })
+        };
+        let k_of = |key: usize| 2 * members[&key].len();
+        // Consecutive rows of one group of several stations (a whitened
+        // traverse) go in as one dense block.
+        let mut block: Vec<&ObservationRow> = Vec::new();
+        let mut block_key = usize::MAX;
         let mut junction: Vec<(usize, f64)> = Vec::with_capacity(8);
         for row in rows {
+            let key = group_of(row);
+            if let Some(g) = key
+                && k_of(g) > 2
+            {
+                if g != block_key {
+                    n.add_block(&block, block_key, place, k_of)?;
+                    block.clear();
+                    block_key = g;
+                }
+                block.push(row);
+                continue;
+            }
             let w = weight(row)?;
             junction.clear();
             let mut a = [0.0; 2];
-            let mut station = None;
             for &(i, v) in &row.coefficients {
                 match place[i] {
                     Place::Junction(k) => junction.push((k, v)),
-                    Place::Inner { lat, component } => {
-                        station = Some(lat);
-                        a[component] += v;
-                    }
+                    Place::Inner { local, .. } => a[local] += v,
                 }
             }
             for &(k, v) in &junction {
@@ -825,60 +1501,216 @@ impl Normal {
                     }
                 }
             }
-            if let Some(lat) = station {
-                let ((info, coupling), r) = n
-                    .stations
-                    .entry(lat)
-                    .or_insert_with(|| (([[0.0; 2]; 2], Vec::new()), [0.0; 2]));
+            if let Some(g) = key {
+                let (acc, r) = n
+                    .groups
+                    .entry(g)
+                    .or_insert_with(|| (Accumulator::new(2), vec![0.0; 2]));
                 for (i, ai) in a.iter().enumerate() {
                     r[i] += w * ai * row.misclosure;
                     for (j, aj) in a.iter().enumerate() {
-                        info[i][j] += w * ai * aj;
+                        acc.info[j * 2 + i] += w * ai * aj;
                     }
                 }
                 for &(k, v) in &junction {
-                    add_entry(coupling, k, Pair([w * v * a[0], w * v * a[1]]));
+                    acc.add_column(k, &[w * v * a[0], w * v * a[1]]);
                 }
             }
         }
+        n.add_block(&block, block_key, place, k_of)?;
         Ok(n)
     }
 
+    /// Adds rows that touch the group `key` (of k parameters) and junctions
+    /// as dense products.
+    fn add_block(
+        &mut self,
+        rows: &[&ObservationRow],
+        key: usize,
+        place: &[Place],
+        k_of: impl Fn(usize) -> usize,
+    ) -> Result<()> {
+        if rows.is_empty() {
+            return Ok(());
+        }
+        let k = k_of(key);
+        let mut cols: Vec<usize> = Vec::new();
+        let mut col_at: HashMap<usize, usize> = HashMap::new();
+        for row in rows {
+            for &(i, _) in &row.coefficients {
+                if let Place::Junction(j) = place[i]
+                    && !col_at.contains_key(&j)
+                {
+                    col_at.insert(j, cols.len());
+                    cols.push(j);
+                }
+            }
+        }
+        let (m, nc) = (rows.len(), cols.len());
+        let mut a = Mat::<f64>::zeros(m, k);
+        let mut aj = Mat::<f64>::zeros(m, nc);
+        let mut w = vec![0.0; m];
+        for (r, row) in rows.iter().enumerate() {
+            w[r] = weight(row)?;
+            for &(i, v) in &row.coefficients {
+                match place[i] {
+                    Place::Junction(j) => aj[(r, col_at[&j])] += v,
+                    Place::Inner { group, local } => {
+                        debug_assert_eq!(group, key, "a row ties one group");
+                        a[(r, local)] += v;
+                    }
+                }
+            }
+        }
+        let wa = Mat::from_fn(m, k, |r, c| w[r] * a[(r, c)]);
+        let wl = Mat::from_fn(m, 1, |r, _| w[r] * rows[r].misclosure);
+        let par = par_for(2.0 * (m * (k + nc) * (k + nc)) as f64);
+        let mut info = Mat::<f64>::zeros(k, k);
+        matmul(
+            info.as_mut(),
+            Accum::Replace,
+            a.transpose(),
+            wa.as_ref(),
+            1.0,
+            par,
+        );
+        let mut coupling = Mat::<f64>::zeros(k, nc);
+        matmul(
+            coupling.as_mut(),
+            Accum::Replace,
+            wa.transpose(),
+            aj.as_ref(),
+            1.0,
+            par,
+        );
+        let mut rg = Mat::<f64>::zeros(k, 1);
+        matmul(
+            rg.as_mut(),
+            Accum::Replace,
+            a.transpose(),
+            wl.as_ref(),
+            1.0,
+            Par::Seq,
+        );
+        let waj = Mat::from_fn(m, nc, |r, c| w[r] * aj[(r, c)]);
+        let mut jj = Mat::<f64>::zeros(nc, nc);
+        matmul(
+            jj.as_mut(),
+            Accum::Replace,
+            aj.transpose(),
+            waj.as_ref(),
+            1.0,
+            par,
+        );
+        let mut rj = Mat::<f64>::zeros(nc, 1);
+        matmul(
+            rj.as_mut(),
+            Accum::Replace,
+            aj.transpose(),
+            wl.as_ref(),
+            1.0,
+            Par::Seq,
+        );
+        let (acc, r) = self
+            .groups
+            .entry(key)
+            .or_insert_with(|| (Accumulator::new(k), vec![0.0; k]));
+        for b in 0..k {
+            for a_ in 0..k {
+                acc.info[b * k + a_] += info[(a_, b)];
+            }
+            r[b] += rg[(b, 0)];
+        }
+        for (c, &j) in cols.iter().enumerate() {
+            let col: Vec<f64> = coupling.col(c).iter().copied().collect();
+            acc.add_column(j, &col);
+            self.rhs[(j, 0)] += rj[(c, 0)];
+            for (d, &l) in cols.iter().enumerate() {
+                if j >= l {
+                    self.jj[(j, l)] += jj[(c, d)];
+                }
+            }
+        }
+        Ok(())
+    }
+
     /// The Schur complement over the junctions and its right-hand side, with
-    /// each inner station's conditional and right-hand side.
+    /// each group's conditional and right-hand side.
     #[allow(clippy::type_complexity)]
     fn eliminate_inner(
         self,
         params: &ParameterSet,
-    ) -> Result<(Mat<f64>, Mat<f64>, HashMap<usize, (Conditional, [f64; 2])>)> {
+        members: &HashMap<usize, Vec<usize>>,
+    ) -> Result<(Mat<f64>, Mat<f64>, HashMap<usize, (Group, Vec<f64>)>)> {
         let Normal {
             mut jj,
             mut rhs,
-            stations,
+            groups,
         } = self;
-        let mut out = HashMap::with_capacity(stations.len());
-        // In index order: the sums into `jj` and `rhs` then come out the
-        // same bits on every run (a map's order differs per process, and a
-        // replay must rebuild the acknowledged floats exactly).
-        let mut stations: Vec<_> = stations.into_iter().collect();
-        stations.sort_unstable_by_key(|&(lat, _)| lat);
-        for (lat, ((info, coupling), r)) in stations {
-            let coupling: Vec<(usize, [f64; 2])> =
-                coupling.into_iter().map(|(k, Pair(v))| (k, v)).collect();
-            let c = Conditional::new(info, coupling, || params.key(lat).name())?;
-            let y = [
-                c.cof[0][0] * r[0] + c.cof[0][1] * r[1],
-                c.cof[1][0] * r[0] + c.cof[1][1] * r[1],
-            ];
-            for &(k, ck) in &c.coupling {
-                rhs[(k, 0)] -= ck[0] * y[0] + ck[1] * y[1];
-                for &(l, gl) in &c.gain {
-                    if k >= l {
-                        jj[(k, l)] -= ck[0] * gl[0] + ck[1] * gl[1];
+        let mut out = HashMap::with_capacity(groups.len());
+        // In key order: the sums into `jj` and `rhs` then come out the same
+        // bits on every run (a map's order differs per process, and a replay
+        // must rebuild the acknowledged floats exactly).
+        let mut groups: Vec<_> = groups.into_iter().collect();
+        groups.sort_unstable_by_key(|&(key, _)| key);
+        for (key, (acc, r)) in groups {
+            let stations = members[&key].clone();
+            let c = Group::new(stations, acc.info, acc.cols, acc.coupling, || {
+                params.key(key).name()
+            })?;
+            let k = c.k();
+            if k == 2 {
+                let cof = [[c.cof[0], c.cof[2]], [c.cof[1], c.cof[3]]];
+                let y = [
+                    cof[0][0] * r[0] + cof[0][1] * r[1],
+                    cof[1][0] * r[0] + cof[1][1] * r[1],
+                ];
+                for (ci, &kc) in c.cols.iter().enumerate() {
+                    let ck = [c.coupling[2 * ci], c.coupling[2 * ci + 1]];
+                    rhs[(kc, 0)] -= ck[0] * y[0] + ck[1] * y[1];
+                    for (di, &l) in c.cols.iter().enumerate() {
+                        if kc >= l {
+                            let gl = [c.gain[2 * di], c.gain[2 * di + 1]];
+                            jj[(kc, l)] -= ck[0] * gl[0] + ck[1] * gl[1];
+                        }
+                    }
+                }
+            } else {
+                let nc = c.cols.len();
+                let coupling = MatRef::from_column_major_slice(&c.coupling, k, nc);
+                let gain = MatRef::from_column_major_slice(&c.gain, k, nc);
+                let cof = MatRef::from_column_major_slice(&c.cof, k, k);
+                let rv = MatRef::from_column_major_slice(&r, k, 1);
+                let mut y = Mat::<f64>::zeros(k, 1);
+                matmul(y.as_mut(), Accum::Replace, cof, rv, 1.0, Par::Seq);
+                let mut s = Mat::<f64>::zeros(nc, nc);
+                matmul(
+                    s.as_mut(),
+                    Accum::Replace,
+                    coupling.transpose(),
+                    gain,
+                    1.0,
+                    par_for(2.0 * (nc * nc * k) as f64),
+                );
+                let mut sy = Mat::<f64>::zeros(nc, 1);
+                matmul(
+                    sy.as_mut(),
+                    Accum::Replace,
+                    coupling.transpose(),
+                    y.as_ref(),
+                    1.0,
+                    Par::Seq,
+                );
+                for (ci, &kc) in c.cols.iter().enumerate() {
+                    rhs[(kc, 0)] -= sy[(ci, 0)];
+                    for (di, &l) in c.cols.iter().enumerate() {
+                        if kc >= l {
+                            jj[(kc, l)] -= s[(ci, di)];
+                        }
                     }
                 }
             }
-            out.insert(lat, (c, r));
+            out.insert(key, (c, r));
         }
         Ok((jj, rhs, out))
     }

@@ -156,16 +156,6 @@ impl Network {
                 reason: format!("{tolerance_m} is not a positive number of metres"),
             });
         }
-        if engine == Engine::Blocked && !model.correlation.is_off() {
-            // Whitened rows tie every station of a traverse together, and
-            // the blocked form's inner stations are conditioned one by one.
-            return Err(AdjustmentError::InvalidModel {
-                field: "correlation.tau_minutes".into(),
-                reason: "the blocked engine takes the diagonal model only; \
-                         serve with --engine dense or auto"
-                    .into(),
-            });
-        }
         Ok(Self {
             name: name.into(),
             model,
@@ -324,7 +314,6 @@ impl Network {
             return Err(AdjustmentError::DuplicateTraverse(traverse.id.clone()));
         }
         if self.engine == Engine::Auto
-            && self.model.correlation.is_off()
             && !self.solution.is_blocked()
             && self.solution.parameter_count() + 5 + 2 * traverse.points.len() >= AUTO_BLOCKED_FROM
         {
