@@ -576,6 +576,15 @@ components:
             schuler_amplitude_arcsec: {type: number, exclusiveMinimum: true, minimum: 0, default: 0.30940}
         schuler_period_minutes: {type: number, exclusiveMinimum: true, minimum: 0, default: 84.4}
         control_sigma_arcsec: {type: number, exclusiveMinimum: true, minimum: 0, default: 0.01}
+        correlation:
+          description: >-
+            Correlation in time of each traverse's observations (DESIGN.md
+            section 8). `tau_minutes` null or the whole object absent: the
+            paper's diagonal weights; answers leave the object out then.
+          type: object
+          additionalProperties: false
+          properties:
+            tau_minutes: {type: number, nullable: true, exclusiveMinimum: true, minimum: 0, maximum: 10000}
     NetworkBody:
       type: object
       additionalProperties: false

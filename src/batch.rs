@@ -17,6 +17,29 @@ use faer::{Mat, Side};
 /// Largest correction (internal units: arcseconds or ppm) at which the
 /// iteration has converged. 1e-9" is 3e-5 mm, far below any tolerance of use.
 pub const CONVERGENCE: f64 = 1e-9;
+/// Largest correction (internal units) that may be rounding rather than
+/// convergence: 1e-7" is 3 micrometres.
+pub const ROUNDING_FLOOR: f64 = 1e-7;
+
+/// Whether a Gauss-Newton iteration whose largest correction was `step`,
+/// after one of `previous`, has converged: below [`CONVERGENCE`], or below
+/// [`ROUNDING_FLOOR`] without having shrunk to a quarter of the previous
+/// one. The iteration contracts by 1e-2 to 1e-5 per step on this bilinear
+/// model, so a correction that stops shrinking at that size is rounding:
+/// with the correlated model's whitened rows the corrections of converged
+/// surveys were seen wandering between 6e-10 and 2e-9 for ten steps.
+///
+/// ```
+/// use isnet::batch::converged;
+/// assert!(converged(5e-10, 1e-5));
+/// assert!(!converged(2e-9, 1.6e-8)); // still contracting
+/// assert!(converged(1.6e-9, 1.9e-9)); // no longer contracting: rounding
+/// assert!(!converged(1e-6, 1e-6)); // too large to be rounding
+/// ```
+pub fn converged(step: f64, previous: f64) -> bool {
+    step < CONVERGENCE || (step < ROUNDING_FLOOR && step > 0.25 * previous)
+}
+
 /// Iterations after which the adjustment gives up.
 pub const MAX_ITERATIONS: usize = 50;
 
@@ -141,6 +164,7 @@ pub fn adjust(
     let u = params.len();
     let mut last_step = f64::INFINITY;
     for iteration in 1..=MAX_ITERATIONS {
+        let previous_step = last_step;
         let value = |i: usize| params.x0(i) + x[i];
         let (rows, n1, n2) = all_rows(model, items, &params, value)?;
         let (n, rhs) = normal_equations(&rows, u)?;
@@ -159,9 +183,10 @@ pub fn adjust(
             x[i] += d;
             last_step = last_step.max(d.abs());
         }
-        if last_step < CONVERGENCE {
+        if converged(last_step, previous_step) {
             // Residuals and v'Pv at the converged estimate; Q from the last
-            // normal matrix, whose linearization point differs by < CONVERGENCE.
+            // normal matrix, whose linearization point differs by less than
+            // the last correction.
             let vtpv = vtpv_at(model, items, &params, &x)?;
             let q = llt.inverse();
             let solution = Solution {

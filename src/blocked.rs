@@ -34,7 +34,7 @@
 
 mod codec;
 
-use crate::batch::{BatchReport, CONVERGENCE, MAX_ITERATIONS, Observed, all_rows, vtpv_at, weight};
+use crate::batch::{BatchReport, MAX_ITERATIONS, Observed, all_rows, converged, vtpv_at, weight};
 use crate::error::{AdjustmentError, Result};
 use crate::model::{ControlPoint, ModelConfig, Traverse};
 use crate::observation::{ObservationRow, constraint_rows};
@@ -694,6 +694,7 @@ pub fn adjust(
     let h = global_of.len();
     let mut last_step = f64::INFINITY;
     for iteration in 1..=MAX_ITERATIONS {
+        let previous_step = last_step;
         let value = |i: usize| params.x0(i) + x[i];
         let (rows, n1, n2) = all_rows(model, items, &params, value)?;
         let system = Normal::assemble(&rows, &place, h)?;
@@ -726,7 +727,7 @@ pub fn adjust(
             step(*lat, c.cof[0][0] * v[0] + c.cof[0][1] * v[1])?;
             step(*lat + 1, c.cof[1][0] * v[0] + c.cof[1][1] * v[1])?;
         }
-        if last_step < CONVERGENCE {
+        if converged(last_step, previous_step) {
             let vtpv = vtpv_at(model, items, &params, &x)?;
             let mut jparams = ParameterSet::default();
             for &g in &global_of {

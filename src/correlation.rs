@@ -227,8 +227,8 @@ pub fn block_test(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use faer::linalg::solvers::Solve;
     use crate::model::TraverseInput;
+    use faer::linalg::solvers::Solve;
 
     fn traverse(points: usize) -> Traverse {
         let points: Vec<String> = (0..points)

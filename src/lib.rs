@@ -40,6 +40,8 @@
 //! - [`diagnostics`]: the Helmert fit of check points and the single-traverse
 //!   smoothing baseline.
 //! - [`report`]: `isnet report`, the paper's analysis as Markdown and SVG.
+//! - [`study`]: the diagonal and the correlated model on correlated
+//!   simulated surveys (sigma0^2, global test, NEES).
 //! - [`store`]: the embedded SQLite store: networks and their journals.
 //! - [`codec`]: the binary framing of snapshots (exact `f64` bits, bulk
 //!   slices); the engine types encode themselves in `codec` child modules.
@@ -88,5 +90,6 @@ pub mod snapshot;
 pub mod solution;
 pub mod stats;
 pub mod store;
+pub mod study;
 pub mod telemetry;
 pub mod views;

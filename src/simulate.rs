@@ -212,6 +212,69 @@ fn normal(rng: &mut ChaCha8Rng) -> f64 {
     rng.sample(StandardNormal)
 }
 
+/// The observation noise of one traverse, point by point: independent with
+/// the sigmas of DESIGN.md section 3 for the diagonal model; for the
+/// correlated one (section 8) `sigma_o e_j + omega t_j z_j` per component,
+/// with `z` a unit-variance Gauss-Markov process of correlation time tau
+/// (`z_j = phi z_{j-1} + sqrt(1 - phi^2) xi_j`, `phi = exp(-dt / tau)`),
+/// which draws exactly from section 8's covariance.
+struct Noise {
+    /// Origin sigma and drift rates (latitude, longitude), arcseconds and
+    /// arcseconds per hour.
+    terms: (f64, [f64; 2]),
+    /// The diagonal model's weights, for its sigmas.
+    model: ModelConfig,
+    direction: Direction,
+    origin: Origin,
+    /// Correlation time, hours; `None` for the diagonal model.
+    tau_hours: Option<f64>,
+    /// The Gauss-Markov states and the hours of the last point drawn.
+    state: Option<([f64; 2], f64)>,
+}
+
+impl Noise {
+    fn new(model: &ModelConfig, direction: Direction, origin: Origin) -> Self {
+        Self {
+            terms: model.error_terms(direction, origin),
+            model: *model,
+            direction,
+            origin,
+            tau_hours: model.correlation.tau_hours(),
+            state: None,
+        }
+    }
+
+    /// The noise (arcseconds) of the latitude and longitude of the point
+    /// observed `elapsed_s` after the first one; points in time order.
+    fn draw(&mut self, rng: &mut ChaCha8Rng, elapsed_s: f64) -> [f64; 2] {
+        let Some(tau) = self.tau_hours else {
+            let (s_lat, s_lon) =
+                self.model
+                    .observation_sigmas(self.direction, self.origin, elapsed_s);
+            let lat = s_lat * normal(rng);
+            return [lat, s_lon * normal(rng)];
+        };
+        let hours = elapsed_s / 3600.0;
+        let z = match self.state {
+            None => [normal(rng), normal(rng)],
+            Some((z, last)) => {
+                let phi = (-(hours - last) / tau).exp();
+                let innovation = (1.0 - phi * phi).sqrt();
+                [
+                    phi * z[0] + innovation * normal(rng),
+                    phi * z[1] + innovation * normal(rng),
+                ]
+            }
+        };
+        self.state = Some((z, hours));
+        let (sigma_o, omega) = self.terms;
+        [
+            sigma_o * normal(rng) + omega[0] * hours * z[0],
+            sigma_o * normal(rng) + omega[1] * hours * z[1],
+        ]
+    }
+}
+
 fn distance_km(a: TruePosition, b: TruePosition) -> f64 {
     let (north, east) = metres_per_arcsec(0.5 * (a.lat + b.lat));
     let dn = (b.lat - a.lat) * 3600.0 * north;
@@ -417,6 +480,7 @@ pub fn simulate(plan: &SurveyPlan) -> (Dataset, Truth) {
                 Origin::Smoothed
             };
             let s0 = stations[&seq[0]];
+            let mut noise = Noise::new(&model, route.direction, origin);
             let mut elapsed = 0.0_f64;
             let mut points = Vec::new();
             for (n, sid) in seq.iter().enumerate() {
@@ -427,18 +491,16 @@ pub fn simulate(plan: &SurveyPlan) -> (Dataset, Truth) {
                     elapsed +=
                         (hours * 3600.0 + zupts * plan.zupt_stop_s + plan.station_stop_s).round();
                 }
-                let (s_lat, s_lon) = model.observation_sigmas(route.direction, origin, elapsed);
+                let [e_lat, e_lon] = noise.draw(&mut rng, elapsed);
                 let dphi = (pos.lat - s0.lat) * 3600.0;
                 let dlam = (pos.lon - s0.lon) * 3600.0;
-                let mut lat = pos.lat * 3600.0
-                    + p.scale_lat * dphi
-                    + p.misalignment_n * dlam
-                    + s_lat * normal(&mut rng);
+                let mut lat =
+                    pos.lat * 3600.0 + p.scale_lat * dphi + p.misalignment_n * dlam + e_lat;
                 let mut lon = pos.lon * 3600.0
                     + p.scale_lon * dlam
                     + p.misalignment_e * dphi
                     + p.schuler_amplitude_arcsec * (omega * elapsed).sin()
-                    + s_lon * normal(&mut rng);
+                    + e_lon;
                 let (north, east) = metres_per_arcsec(pos.lat);
                 for b in plan
                     .blunders
@@ -486,6 +548,49 @@ pub fn simulate(plan: &SurveyPlan) -> (Dataset, Truth) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The correlated noise has section 8's covariance: sample covariances
+    /// of 40,000 draws of four points against the formula. A sample
+    /// covariance of N draws has a standard error of about
+    /// sqrt((s_ii s_jj + s_ij^2) / N), 0.7 % of sqrt(s_ii s_jj) here; the
+    /// bound is 5 of them, so that it holds for any seed, not just this one.
+    #[test]
+    fn correlated_noise_has_the_covariance_of_section_8() {
+        let mut model = ModelConfig::default();
+        model.correlation.tau_minutes = Some(45.0);
+        let times = [0.0, 1800.0, 4000.0, 9000.0];
+        let n = 40_000;
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let mut sums = [[[0.0; 4]; 4]; 2];
+        for _ in 0..n {
+            let mut noise = Noise::new(&model, Direction::NS, Origin::Smoothed);
+            let draws: Vec<[f64; 2]> = times.iter().map(|&t| noise.draw(&mut rng, t)).collect();
+            for (c, sum) in sums.iter_mut().enumerate() {
+                for i in 0..4 {
+                    for j in 0..4 {
+                        sum[i][j] += draws[i][c] * draws[j][c];
+                    }
+                }
+            }
+        }
+        let (sigma_o, omega) = model.error_terms(Direction::NS, Origin::Smoothed);
+        for (c, sum) in sums.iter().enumerate() {
+            for i in 0..4 {
+                for j in 0..4 {
+                    let (ti, tj) = (times[i] / 3600.0, times[j] / 3600.0);
+                    let expected = if i == j { sigma_o * sigma_o } else { 0.0 }
+                        + omega[c].powi(2) * ti * tj * (-(ti - tj).abs() / 0.75).exp();
+                    let var = |k: usize| sigma_o * sigma_o + (omega[c] * times[k] / 3600.0).powi(2);
+                    let se = ((var(i) * var(j) + expected * expected) / n as f64).sqrt();
+                    let got = sum[i][j] / n as f64;
+                    assert!(
+                        (got - expected).abs() < 5.0 * se,
+                        "component {c} ({i}, {j}): {got} against {expected} (se {se})"
+                    );
+                }
+            }
+        }
+    }
 
     #[test]
     fn blunders_and_control_errors_land_where_asked() {

@@ -44,6 +44,18 @@ fn shapes() -> impl Strategy<Value = Shape> {
 /// the converged batch solution after every change; then the traverses
 /// `deletes` picks are removed one by one, and held again after each.
 fn check_every_revision(shape: &Shape, reverse: bool, engine: Engine, deletes: &[usize]) {
+    check_every_revision_of(shape, reverse, engine, deletes, None);
+}
+
+/// [`check_every_revision`] with the correlated model of DESIGN.md section 8
+/// when `tau_minutes` is set.
+fn check_every_revision_of(
+    shape: &Shape,
+    reverse: bool,
+    engine: Engine,
+    deletes: &[usize],
+    tau_minutes: Option<f64>,
+) {
     let (seed, (ns, ew, between), speed, constraint_every, shuffle, late) = shape;
     let plan = SurveyPlan {
         ns_routes: *ns,
@@ -55,7 +67,8 @@ fn check_every_revision(shape: &Shape, reverse: bool, engine: Engine, deletes: &
         seed: *seed,
         ..SurveyPlan::default()
     };
-    let (ds, _) = simulate(&plan);
+    let (mut ds, _) = simulate(&plan);
+    ds.config.model.correlation.tau_minutes = tau_minutes;
     let mut order: Vec<usize> = (0..ds.traverses.len()).collect();
     order.sort_by_key(|&k| shuffle[k % shuffle.len()]);
     let check = |net: &Network, change: &str| {
@@ -140,5 +153,19 @@ proptest! {
         deletes in prop::collection::vec(0usize..24, 0..3),
     ) {
         check_every_revision(&shape, false, engine(blocked), &deletes);
+    }
+
+    /// The correlated model (DESIGN.md section 8) on the dense engine, area
+    /// surveys and direct runs alike, correlation times from a few minutes
+    /// (nearly diagonal) to ten hours (longer than any traverse): the same
+    /// bounds after every change.
+    #[test]
+    fn random_correlated_surveys_equal_batch_at_every_revision(
+        shape in shapes(),
+        reverse in any::<bool>(),
+        tau_minutes in 2.0f64..600.0,
+        deletes in prop::collection::vec(0usize..24, 0..3),
+    ) {
+        check_every_revision_of(&shape, reverse, Engine::Dense, &deletes, Some(tau_minutes));
     }
 }

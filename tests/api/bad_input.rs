@@ -79,6 +79,15 @@ fn bad_requests_are_4xx_in_the_error_shape_and_change_nothing() {
         ("PUT", "/v1/networks/t".into(), r#"{"model": {"schuler_period": 84}}"#.into(), 400, "invalid_body"),
         ("PUT", "/v1/networks/t".into(), r#"{"model": {"schuler_period_minutes": 80}}"#.into(), 409, "model_conflict"),
         ("PUT", "/v1/networks/x%2Fy".into(), "{}".into(), 422, "invalid_id"),
+        // The correlated model (DESIGN.md section 8): tau must be a positive
+        // number of minutes up to 10,000; a network's model stays as made.
+        ("PUT", "/v1/networks/c".into(), r#"{"model": {"correlation": {"tau_minutes": 0}}}"#.into(), 422, "invalid_model"),
+        ("PUT", "/v1/networks/c".into(), r#"{"model": {"correlation": {"tau_minutes": -30}}}"#.into(), 422, "invalid_model"),
+        ("PUT", "/v1/networks/c".into(), r#"{"model": {"correlation": {"tau_minutes": 10000.5}}}"#.into(), 422, "invalid_model"),
+        ("PUT", "/v1/networks/c".into(), r#"{"model": {"correlation": {"tau_minutes": NaN}}}"#.into(), 400, "malformed_json"),
+        ("PUT", "/v1/networks/c".into(), r#"{"model": {"correlation": {"tau_minutes": "30"}}}"#.into(), 400, "invalid_body"),
+        ("PUT", "/v1/networks/c".into(), r#"{"model": {"correlation": {"tau": 30}}}"#.into(), 400, "invalid_body"),
+        ("PUT", "/v1/networks/t".into(), r#"{"model": {"correlation": {"tau_minutes": 30}}}"#.into(), 409, "model_conflict"),
     ];
     for (method, path, body, status, code) in &cases {
         let a = app.send_raw(method, path, body.as_bytes());

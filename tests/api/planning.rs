@@ -15,7 +15,19 @@ const MANITOBA: &str = include_str!("../../fixtures/manitoba-like.json");
 
 /// Manitoba-like without its last `held` traverses, on `engine`.
 fn without_last(ds: &Dataset, held: usize, engine: Engine) -> Network {
-    let mut net = Network::with_engine(&ds.network, ds.config.model, engine).unwrap();
+    without_last_with(ds, held, engine, None)
+}
+
+/// [`without_last`] with the correlated model when `tau_minutes` is set.
+fn without_last_with(
+    ds: &Dataset,
+    held: usize,
+    engine: Engine,
+    tau_minutes: Option<f64>,
+) -> Network {
+    let mut model = ds.config.model;
+    model.correlation.tau_minutes = tau_minutes;
+    let mut net = Network::with_engine(&ds.network, model, engine).unwrap();
     for c in &ds.control {
         net.put_control(&c.station, &c.body()).unwrap();
     }
@@ -35,13 +47,18 @@ fn without_last(ds: &Dataset, held: usize, engine: Engine) -> Network {
 /// by metres in hundreds of kilometres, 1 + S by up to the scale factor's
 /// change (1e-4), so sigmas, r and MDB agree to a few 1e-4 relative (seen:
 /// 3.5e-5 for a reverse run over known stations, 3.0e-4 for a direct run
-/// with new ones, both engines alike); asserted 1e-3.
+/// with new ones, both engines alike); asserted 1e-3. With the correlated
+/// model (tau 60 min, DESIGN.md section 8) the same holds.
 #[test]
 fn a_plan_predicts_what_adding_the_traverse_does_on_both_engines() {
     let ds = Dataset::from_json(MANITOBA).unwrap();
     let held = 3;
-    for engine in [Engine::Dense, Engine::Blocked] {
-        let net = without_last(&ds, held, engine);
+    for (engine, tau) in [
+        (Engine::Dense, None),
+        (Engine::Blocked, None),
+        (Engine::Dense, Some(60.0)),
+    ] {
+        let net = without_last_with(&ds, held, engine, tau);
         let revision = net.revision();
         let before: Vec<f64> = (0..net.solution().parameter_count())
             .map(|i| net.solution().value(i))
@@ -67,7 +84,7 @@ fn a_plan_predicts_what_adding_the_traverse_does_on_both_engines() {
             }
             assert!(
                 worst < 1e-3,
-                "{engine:?} {}: sigmas differ by {worst:e}",
+                "{engine:?} tau {tau:?} {}: sigmas differ by {worst:e}",
                 t.id
             );
             let residuals = views::residuals(&real, &t.id).unwrap();
