@@ -220,3 +220,14 @@ pub fn build_checked(
     }
     net
 }
+
+/// A child process that is killed and reaped when this is dropped, so that
+/// a test that ends or panics leaves no server running.
+pub struct KillOnDrop(pub std::process::Child);
+
+impl Drop for KillOnDrop {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
