@@ -6,6 +6,7 @@
 
 use crate::csv_in::SurveyTraverse;
 use crate::dataset::Dataset;
+use crate::journal::TraverseAccepted;
 use crate::model::TraverseInput;
 use indicatif::{ProgressBar, ProgressStyle};
 use serde_json::{Value, json};
@@ -216,13 +217,15 @@ fn post_traverses(
         })?;
         if status == 201 {
             summary.posted += 1;
-            if answer["innovation"]["passed"] == false {
+            let accepted: TraverseAccepted = serde_json::from_value(answer).map_err(|e| {
+                bar.abandon();
+                format!("traverse {}: the server's answer does not read: {e}", t.id)
+            })?;
+            let innovation = accepted.innovation;
+            if !innovation.passed {
                 bar.println(format!(
                     "warning: traverse {} fails its innovation test (v'Pv {:.2}, dof {}, p {:.2e})",
-                    t.id,
-                    answer["innovation"]["vtpv"].as_f64().unwrap_or(f64::NAN),
-                    answer["innovation"]["dof"],
-                    answer["innovation"]["p_value"].as_f64().unwrap_or(f64::NAN)
+                    t.id, innovation.vtpv, innovation.dof, innovation.p_value
                 ));
             }
         } else {

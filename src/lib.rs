@@ -38,6 +38,9 @@
 //! - [`diagnostics`]: the Helmert fit of check points and the single-traverse
 //!   smoothing baseline.
 //! - [`report`]: `isnet report`, the paper's analysis as Markdown and SVG.
+//! - [`journal`]: what changes a served network (the journal's entries) and
+//!   [`journal::TraverseAccepted`], the one typed answer to a posted
+//!   traverse on the wire, in the journal, in snapshots and in the log.
 //! - [`store`]: the embedded SQLite store: networks and their journals.
 //! - [`codec`]: the binary framing of snapshots (exact `f64` bits, bulk
 //!   slices); the engine types encode themselves in `codec` child modules.
@@ -70,6 +73,7 @@ pub mod export;
 pub mod geodesy;
 pub mod heap;
 pub mod http;
+pub mod journal;
 pub mod model;
 pub mod network;
 pub mod observation;

@@ -11,10 +11,10 @@
 //! and only then publishes the clone.
 
 use crate::error::AdjustmentError;
+use crate::journal::{JournalEntry, JournalRow, TraverseAccepted};
 use crate::model::{ModelConfig, Traverse, TraverseInput};
 use crate::network::{Change, Network, SolveReport, Solver};
 use crate::stats::Innovation;
-use crate::store::{JournalEntry, JournalRow};
 use crate::views;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -44,7 +44,7 @@ pub struct Posted {
     /// The body as posted.
     pub input: TraverseInput,
     /// The 201 answer.
-    pub result: serde_json::Value,
+    pub result: TraverseAccepted,
 }
 
 /// A served network.
@@ -64,38 +64,6 @@ pub struct ServedNetwork {
     /// The last journal entry this state includes (0: none yet), so that a
     /// snapshot of it says where the replay after it starts.
     pub journal_seq: i64,
-}
-
-/// The answer to an accepted traverse (API.md, `POST .../traverses`).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct TraverseAccepted {
-    /// Network name.
-    pub network: String,
-    /// Revision after the traverse.
-    pub revision: u64,
-    /// Traverse id.
-    pub traverse: String,
-    /// Stations that entered the solution with it.
-    pub new_stations: Vec<String>,
-    /// Its observation count.
-    pub observations: usize,
-    /// Its innovation test on arrival.
-    pub innovation: Innovation,
-    /// Quality after it.
-    pub quality: views::Quality,
-    /// How it was linearized (DESIGN.md 5a); absent (and so default) in
-    /// answers stored before it existed.
-    #[serde(default)]
-    pub linearization: Linearization,
-}
-
-/// How an accepted traverse was linearized (DESIGN.md 5a).
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
-pub struct Linearization {
-    /// Its own re-linearization at its local solution, before the update.
-    pub traverse: crate::sequential::LocalLinearization,
-    /// The network's relinearization after the update.
-    pub network: crate::relinearization::Relinearization,
 }
 
 impl ServedNetwork {
@@ -193,28 +161,20 @@ impl ServedNetwork {
         &mut self,
         input: TraverseInput,
         traverse: Traverse,
-        result: Option<serde_json::Value>,
-    ) -> Result<serde_json::Value, AdjustmentError> {
+        result: Option<TraverseAccepted>,
+    ) -> Result<TraverseAccepted, AdjustmentError> {
         let id = traverse.id.clone();
         let record = self.network.add_validated_traverse(traverse)?.clone();
         self.record(Some(id.clone()), Some(record.innovation));
-        let result = match result {
-            Some(r) => r,
-            None => serde_json::to_value(TraverseAccepted {
-                network: self.network.name().into(),
-                revision: self.network.revision(),
-                traverse: id.clone(),
-                new_stations: record.new_stations.clone(),
-                observations: record.observations,
-                innovation: record.innovation,
-                quality: (*self.quality).clone(),
-                linearization: Linearization {
-                    traverse: record.local,
-                    network: record.relinearization,
-                },
-            })
-            .expect("answers serialize"),
-        };
+        let result = result.unwrap_or_else(|| {
+            TraverseAccepted::new(
+                self.network.name(),
+                self.network.revision(),
+                &id,
+                &record,
+                (*self.quality).clone(),
+            )
+        });
         self.posted.insert(
             id.clone(),
             Arc::new(Posted {

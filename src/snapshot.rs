@@ -1096,11 +1096,24 @@ mod tests {
             });
         }
         let has = |s: &str| ds.control.iter().any(|c| c.station == s);
+        let empty = crate::network::Network::new(&ds.network, ds.config.model).unwrap();
+        let quality = crate::views::quality(&empty);
         for t in &ds.traverses {
             entries.push(JournalEntry::AddTraverse {
                 input: t.clone(),
                 traverse: Traverse::from_input(t, has).unwrap(),
-                result: serde_json::json!({"traverse": t.id}),
+                // The stored answer is served back to re-posts; nothing
+                // else reads it, so any answer will do here.
+                result: crate::journal::TraverseAccepted {
+                    network: ds.network.clone(),
+                    revision: 0,
+                    traverse: t.id.clone(),
+                    new_stations: Vec::new(),
+                    observations: 0,
+                    innovation: crate::stats::Innovation::new(0.0, 0),
+                    quality: quality.clone(),
+                    linearization: None,
+                },
             });
         }
         entries.push(JournalEntry::DeleteTraverse {

@@ -8,9 +8,9 @@
 //! bit for bit. A store that cannot be opened or read fails loudly; it never
 //! turns into a silently empty network.
 
-use crate::model::{ControlInput, ModelConfig, Traverse, TraverseInput};
+pub use crate::journal::{JournalEntry, JournalRow};
+use crate::model::ModelConfig;
 use rusqlite::{Connection, OptionalExtension, params};
-use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
 use thiserror::Error;
@@ -59,51 +59,6 @@ pub enum StoreError {
         /// The decoding error.
         detail: String,
     },
-}
-
-/// One accepted change of a network, as journaled.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(tag = "kind", rename_all = "snake_case")]
-pub enum JournalEntry {
-    /// A control record was put.
-    PutControl {
-        /// Station id.
-        station: String,
-        /// The record.
-        control: ControlInput,
-    },
-    /// A control record was removed.
-    DeleteControl {
-        /// Station id.
-        station: String,
-    },
-    /// A traverse was accepted.
-    AddTraverse {
-        /// The body as posted (for idempotent re-posts).
-        input: TraverseInput,
-        /// The validated traverse with direction and origin resolved.
-        traverse: Traverse,
-        /// The answer given when it was accepted.
-        result: serde_json::Value,
-    },
-    /// A traverse was removed.
-    DeleteTraverse {
-        /// Traverse id.
-        id: String,
-    },
-    /// The network was re-solved.
-    Solve,
-}
-
-/// A journal row: the entry and when it was accepted.
-#[derive(Debug, Clone, PartialEq)]
-pub struct JournalRow {
-    /// Sequence number within the network.
-    pub seq: i64,
-    /// RFC 3339 time of acceptance.
-    pub at: String,
-    /// The change.
-    pub entry: JournalEntry,
 }
 
 /// A stored network.

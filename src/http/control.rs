@@ -1,9 +1,9 @@
 //! `PUT/GET/DELETE /v1/networks/{network}/control/{station}` and the list.
 
 use super::{ApiError, AppJson, AppPath, AppState, check_path_id, tagged};
+use crate::journal::JournalEntry;
 use crate::model::{ControlInput, ControlPoint};
 use crate::network::Change;
-use crate::store::JournalEntry;
 use axum::extract::State;
 use axum::http::{HeaderMap, StatusCode};
 use axum::response::{IntoResponse, Response};

@@ -22,9 +22,10 @@ pub mod plan;
 pub mod solution;
 pub mod traverses;
 
+use crate::journal::JournalEntry;
 use crate::model::validate_id;
 use crate::service::ServedNetwork;
-use crate::store::{JournalEntry, Store, StoreError};
+use crate::store::{Store, StoreError};
 use axum::Router;
 use axum::extract::DefaultBodyLimit;
 use axum::http::{HeaderMap, HeaderValue, StatusCode, header};

@@ -2,7 +2,7 @@
 //! quality, check points, history) and `POST .../solve`.
 
 use super::{ApiError, AppPath, AppState, tagged};
-use crate::store::JournalEntry;
+use crate::journal::JournalEntry;
 use crate::views::{self, ViewError};
 use axum::extract::{Query, State};
 use axum::http::{HeaderMap, StatusCode};

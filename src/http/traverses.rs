@@ -7,8 +7,8 @@ use super::error::read_body;
 use super::{ApiError, AppJson, AppPath, AppState, etag, tagged};
 use crate::csv_in::{parse_direction, parse_origin, parse_points, point_index};
 use crate::error::AdjustmentError;
+use crate::journal::JournalEntry;
 use crate::model::{Traverse, TraverseInput};
-use crate::store::JournalEntry;
 use crate::views;
 use axum::extract::{FromRequest, Query, Request, State};
 use axum::http::{HeaderMap, StatusCode, header};
@@ -207,12 +207,12 @@ async fn post_traverse(
     if status == StatusCode::CREATED {
         tracing::info!(
             ms = started.elapsed().as_secs_f64() * 1e3,
-            rows = %result["observations"],
-            new_stations = result["new_stations"].as_array().map_or(0, Vec::len),
-            innovation_vtpv = %result["innovation"]["vtpv"],
-            innovation_dof = %result["innovation"]["dof"],
-            passed = %result["innovation"]["passed"],
-            revision = %result["revision"],
+            rows = result.observations,
+            new_stations = result.new_stations.len(),
+            innovation_vtpv = result.innovation.vtpv,
+            innovation_dof = result.innovation.dof,
+            passed = result.innovation.passed,
+            revision = result.revision,
             "traverse ingested"
         );
     }
