@@ -54,7 +54,7 @@
 //!   to the system.
 //! - [`serve`]: `isnet serve`: start-up, listening, graceful shutdown.
 //! - [`client`]: `isnet post`, the field client.
-//! - [`cli`]: the `isnet` command line.
+//! - [`cmd`]: the `isnet` command line, one file per subcommand.
 //!
 //! The numerical core ([`model`] to [`simulate`]) has no async runtime and
 //! no HTTP in it; it fails with [`error::AdjustmentError`] and does not panic on
@@ -62,8 +62,8 @@
 
 pub mod batch;
 pub mod blocked;
-pub mod cli;
 pub mod client;
+pub mod cmd;
 pub mod codec;
 pub mod csv_in;
 pub mod dataset;

@@ -5,5 +5,5 @@ use clap::Parser;
 fn main() -> std::process::ExitCode {
     // SAFETY: the first thing the process does, before any thread exists.
     unsafe { isnet::heap::release_large_blocks() };
-    isnet::cli::run(isnet::cli::Cli::parse())
+    isnet::cmd::run(isnet::cmd::Cli::parse())
 }
