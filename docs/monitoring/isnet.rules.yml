@@ -1,6 +1,6 @@
 # Alerting rules for isnet (docs/monitoring.md explains each).
 # Checked in CI with `promtool check rules` and `promtool test rules
-# isnet.rules.test.yml` (tests/api/monitoring.rs).
+# isnet.rules.test.yml` (tests/suite/monitoring.rs).
 groups:
   - name: isnet
     rules:

@@ -2,7 +2,7 @@
 //! adding the traverse, on both engines, and the endpoint's contract (it
 //! changes nothing; bad plans are 4xx).
 
-use crate::helpers::TestApp;
+use crate::common::TestApp;
 use isnet::dataset::Dataset;
 use isnet::network::Network;
 use isnet::planning::plan;

@@ -3,7 +3,7 @@
 //! `ISNET_BROWSER_TESTS=require`; elsewhere the test says it is skipped when
 //! they are missing.
 
-use crate::helpers::TestApp;
+use crate::common::TestApp;
 use isnet::dataset::Dataset;
 use std::path::Path;
 use std::process::Command;

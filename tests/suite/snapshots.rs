@@ -4,7 +4,7 @@
 //! or other-format snapshot is passed over with a warning, down to a full
 //! replay, with the same answers.
 
-use crate::helpers::TestApp;
+use crate::common::TestApp;
 use isnet::dataset::Dataset;
 use isnet::http::Settings;
 use isnet::snapshot::{self, Restored, SnapshotPolicy, SnapshotStore};

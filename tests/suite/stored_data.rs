@@ -10,7 +10,7 @@
 //! counters and latencies of this run) is not among the requests for that
 //! reason.
 
-mod common;
+use crate::common;
 
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
@@ -60,8 +60,7 @@ fn serves_the_recorded_answers(snapshots: bool) {
         serde_json::from_slice(&std::fs::read(fixture().join("requests.json")).unwrap()).unwrap();
     assert!(recorded.len() > 50, "the fixture lists its requests");
     let data = copy_data(snapshots);
-    let (child, url) = common::start_binary(data.path());
-    let _server = common::KillOnDrop(child);
+    let (_server, url) = common::start_binary(data.path());
     let agent = common::agent();
     for r in &recorded {
         let target = format!("{url}{}", r.path);

@@ -1,6 +1,6 @@
 //! Readers during ingestion, and a store that cannot be read.
 
-use crate::helpers::TestApp;
+use crate::common::TestApp;
 use isnet::dataset::Dataset;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};

@@ -1,6 +1,6 @@
 //! Bad input gets a 4xx with API.md's error JSON, and changes nothing.
 
-use crate::helpers::TestApp;
+use crate::common::TestApp;
 use isnet::http::Settings;
 use serde_json::json;
 

@@ -2,7 +2,7 @@
 //! against the residuals of every traverse read over HTTP and grouped by
 //! station here.
 
-use crate::helpers::TestApp;
+use crate::common::TestApp;
 use isnet::dataset::Dataset;
 use serde_json::{Value, json};
 use std::collections::HashMap;

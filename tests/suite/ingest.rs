@@ -1,7 +1,7 @@
 //! Posting the Manitoba-like fixture traverse by traverse, restarting, and
 //! the field client.
 
-use crate::helpers::TestApp;
+use crate::common::TestApp;
 use isnet::dataset::Dataset;
 use isnet::geodesy::metres_per_arcsec;
 use isnet::solution::Solution;

@@ -1,6 +1,6 @@
 //! The bearer token, the write queue limit and a store that is full.
 
-use crate::helpers::TestApp;
+use crate::common::TestApp;
 use isnet::dataset::Dataset;
 use isnet::http::Settings;
 use isnet::http::auth::Access;

@@ -2,7 +2,7 @@
 //! the same answers as JSON, the spreadsheet quirks that should just work,
 //! and bad CSV answered 4xx with its line and column, changing nothing.
 
-use crate::helpers::TestApp;
+use crate::common::TestApp;
 use isnet::dataset::Dataset;
 use isnet::model::TraverseInput;
 use serde_json::Value;

@@ -3,7 +3,7 @@
 //! scrapes the service and answers `isnet_sigma0_squared` through its query
 //! API, and `promtool` on the shipped alerting rules.
 
-use crate::helpers::{TestApp, tool_available};
+use crate::common::{TestApp, tool_available};
 use isnet::dataset::Dataset;
 use serde_json::Value;
 use std::io::{BufRead, BufReader, Write};

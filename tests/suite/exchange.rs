@@ -2,7 +2,7 @@
 //! export by GDAL (`ogrinfo`, `ogr2ogr`, Debian `gdal-bin`), the CSV export
 //! by the `csv` crate, and the served contract byte for byte.
 
-use crate::helpers::{TestApp, tool_available};
+use crate::common::{TestApp, tool_available};
 use isnet::dataset::Dataset;
 use serde_json::Value;
 use std::collections::BTreeMap;

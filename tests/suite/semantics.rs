@@ -1,7 +1,7 @@
 //! Idempotent re-posts and conflicts, ETag and 304, deletion against a
 //! network that never had the traverse, control before and after.
 
-use crate::helpers::TestApp;
+use crate::common::TestApp;
 use isnet::dataset::Dataset;
 use serde_json::{Value, json};
 

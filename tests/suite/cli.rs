@@ -1,6 +1,6 @@
 //! The `isnet` binary end to end.
 
-mod common;
+use crate::common;
 
 use std::process::Command;
 
@@ -68,11 +68,11 @@ fn simulate_reproduces_the_committed_fixture() {
     assert!(out.status.success());
     assert_eq!(
         std::fs::read_to_string(&data).unwrap(),
-        include_str!("../fixtures/manitoba-like.json")
+        include_str!("../../fixtures/manitoba-like.json")
     );
     assert_eq!(
         std::fs::read_to_string(&truth).unwrap(),
-        include_str!("../fixtures/manitoba-like.truth.json")
+        include_str!("../../fixtures/manitoba-like.truth.json")
     );
 }
 
@@ -194,7 +194,7 @@ fn post_takes_a_whole_survey_as_csv() {
     let (dir_json, dir_csv) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
     let (json_server, json_url) = common::start_binary(dir_json.path());
     let (csv_server, csv_url) = common::start_binary(dir_csv.path());
-    let _servers = (Killed(json_server), Killed(csv_server));
+    let _servers = (json_server, csv_server);
     let post = |args: &[&str], url: &str| {
         isnet()
             .arg("post")
@@ -313,16 +313,6 @@ fn post_takes_a_whole_survey_as_csv() {
         stderr.contains("invalid_traverse") && stderr.contains("(CSV line 3)"),
         "{stderr}"
     );
-}
-
-/// A server child that is killed when the test ends, panics included.
-struct Killed(std::process::Child);
-
-impl Drop for Killed {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
 }
 
 /// `isnet plan` on the fixture with the runs of docs/planning.md held back:

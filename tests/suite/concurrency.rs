@@ -1,7 +1,7 @@
 //! Eight concurrent writers and four readers, on one network and across
 //! several; all succeed and the final solutions equal the batch solutions.
 
-use crate::helpers::TestApp;
+use crate::common::TestApp;
 use isnet::dataset::Dataset;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
