@@ -40,6 +40,11 @@
 //! - [`diagnostics`]: the Helmert fit of check points and the single-traverse
 //!   smoothing baseline.
 //! - [`report`]: `isnet report`, the paper's analysis as Markdown and SVG.
+//! - [`study`]: the diagonal and the correlated model on correlated
+//!   simulated surveys (sigma0^2, global test, NEES).
+//! - [`journal`]: what changes a served network (the journal's entries) and
+//!   [`journal::TraverseAccepted`], the one typed answer to a posted
+//!   traverse on the wire, in the journal, in snapshots and in the log.
 //! - [`store`]: the embedded SQLite store: networks and their journals.
 //! - [`codec`]: the binary framing of snapshots (exact `f64` bits, bulk
 //!   slices); the engine types encode themselves in `codec` child modules.
@@ -53,7 +58,7 @@
 //!   to the system.
 //! - [`serve`]: `isnet serve`: start-up, listening, graceful shutdown.
 //! - [`client`]: `isnet post`, the field client.
-//! - [`cli`]: the `isnet` command line.
+//! - [`cmd`]: the `isnet` command line, one file per subcommand.
 //!
 //! The numerical core ([`model`] to [`simulate`]) has no async runtime and
 //! no HTTP in it; it fails with [`error::AdjustmentError`] and does not panic on
@@ -61,8 +66,8 @@
 
 pub mod batch;
 pub mod blocked;
-pub mod cli;
 pub mod client;
+pub mod cmd;
 pub mod codec;
 pub mod correlation;
 pub mod csv_in;
@@ -73,6 +78,7 @@ pub mod export;
 pub mod geodesy;
 pub mod heap;
 pub mod http;
+pub mod journal;
 pub mod model;
 pub mod network;
 pub mod observation;
@@ -88,5 +94,6 @@ pub mod snapshot;
 pub mod solution;
 pub mod stats;
 pub mod store;
+pub mod study;
 pub mod telemetry;
 pub mod views;
