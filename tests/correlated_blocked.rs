@@ -20,14 +20,13 @@ use isnet::simulate::{SurveyPlan, simulate};
 use isnet::solution::{Engine, Solution};
 use proptest::prelude::*;
 
-/// A simulated area survey adjusted with the correlated model of time
-/// constant `tau` minutes.
-fn survey(plan: SurveyPlan, tau: f64) -> Dataset {
-    let (mut ds, _) = simulate(&plan);
-    ds.config.model.correlation = Correlation {
+/// A simulated area survey with the correlated model of time constant
+/// `tau` minutes (its noise drawn from that model, and adjusted with it).
+fn survey(mut plan: SurveyPlan, tau: f64) -> Dataset {
+    plan.model.correlation = Correlation {
         tau_minutes: Some(tau),
     };
-    ds
+    simulate(&plan).0
 }
 
 /// Largest differences of two solutions of one network: estimates over
@@ -255,8 +254,34 @@ fn manitoba_like_with_correlation_blocked_equals_dense() {
     assert_resolved_matches_batch(net.solution(), &batch, "manitoba-like, tau 30 min, solved");
 }
 
+/// `Engine::Auto` turns blocked at its threshold with the correlated model
+/// too (the blocked engine is the faster one there: see
+/// `measure_per_post_cost`), and holds the dense solution.
+#[test]
+fn auto_turns_blocked_with_correlation_and_keeps_the_solution() {
+    let plan = SurveyPlan {
+        ns_routes: 10,
+        ew_routes: 8,
+        between: 2,
+        seed: 11,
+        ..SurveyPlan::default()
+    };
+    let ds = survey(plan, 45.0);
+    let auto = ds.to_network_with(Engine::Auto, |_, _| {}).unwrap();
+    let dense = ds.to_network_with(Engine::Dense, |_, _| {}).unwrap();
+    assert!(dense.solution().parameter_count() >= isnet::solution::AUTO_BLOCKED_FROM);
+    assert!(auto.solution().is_blocked() && !dense.solution().is_blocked());
+    let (value, cofactor, vtpv) = difference(auto.solution(), dense.solution());
+    assert!(
+        value < 1e-7 && cofactor < 1e-9 && vtpv < 1e-9,
+        "{value:e} {cofactor:e} {vtpv:e}"
+    );
+    let batch = auto.batch_reference().unwrap();
+    assert_sequential_matches_batch(auto.solution(), &batch, "auto, tau 45 min");
+}
+
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 48, .. ProptestConfig::default() })]
+    #![proptest_config(ProptestConfig { cases: 96, .. ProptestConfig::default() })]
 
     /// Random area surveys (direct and reverse or direct only), random
     /// correlation time, random order, constraints early or late, random
@@ -273,5 +298,241 @@ proptest! {
         deletes in prop::collection::vec(0usize..24, 0..3),
     ) {
         check(seed, grid, reverse, tau, constraint_every, &shuffle, &late, &deletes);
+    }
+}
+
+/// The peers' runner of the ingest benchmark (SciPy SuperLU of the same
+/// normal matrix), for [`measure_per_post_cost`]; without GTSAM it runs
+/// SuperLU only.
+#[allow(dead_code)]
+#[path = "../benches/ingest/peers.rs"]
+mod peers;
+
+/// Writes the normal matrix N = A'PA + P2 of `items` at the solution `at`
+/// (in the corrections x to X0), its right-hand side and the solution, in
+/// the files `benches/peers.py` reads for SuperLU (`benches/ingest/peers.rs`
+/// describes them). Unlike the benchmark's export, each item's products are
+/// summed in a dense block first: a whitened traverse's rows touch all of
+/// its stations, and their products one by one would take tens of GB at
+/// 20,000 parameters. No factors: iSAM2 is not run on it.
+fn export_normal(
+    dir: &std::path::Path,
+    model: &isnet::model::ModelConfig,
+    items: &[isnet::batch::Observed<'_>],
+    at: &Solution,
+) {
+    use std::io::Write;
+    let params = at.params();
+    let u = params.len();
+    let x: Vec<f64> = (0..u).map(|i| at.value(i) - params.x0(i)).collect();
+    let mut rhs = vec![0.0; u];
+    let (mut rows_out, mut cols_out, mut vals_out): (Vec<u32>, Vec<u32>, Vec<f64>) =
+        Default::default();
+    for item in items {
+        let (rows, _, _) =
+            isnet::batch::all_rows(model, std::slice::from_ref(item), params, |i| at.value(i))
+                .unwrap();
+        let mut index: Vec<usize> = rows
+            .iter()
+            .flat_map(|r| r.coefficients.iter().map(|c| c.0))
+            .collect();
+        index.sort_unstable();
+        index.dedup();
+        let p = index.len();
+        let mut a = faer::Mat::<f64>::zeros(rows.len(), p);
+        for (r, row) in rows.iter().enumerate() {
+            let w = 1.0 / (row.sigma * row.sigma);
+            let b = row.coefficients.iter().map(|&(i, c)| c * x[i]).sum::<f64>() - row.misclosure;
+            for &(i, c) in &row.coefficients {
+                a[(r, index.binary_search(&i).unwrap())] += c / row.sigma;
+                rhs[i] += c * w * b;
+            }
+        }
+        let n = a.transpose() * &a;
+        for c in 0..p {
+            for r in 0..p {
+                rows_out.push(index[r] as u32);
+                cols_out.push(index[c] as u32);
+                vals_out.push(n[(r, c)]);
+            }
+        }
+    }
+    let write = |name: &str, bytes: Vec<u8>| {
+        std::fs::File::create(dir.join(name))
+            .unwrap()
+            .write_all(&bytes)
+            .unwrap();
+    };
+    let u32s = |v: &[u32]| v.iter().flat_map(|x| x.to_le_bytes()).collect::<Vec<u8>>();
+    let f64s = |v: &[f64]| v.iter().flat_map(|x| x.to_le_bytes()).collect::<Vec<u8>>();
+    std::fs::write(
+        dir.join("meta.json"),
+        format!("{{\"u\": {u}, \"updates\": 1, \"keys\": []}}"),
+    )
+    .unwrap();
+    write("normal_row.u32", u32s(&rows_out));
+    write("normal_col.u32", u32s(&cols_out));
+    write("normal_val.f64", f64s(&vals_out));
+    write("rhs.f64", f64s(&rhs));
+    write("x_isnet.f64", f64s(&x));
+}
+
+/// Median of the last 10 of `times`.
+fn last10_median(times: &[f64]) -> f64 {
+    let mut last: Vec<f64> = times[times.len().saturating_sub(10)..].to_vec();
+    last.sort_by(f64::total_cmp);
+    last[last.len() / 2]
+}
+
+/// Peak resident memory of this process so far, MiB.
+fn peak_rss_mib() -> f64 {
+    std::fs::read_to_string("/proc/self/status")
+        .unwrap_or_default()
+        .lines()
+        .find_map(|l| l.strip_prefix("VmHWM:"))
+        .and_then(|v| v.trim().trim_end_matches("kB").trim().parse::<f64>().ok())
+        .map_or(f64::NAN, |kb| kb / 1024.0)
+}
+
+/// Per-traverse cost of the blocked engine with and without correlation
+/// (and of the dense engine up to 6,000 parameters) on the benchmark's
+/// area surveys, beside SciPy SuperLU of the same correlated normal matrix.
+/// A measurement, not a test: it prints and asserts nothing but that the
+/// runs succeed. `ISNET_MEASURE_SIZES` (default `5k`; also `2k`, `20k`) and
+/// `ISNET_MEASURE_MODELS` (default `diagonal,correlated`)
+/// picks the surveys, `ISNET_MEASURE_TAU` the correlation time (default 30
+/// minutes), `ISNET_BENCH_PYTHON` a Python with SciPy for SuperLU (none:
+/// not run). Run: `cargo test --release --test correlated_blocked -- \
+/// --ignored --nocapture measure`.
+#[test]
+#[ignore]
+fn measure_per_post_cost() {
+    use isnet::batch::Observed;
+    use isnet::model::ControlRole;
+    use std::time::Instant;
+    let sizes = std::env::var("ISNET_MEASURE_SIZES").unwrap_or_else(|_| "5k".into());
+    let tau: f64 = std::env::var("ISNET_MEASURE_TAU").map_or(30.0, |t| t.parse().unwrap());
+    println!(
+        "| survey | model | engine | u | u_J | write p50 / last-10 (ms) | engine alone last-10 (ms) | every row / Q g (ms) | blocked batch (ms) | SuperLU factor + solve (ms) | peak RSS after ingest / after all (MiB) |"
+    );
+    println!("|---|---|---|---:|---:|---|---:|---|---:|---:|---|");
+    for size in sizes.split(',') {
+        let (ns, ew, between) = match size {
+            "2k" => (14, 12, 2),
+            "5k" => (25, 20, 2),
+            "20k" => (50, 40, 2),
+            other => panic!("unknown size {other}"),
+        };
+        let models =
+            std::env::var("ISNET_MEASURE_MODELS").unwrap_or_else(|_| "diagonal,correlated".into());
+        for correlated in models.split(',').map(|m| m == "correlated") {
+            let mut plan = SurveyPlan {
+                ns_routes: ns,
+                ew_routes: ew,
+                between,
+                lat_range: (49.0, 50.0),
+                lon_range: (-100.0, -97.0),
+                ..SurveyPlan::default()
+            };
+            if correlated {
+                plan.model.correlation = Correlation {
+                    tau_minutes: Some(tau),
+                };
+            }
+            let (ds, _) = simulate(&plan);
+            let engines: &[Engine] = if ns * ew <= 500 && correlated {
+                &[Engine::Blocked, Engine::Dense]
+            } else {
+                &[Engine::Blocked]
+            };
+            for &engine in engines {
+                let mut net = Network::with_engine(&ds.network, ds.config.model, engine).unwrap();
+                for c in &ds.control {
+                    net.put_control(&c.station, &c.body()).unwrap();
+                }
+                let mut write = Vec::new();
+                let mut alone = Vec::new();
+                let n = ds.traverses.len();
+                for (k, t) in ds.traverses.iter().enumerate() {
+                    if k + 10 >= n {
+                        // The engine's update alone, on a copy.
+                        let traverse = isnet::model::Traverse::from_input(t, |_| false).unwrap();
+                        let mut copy = net.solution().clone();
+                        let start = Instant::now();
+                        copy.add_traverse(net.model(), &traverse).unwrap();
+                        alone.push(start.elapsed().as_secs_f64() * 1e3);
+                    }
+                    let start = Instant::now();
+                    net.add_traverse(t).unwrap();
+                    write.push(start.elapsed().as_secs_f64() * 1e3);
+                }
+                let rss_ingest = peak_rss_mib();
+                let s = net.solution();
+                let (u, u_j) = (s.parameter_count(), s.junction_count());
+                let mut sorted = write.clone();
+                sorted.sort_by(f64::total_cmp);
+                let (mut batch_ms, mut superlu_ms) = ("-".to_string(), "-".to_string());
+                let mut steps = "-".to_string();
+                if engine == Engine::Blocked {
+                    let items: Vec<Observed> = net
+                        .controls()
+                        .values()
+                        .filter(|c| c.role == ControlRole::Constraint)
+                        .map(Observed::Constraint)
+                        .chain(net.traverses().map(Observed::Traverse))
+                        .collect();
+                    // What a relinearization step is made of: every row
+                    // (whitened), and one product Q g.
+                    let time3 = |f: &dyn Fn()| {
+                        let mut t: Vec<f64> = (0..3)
+                            .map(|_| {
+                                let start = Instant::now();
+                                f();
+                                start.elapsed().as_secs_f64() * 1e3
+                            })
+                            .collect();
+                        t.sort_by(f64::total_cmp);
+                        t[1]
+                    };
+                    let rows_ms = time3(&|| {
+                        isnet::batch::all_rows(net.model(), &items, s.params(), |i| s.value(i))
+                            .unwrap();
+                    });
+                    let g: Vec<f64> = (0..u).map(|i| (i as f64).cos()).collect();
+                    let qg_ms = time3(&|| {
+                        s.cofactor_product(&g);
+                    });
+                    steps = format!("{rows_ms:.1} / {qg_ms:.1}");
+                    let start = Instant::now();
+                    let (converged, _) =
+                        isnet::blocked::adjust(net.model(), &items, Some(s)).unwrap();
+                    batch_ms = format!("{:.0}", start.elapsed().as_secs_f64() * 1e3);
+                    if let Ok(py) = std::env::var("ISNET_BENCH_PYTHON") {
+                        let dir = tempfile::tempdir().unwrap();
+                        export_normal(dir.path(), net.model(), &items, &converged);
+                        match peers::run(std::path::Path::new(&py), dir.path(), u) {
+                            Ok(p) => {
+                                if let Some(b) = p.best_superlu() {
+                                    superlu_ms = format!("{:.1}", b.total_ms);
+                                }
+                            }
+                            Err(e) => superlu_ms = format!("not run: {e}"),
+                        }
+                    }
+                }
+                println!(
+                    "| {size}: {ns} x {ew}, {between} between | {} | {engine:?} | {u} | {u_j} | {:.1} / {:.1} | {:.1} | {steps} | {batch_ms} | {superlu_ms} | {rss_ingest:.0} / {:.0} |",
+                    if correlated {
+                        format!("tau {tau} min")
+                    } else {
+                        "diagonal".into()
+                    },
+                    sorted[sorted.len() / 2],
+                    last10_median(&write),
+                    last10_median(&alone),
+                    peak_rss_mib(),
+                );
+            }
+        }
     }
 }
