@@ -292,6 +292,72 @@ impl Accumulator {
     }
 }
 
+impl Accumulator {
+    /// Adds the information and coupling of `rows` as dense products:
+    /// `local(j)` is the local index of parameter `j` in this group, `None`
+    /// for a junction.
+    fn add_rows(&mut self, rows: &[&ObservationRow], local: impl Fn(usize) -> Option<usize>) {
+        let k = self.k;
+        let mut cols: Vec<usize> = Vec::new();
+        let mut col_at: HashMap<usize, usize> = HashMap::new();
+        for row in rows {
+            for &(j, _) in &row.coefficients {
+                if local(j).is_none() && !col_at.contains_key(&j) {
+                    col_at.insert(j, cols.len());
+                    cols.push(j);
+                }
+            }
+        }
+        let (m, nc) = (rows.len(), cols.len());
+        // The rows whitened by their sigmas.
+        let mut a = Mat::<f64>::zeros(m, k);
+        let mut aj = Mat::<f64>::zeros(m, nc);
+        for (r, row) in rows.iter().enumerate() {
+            let s = 1.0 / row.sigma;
+            for &(j, v) in &row.coefficients {
+                match local(j) {
+                    Some(l) => a[(r, l)] += v * s,
+                    None => aj[(r, col_at[&j])] += v * s,
+                }
+            }
+        }
+        let par = par_for(2.0 * (m * k * (k + nc)) as f64);
+        let mut info = Mat::<f64>::zeros(k, k);
+        matmul(
+            info.as_mut(),
+            Accum::Replace,
+            a.transpose(),
+            a.as_ref(),
+            1.0,
+            par,
+        );
+        for b in 0..k {
+            for (e, v) in self.info[b * k..(b + 1) * k]
+                .iter_mut()
+                .zip(info.col(b).iter())
+            {
+                *e += v;
+            }
+        }
+        let mut coupling = Mat::<f64>::zeros(k, nc);
+        matmul(
+            coupling.as_mut(),
+            Accum::Replace,
+            a.transpose(),
+            aj.as_ref(),
+            1.0,
+            par,
+        );
+        let mut column = vec![0.0; k];
+        for (c, &j) in cols.iter().enumerate() {
+            for (e, v) in column.iter_mut().zip(coupling.col(c).iter()) {
+                *e = *v;
+            }
+            self.add_column(j, &column);
+        }
+    }
+}
+
 /// What a sequential update changed for good before the dense update
 /// (stations split off their groups), to restore if that update fails.
 #[derive(Debug)]
@@ -887,6 +953,9 @@ impl Blocks {
         let mut a: Vec<f64> = Vec::new();
         let mut nonzero: Vec<usize> = Vec::new();
         let mut values: Vec<f64> = Vec::new();
+        // Rows of a group of several stations (whitened rows, dense over
+        // the group) go in as one dense product per group.
+        let mut dense_rows: Vec<Vec<&ObservationRow>> = vec![Vec::new(); acc.len()];
         for row in rows {
             let Some(m) = row
                 .coefficients
@@ -897,6 +966,10 @@ impl Blocks {
             };
             let a_m = &mut acc[m];
             let km = a_m.k;
+            if km > 2 {
+                dense_rows[m].push(row);
+                continue;
+            }
             a.clear();
             a.resize(km, 0.0);
             for &(j, v) in &row.coefficients {
@@ -923,6 +996,11 @@ impl Blocks {
                     values.extend(a.iter().map(|&al| w * v * al));
                     a_m.add_column(j, &values);
                 }
+            }
+        }
+        for (a_m, block) in acc.iter_mut().zip(&dense_rows) {
+            if !block.is_empty() {
+                a_m.add_rows(block, |j| at.get(&j).map(|l| l.1));
             }
         }
         let mut conditionals = Vec::with_capacity(acc.len());
