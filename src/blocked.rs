@@ -447,6 +447,85 @@ impl Blocks {
         }
     }
 
+    /// The cofactor block `Q_SS` of the parameters `idx` (global indices):
+    /// `Q_SS = D + Z Q_CC Z'`, with `Z` each parameter carried over to the
+    /// junctions `C` its place involves (a junction's unit row, an inner
+    /// parameter's `-G` row) and `D` the groups' own `N_gg^-1` between
+    /// parameters of one group. O(s c^2 + s^2 c) for s parameters over c
+    /// junctions, instead of c^2 for each of the s^2 entries one by one.
+    pub(crate) fn cofactor_block(&self, idx: &[usize]) -> Mat<f64> {
+        let mut cols: Vec<usize> = Vec::new();
+        let mut col_at: HashMap<usize, usize> = HashMap::new();
+        let mut add = |j: usize| {
+            col_at.entry(j).or_insert_with(|| {
+                cols.push(j);
+                cols.len() - 1
+            });
+        };
+        for &i in idx {
+            match self.place[i] {
+                Place::Junction(a) => add(a),
+                Place::Inner { group, .. } => self.group(group).cols.iter().for_each(|&c| add(c)),
+            }
+        }
+        let (s, nc) = (idx.len(), cols.len());
+        let mut z = Mat::<f64>::zeros(s, nc);
+        for (r, &i) in idx.iter().enumerate() {
+            match self.place[i] {
+                Place::Junction(a) => z[(r, col_at[&a])] = 1.0,
+                Place::Inner { group, local } => {
+                    let g = self.group(group);
+                    let k = g.k();
+                    for (c, kc) in g.cols.iter().enumerate() {
+                        z[(r, col_at[kc])] = -g.gain[c * k + local];
+                    }
+                }
+            }
+        }
+        let qc = Mat::from_fn(nc, nc, |a, b| self.q(cols[a], cols[b]));
+        let par = par_for(2.0 * (s * nc * (s + nc)) as f64);
+        let mut zq = Mat::<f64>::zeros(s, nc);
+        matmul(
+            zq.as_mut(),
+            Accum::Replace,
+            z.as_ref(),
+            qc.as_ref(),
+            1.0,
+            par,
+        );
+        let mut out = Mat::<f64>::zeros(s, s);
+        matmul(
+            out.as_mut(),
+            Accum::Replace,
+            zq.as_ref(),
+            z.transpose(),
+            1.0,
+            par,
+        );
+        for (r, &i) in idx.iter().enumerate() {
+            let Place::Inner {
+                group: gi,
+                local: li,
+            } = self.place[i]
+            else {
+                continue;
+            };
+            let g = self.group(gi);
+            let k = g.k();
+            for (c, &j) in idx.iter().enumerate() {
+                if let Place::Inner {
+                    group: gj,
+                    local: lj,
+                } = self.place[j]
+                    && gj == gi
+                {
+                    out[(r, c)] += g.cof[lj * k + li];
+                }
+            }
+        }
+        out
+    }
+
     /// The groups in key order (a map's order differs per process; sums
     /// over groups must come out the same bits on a replay).
     fn sorted_groups(&self) -> Vec<&Arc<Group>> {

@@ -218,6 +218,17 @@ impl Solution {
         ]
     }
 
+    /// The cofactor block `Q_SS` of the parameters `idx`, in their order:
+    /// the same numbers as [`Solution::cofactor`] entry by entry, computed
+    /// at once in the blocked form (whose entries between inner stations
+    /// cost a product over their junctions each).
+    pub fn cofactor_block(&self, idx: &[usize]) -> Mat<f64> {
+        match &self.blocks {
+            Some(b) => b.cofactor_block(idx),
+            None => Mat::from_fn(idx.len(), idx.len(), |a, b| self.cofactor(idx[a], idx[b])),
+        }
+    }
+
     /// Quadratic forms a Q a' of sparse rows, one per row: faster than
     /// [`Solution::quadratic_form`] row by row for a blocked solution.
     pub fn quadratic_forms(&self, rows: &[&[(usize, f64)]]) -> Vec<f64> {

@@ -78,6 +78,29 @@ fn assert_reads_consistent(net: &Network) {
             }
         }
     }
+    // The cofactor block of every traverse's parameters (what the
+    // correlated residual tests read), against the entries one by one.
+    for t in net.traverses() {
+        let rows = isnet::observation::traverse_rows(net.model(), t, s.params(), |i| s.value(i));
+        let mut idx: Vec<usize> = rows
+            .iter()
+            .flat_map(|r| r.coefficients.iter().map(|c| c.0))
+            .collect();
+        idx.sort_unstable();
+        idx.dedup();
+        let block = s.cofactor_block(&idx);
+        for (a, &i) in idx.iter().enumerate() {
+            for (b, &j) in idx.iter().enumerate() {
+                let direct = s.cofactor(i, j);
+                let scale = (s.cofactor(i, i) * s.cofactor(j, j)).sqrt();
+                assert!(
+                    (block[(a, b)] - direct).abs() <= 1e-10 * scale,
+                    "Q[{i}, {j}]: {} against {direct}",
+                    block[(a, b)]
+                );
+            }
+        }
+    }
     let g: Vec<f64> = (0..u).map(|i| (0.7 * i as f64).sin()).collect();
     let qg = s.cofactor_product(&g);
     for (i, &y) in qg.iter().enumerate() {
@@ -416,6 +439,7 @@ fn measure_per_post_cost() {
         "| survey | model | engine | u | u_J | write p50 / last-10 (ms) | engine alone last-10 (ms) | every row / Q g (ms) | blocked batch (ms) | SuperLU factor + solve (ms) | peak RSS after ingest / after all (MiB) |"
     );
     println!("|---|---|---|---:|---:|---|---:|---|---:|---:|---|");
+    let mut notes: Vec<String> = Vec::new();
     for size in sizes.split(',') {
         let (ns, ew, between) = match size {
             "2k" => (14, 12, 2),
@@ -503,6 +527,31 @@ fn measure_per_post_cost() {
                         s.cofactor_product(&g);
                     });
                     steps = format!("{rows_ms:.1} / {qg_ms:.1}");
+                    // What a traverse's correlated residual tests read: the
+                    // cofactors of its parameters, one by one or as a block.
+                    let last = net.traverses().last().unwrap();
+                    let raw =
+                        isnet::observation::traverse_rows(net.model(), last, s.params(), |i| {
+                            s.value(i)
+                        });
+                    let mut idx: Vec<usize> = raw
+                        .iter()
+                        .flat_map(|r| r.coefficients.iter().map(|c| c.0))
+                        .collect();
+                    idx.sort_unstable();
+                    idx.dedup();
+                    let one_by_one = time3(&|| {
+                        faer::Mat::from_fn(idx.len(), idx.len(), |a, b| s.cofactor(idx[a], idx[b]));
+                    });
+                    let block = time3(&|| {
+                        s.cofactor_block(&idx);
+                    });
+                    notes.push(format!(
+                        "{size}, {}: Q of the {} parameters of traverse {}: {one_by_one:.1} ms entry by entry, {block:.1} ms as a block",
+                        if correlated { "correlated" } else { "diagonal" },
+                        idx.len(),
+                        last.id
+                    ));
                     let start = Instant::now();
                     let (converged, _) =
                         isnet::blocked::adjust(net.model(), &items, Some(s)).unwrap();
@@ -534,5 +583,8 @@ fn measure_per_post_cost() {
                 );
             }
         }
+    }
+    for note in notes {
+        println!("{note}");
     }
 }
