@@ -123,9 +123,30 @@ fn outcome(ds: &dataset::Dataset, truth: &Truth) -> Result<Outcome, DatasetError
     })
 }
 
-/// The study as a Markdown section: a table per correlation time and the
-/// figure `figure` (file name beside the Markdown) of [`figure`].
-pub fn section(rows: &[TauRow], surveys: usize, figure: &str) -> String {
+/// The median time between consecutive points of a traverse of `plan`,
+/// minutes: the scale tau is to be read against.
+pub fn point_spacing_minutes(plan: &SurveyPlan) -> f64 {
+    let (ds, _) = simulate(plan);
+    let mut gaps: Vec<f64> = ds
+        .traverses
+        .iter()
+        .filter_map(|t| crate::model::Traverse::from_input(t, |_| false).ok())
+        .flat_map(|t| {
+            t.points
+                .windows(2)
+                .map(|w| (w[1].elapsed_s - w[0].elapsed_s) / 60.0)
+                .collect::<Vec<_>>()
+        })
+        .collect();
+    gaps.sort_by(f64::total_cmp);
+    gaps.get(gaps.len() / 2).copied().unwrap_or(f64::NAN)
+}
+
+/// The study as a Markdown section: a table per correlation time, what it
+/// means for a user, and the figure `figure` (file name beside the
+/// Markdown) of [`figure`]. `spacing_minutes` is the surveys' median time
+/// between points ([`point_spacing_minutes`]).
+pub fn section(rows: &[TauRow], surveys: usize, spacing_minutes: f64, figure: &str) -> String {
     let mut md = String::new();
     let _ = writeln!(
         md,
@@ -154,6 +175,37 @@ pub fn section(rows: &[TauRow], surveys: usize, figure: &str) -> String {
         }
     }
     let _ = writeln!(md, "\n![sigma0^2 and NEES against tau]({figure})\n");
+    let failing: Vec<String> = rows
+        .iter()
+        .filter(|r| summarize(&r.diagonal).pass_rate < 0.8)
+        .map(|r| format!("{}", r.tau_minutes))
+        .collect();
+    let diagonal: Vec<Summary> = rows.iter().map(|r| summarize(&r.diagonal)).collect();
+    if let (Some(first), Some(last)) = (rows.first(), rows.last()) {
+        let (d0, d1) = (diagonal[0], diagonal[diagonal.len() - 1]);
+        let _ = writeln!(
+            md,
+            "Points of these surveys are {spacing_minutes:.0} minutes apart (median). With \
+             correlated drift the diagonal model's sigma0^2 falls below 1 ({:.2} at tau = {} min, \
+             {:.2} at {} min) and its NEES leaves 2 ({:.2} and {:.2}): the covariances it reports \
+             do not describe the errors it makes. Its global test passes in fewer than 80 % of \
+             surveys at tau = {} min. The correlated model keeps sigma0^2, the global test and \
+             NEES where a right model puts them at every tau. Switch it on \
+             (`model.correlation.tau_minutes`) when a run's drift stays correlated over a point \
+             spacing or more; a tau well below the spacing is the diagonal model.\n",
+            d0.sigma0_squared,
+            first.tau_minutes,
+            d1.sigma0_squared,
+            last.tau_minutes,
+            d0.nees,
+            d1.nees,
+            if failing.is_empty() {
+                "none of these".to_string()
+            } else {
+                failing.join(", ")
+            }
+        );
+    }
     md
 }
 
@@ -164,9 +216,9 @@ type Panel = (&'static str, f64, fn(&Summary) -> f64);
 /// mean NEES of each model, with the values a right model gives (1 and 2)
 /// as dashed lines.
 pub fn figure(rows: &[TauRow]) -> String {
-    let (w, h, margin) = (760.0, 320.0, 56.0);
+    let (w, h, margin) = (760.0, 360.0, 56.0);
     let panel_w = (w - 3.0 * margin) / 2.0;
-    let panel_h = h - 2.0 * margin;
+    let panel_h = h - 2.0 * margin - 24.0;
     let taus: Vec<f64> = rows.iter().map(|r| r.tau_minutes.log10()).collect();
     let (t0, t1) = (
         taus.iter().copied().fold(f64::INFINITY, f64::min) - 0.2,
@@ -200,15 +252,21 @@ pub fn figure(rows: &[TauRow]) -> String {
             r##"<rect x="{x0}" y="{margin}" width="{panel_w}" height="{panel_h}" fill="none" stroke="#444"/>
 <text x="{}" y="{}" text-anchor="middle" font-weight="bold">{title}</text>
 <line x1="{x0}" x2="{}" y1="{ey}" y2="{ey}" stroke="#888" stroke-dasharray="4 3"/>
-<text x="{}" y="{}" fill="#666">{expected}</text>
+<text x="{}" y="{}" text-anchor="end" fill="#666">{expected}</text>
+<text x="{}" y="{}" text-anchor="end">0</text>
+<text x="{}" y="{}" text-anchor="end">{top:.2}</text>
 <text x="{}" y="{}" text-anchor="middle">tau (minutes, log scale)</text>"##,
             x0 + panel_w / 2.0,
             margin - 10.0,
             x0 + panel_w,
-            x0 - 24.0,
+            x0 - 6.0,
             y(*expected) + 4.0,
+            x0 - 6.0,
+            y(0.0) + 4.0,
+            x0 - 6.0,
+            y(top) + 4.0,
             x0 + panel_w / 2.0,
-            margin + panel_h + 36.0,
+            margin + panel_h + 34.0,
             ey = y(*expected),
         );
         for (k, row) in rows.iter().enumerate() {
@@ -245,13 +303,13 @@ pub fn figure(rows: &[TauRow]) -> String {
         r##"<rect x="{margin}" y="{}" width="12" height="12" fill="#c0392b"/><text x="{}" y="{}">diagonal model (the paper's)</text>
 <rect x="{}" y="{}" width="12" height="12" fill="#2471a3"/><text x="{}" y="{}">correlated model at the true tau</text>
 </svg>"##,
-        h - 22.0,
+        h - 26.0,
         margin + 18.0,
-        h - 12.0,
+        h - 16.0,
         margin + 260.0,
-        h - 22.0,
+        h - 26.0,
         margin + 278.0,
-        h - 12.0,
+        h - 16.0,
     );
     svg
 }
@@ -287,7 +345,7 @@ mod tests {
             (diag.nees - 2.0).abs() > (corr.nees - 2.0).abs(),
             "diagonal {diag:?} against correlated {corr:?}"
         );
-        let md = section(&rows, 20, "correlation.svg");
+        let md = section(&rows, 20, point_spacing_minutes(&plan), "correlation.svg");
         assert!(md.contains("| 120 | correlated |"));
         let svg = figure(&rows);
         assert!(svg.starts_with("<svg") && svg.trim_end().ends_with("</svg>"));

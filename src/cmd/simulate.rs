@@ -65,6 +65,11 @@ pub struct SimulateArgs {
     /// A control error of a check point, `STATION:NORTH_M:EAST_M` (repeatable).
     #[arg(long, value_parser = parse_control_error)]
     pub control_error: Vec<ControlError>,
+    /// Draw each traverse's drift noise correlated in time with this
+    /// correlation time, minutes (DESIGN.md section 8); the data set's
+    /// model then carries it, so that `isnet adjust` uses the same model.
+    #[arg(long)]
+    pub tau_minutes: Option<f64>,
 }
 
 fn parse_blunder(s: &str) -> Result<Blunder, String> {
@@ -126,6 +131,9 @@ impl SimulateArgs {
         if self.direct_only {
             plan.reverse = false;
         }
+        if self.tau_minutes.is_some() {
+            plan.model.correlation.tau_minutes = self.tau_minutes;
+        }
         plan.blunders.extend(self.blunder.iter().cloned());
         plan.control_errors.extend(
             self.control_error
@@ -139,7 +147,11 @@ impl SimulateArgs {
 
 /// Simulates the plan and writes the data set and the truth.
 pub fn run(args: &SimulateArgs) -> Result<(), Failure> {
-    let (data, truth) = simulate(&args.plan());
+    let plan = args.plan();
+    plan.model
+        .validate()
+        .map_err(|e| Failure::input(e.to_string()))?;
+    let (data, truth) = simulate(&plan);
     write_json(&args.out, &data)
         .and_then(|()| write_json(&args.truth, &truth))
         .map_err(Failure::failed)?;

@@ -76,6 +76,73 @@ fn simulate_reproduces_the_committed_fixture() {
     );
 }
 
+/// `--tau-minutes` draws correlated noise and puts the correlated model in
+/// the data set, which `isnet adjust` then uses; a tau outside (0, 10000]
+/// is bad input. `isnet report --correlation-study` adds its section and
+/// figure.
+#[test]
+fn simulate_and_report_take_the_correlated_model() {
+    let dir = tempfile::tempdir().unwrap();
+    let (data, truth) = (dir.path().join("d.json"), dir.path().join("t.json"));
+    let simulate = |tau: &str| {
+        isnet()
+            .args([
+                "simulate",
+                "--ns-routes",
+                "2",
+                "--ew-routes",
+                "2",
+                &format!("--tau-minutes={tau}"),
+                "--out",
+            ])
+            .arg(&data)
+            .arg("--truth")
+            .arg(&truth)
+            .output()
+            .unwrap()
+    };
+    for bad in ["0", "-5", "20000"] {
+        let out = simulate(bad);
+        assert_eq!(out.status.code(), Some(2), "tau {bad}");
+        assert!(String::from_utf8_lossy(&out.stderr).contains("tau_minutes"));
+    }
+    let out = simulate("45");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let ds: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&data).unwrap()).unwrap();
+    assert_eq!(ds["config"]["model"]["correlation"]["tau_minutes"], 45.0);
+    let out = isnet().args(["adjust", "-q"]).arg(&data).output().unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let report = dir.path().join("report");
+    let out = isnet()
+        .arg("report")
+        .arg(&data)
+        .arg("--truth")
+        .arg(&truth)
+        .arg("--out")
+        .arg(&report)
+        .args(["--correlation-study", "3", "--study-tau-minutes", "10,100"])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let md = std::fs::read_to_string(report.join("report.md")).unwrap();
+    assert!(md.contains("## Correlated observations: when to switch the model on"));
+    assert!(md.contains("| 100 | correlated |"), "{md}");
+    assert!(report.join("correlation.svg").exists());
+}
+
 #[test]
 fn serve_prints_its_url_and_stops_cleanly_on_sigterm() {
     let dir = tempfile::tempdir().unwrap();
