@@ -207,12 +207,13 @@ pub fn block_test(
     let sigma = covariance(model, traverse, component, tau);
     let l = cholesky(&sigma, traverse, component)?;
     let n = v.len();
-    // P = Sigma^-1 = L^-T L^-1, from L solves of the identity.
-    let mut p = Mat::<f64>::identity(n, n);
-    solve_lower_triangular_in_place(l.as_ref(), p.as_mut(), Par::Seq);
-    let p = p.transpose() * &p;
+    // P = Sigma^-1 = W' W with W = L^-1 (a triangular solve of the identity).
+    let mut w = Mat::<f64>::identity(n, n);
+    solve_lower_triangular_in_place(l.as_ref(), w.as_mut(), Par::Seq);
+    let p = w.transpose() * &w;
     let v = Mat::from_fn(n, 1, |i, _| v[i]);
     let pv = &p * &v;
+    // H P, whose diagonal gives r and, with P, that of P H P.
     let hp = aqa * &p;
     let phpd: Vec<f64> = (0..n)
         .map(|i| (0..n).map(|j| p[(i, j)] * hp[(j, i)]).sum())

@@ -175,6 +175,40 @@ impl Solution {
         }
     }
 
+    /// The block of the cofactor matrix over `indices` (ascending): what the
+    /// correlated tests of a traverse need. Read column by column from the
+    /// lower triangle, so that each column of `Q` is walked once downwards.
+    ///
+    /// ```
+    /// use isnet::model::{ModelConfig, Traverse, TraverseInput};
+    /// use isnet::solution::Solution;
+    /// let input: TraverseInput = serde_json::from_str(r#"{"id": "T1", "points": [
+    ///   {"station": "A", "time": "1980-06-10T14:00:00Z", "lat": 49.0, "lon": -98.0},
+    ///   {"station": "B", "time": "1980-06-10T14:30:00Z", "lat": 49.2, "lon": -98.0}]}"#).unwrap();
+    /// let t = Traverse::from_input(&input, |_| false).unwrap();
+    /// let mut s = Solution::default();
+    /// s.add_traverse(&ModelConfig::default(), &t).unwrap();
+    /// let idx = [0, 2, 5, 8];
+    /// let q = s.cofactor_block(&idx);
+    /// for (a, &i) in idx.iter().enumerate() {
+    ///     for (b, &j) in idx.iter().enumerate() {
+    ///         assert_eq!(q[(a, b)], s.cofactor(i, j));
+    ///     }
+    /// }
+    /// ```
+    pub fn cofactor_block(&self, indices: &[usize]) -> faer::Mat<f64> {
+        let k = indices.len();
+        let mut q = faer::Mat::<f64>::zeros(k, k);
+        for b in 0..k {
+            for a in b..k {
+                let v = self.cofactor(indices[a], indices[b]);
+                q[(a, b)] = v;
+                q[(b, a)] = v;
+            }
+        }
+        q
+    }
+
     /// Standard deviation (a priori, unit weight) of parameter `i`.
     pub fn sigma(&self, i: usize) -> f64 {
         self.cofactor(i, i).max(0.0).sqrt()

@@ -412,7 +412,10 @@ fn tested_rows(net: &Network, t: &Traverse) -> Vec<TestedRow> {
 
 /// [`tested_rows`] under the correlated model: per component, `A Q A'` of
 /// the traverse's rows from the cofactors of the parameters they touch, and
-/// the tests of [`correlation::block_test`].
+/// the tests of [`correlation::block_test`]. The rows are sparse (seven
+/// coefficients at most), so `A Q A'` is formed from the touched block of
+/// `Q` in n (7k + 7n) products instead of the n k^2 of a dense product (k,
+/// the touched parameters, is about 2n + 7).
 fn correlated_tested_rows(
     model: &ModelConfig,
     s: &Solution,
@@ -426,25 +429,42 @@ fn correlated_tested_rows(
     touched.sort_unstable();
     touched.dedup();
     let k = touched.len();
-    let q = Mat::from_fn(k, k, |a, b| s.cofactor(touched[a], touched[b]));
+    let q = s.cofactor_block(&touched);
+    let local: Vec<Vec<(usize, f64)>> = rows
+        .iter()
+        .map(|r| {
+            r.coefficients
+                .iter()
+                .map(|&(i, a)| (touched.binary_search(&i).expect("touched"), a))
+                .collect()
+        })
+        .collect();
     let mut tested: Vec<TestedRow> = rows.iter().map(|row| TestedRow::new(row, 0.0)).collect();
     for (c, component) in [Component::Lat, Component::Lon].into_iter().enumerate() {
-        let block: Vec<&ObservationRow> = rows.iter().skip(c).step_by(2).collect();
-        let a = Mat::from_fn(block.len(), k, |j, col| {
-            block[j]
-                .coefficients
-                .iter()
-                .find(|e| e.0 == touched[col])
-                .map_or(0.0, |e| e.1)
+        let block: Vec<usize> = (c..rows.len()).step_by(2).collect();
+        // y_i = Q a_i' from the seven columns a_i touches, then
+        // (A Q A')_ij = a_j y_i: n (7k + 7n) products.
+        let n = block.len();
+        let mut y = vec![0.0; k * n];
+        for (col, &i) in y.chunks_exact_mut(k).zip(&block) {
+            for &(p, a) in &local[i] {
+                for (yc, qc) in col.iter_mut().zip(q.col_as_slice(p)) {
+                    *yc += a * qc;
+                }
+            }
+        }
+        let aqa = Mat::from_fn(n, n, |i, j| {
+            let yi = &y[i * k..(i + 1) * k];
+            local[block[j]].iter().map(|&(r, b)| b * yi[r]).sum()
         });
-        let aqa = &a * &q * a.transpose();
-        let v: Vec<f64> = block.iter().map(|r| r.misclosure).collect();
+        let v: Vec<f64> = block.iter().map(|&i| rows[i].misclosure).collect();
         // The covariance was factored when the traverse was absorbed, from
         // its times alone; were it to fail now, its rows would show as
         // uncontrolled rather than with numbers from another model.
         let test = correlation::block_test(model, t, component, &v, &aqa).ok();
-        for (j, row) in block.into_iter().enumerate() {
-            tested[2 * j + c] = match &test {
+        for (j, &i) in block.iter().enumerate() {
+            let row = &rows[i];
+            tested[i] = match &test {
                 Some(test) => TestedRow::correlated(row, test.pv[j], test.pqvvp[j], test.r[j]),
                 None => TestedRow {
                     w: None,
