@@ -188,11 +188,18 @@ fn listed(dir: &Path) -> Vec<i64> {
 
 #[test]
 fn a_restart_from_a_snapshot_answers_as_before_and_as_a_full_replay() {
-    let ds = Dataset::from_json(MANITOBA).unwrap();
-    let half = ds.traverses.len() / 2;
+    let base = Dataset::from_json(MANITOBA).unwrap();
+    let half = base.traverses.len() / 2;
     // Auto is dense at this size; Blocked keeps the junction Q and the
-    // inner conditionals: both forms go through a snapshot.
-    for engine in [Engine::Auto, Engine::Blocked] {
+    // inner conditionals: both forms go through a snapshot, and so does a
+    // network of the correlated model (DESIGN.md section 8).
+    for (engine, tau) in [
+        (Engine::Auto, None),
+        (Engine::Blocked, None),
+        (Engine::Auto, Some(60.0)),
+    ] {
+        let mut ds = base.clone();
+        ds.config.model.correlation.tau_minutes = tau;
         let dir = tempfile::tempdir().unwrap();
         // Half the survey, snapshotted after every entry.
         let app = TestApp::start_on(dir.path(), eager(engine));
