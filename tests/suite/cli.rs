@@ -8,17 +8,22 @@ fn isnet() -> Command {
     Command::new(env!("CARGO_BIN_EXE_isnet"))
 }
 
+/// Fails the test with the command's standard error unless it succeeded.
+fn assert_success(out: &std::process::Output) {
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
 #[test]
 fn adjust_prints_the_solution_of_a_fixture() {
     let out = isnet()
         .args(["adjust", "-q", "fixtures/manitoba-like.json"])
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_success(&out);
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(v["stations"].as_array().unwrap().len(), 141);
     assert_eq!(v["traverses"].as_array().unwrap().len(), 24);
@@ -107,20 +112,12 @@ fn simulate_and_report_take_the_correlated_model() {
         assert!(String::from_utf8_lossy(&out.stderr).contains("tau_minutes"));
     }
     let out = simulate("45");
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_success(&out);
     let ds: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&data).unwrap()).unwrap();
     assert_eq!(ds["config"]["model"]["correlation"]["tau_minutes"], 45.0);
     let out = isnet().args(["adjust", "-q"]).arg(&data).output().unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_success(&out);
     let report = dir.path().join("report");
     let out = isnet()
         .arg("report")
@@ -132,11 +129,7 @@ fn simulate_and_report_take_the_correlated_model() {
         .args(["--correlation-study", "3", "--study-tau-minutes", "10,100"])
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_success(&out);
     let md = std::fs::read_to_string(report.join("report.md")).unwrap();
     assert!(md.contains("## Correlated observations: when to switch the model on"));
     assert!(md.contains("| 100 | correlated |"), "{md}");
@@ -177,11 +170,7 @@ fn adjust_writes_geojson_and_csv_of_the_same_solution() {
             .args(args)
             .output()
             .unwrap();
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
+        assert_success(&out);
         String::from_utf8(out.stdout).unwrap()
     };
     let json: serde_json::Value = serde_json::from_str(&run(&["--format", "json"])).unwrap();
@@ -271,11 +260,7 @@ fn post_takes_a_whole_survey_as_csv() {
             .unwrap()
     };
     let out = post(&["fixtures/small.json"], &json_url);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_success(&out);
     // The CSV server gets the network and control from a data set without
     // traverses, then the traverses from the survey CSV.
     let mut bare = ds.clone();
@@ -283,11 +268,7 @@ fn post_takes_a_whole_survey_as_csv() {
     let bare_path = dir_csv.path().join("bare.json");
     std::fs::write(&bare_path, serde_json::to_string(&bare).unwrap()).unwrap();
     let out = post(&[bare_path.to_str().unwrap()], &csv_url);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_success(&out);
     let survey = dir_csv.path().join("survey.csv");
     std::fs::write(&survey, survey_csv(&ds)).unwrap();
     let survey = survey.to_str().unwrap();
@@ -327,11 +308,7 @@ fn post_takes_a_whole_survey_as_csv() {
     let fresh = dir_csv.path().join("fresh.csv");
     std::fs::write(&fresh, survey_csv(&ds)).unwrap();
     let out = post(&[fresh.to_str().unwrap()], &csv_url);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_success(&out);
     let fresh_quality: serde_json::Value = serde_json::from_str(
         &agent
             .get(format!("{csv_url}/v1/networks/fresh/quality"))
@@ -402,11 +379,7 @@ fn plan_ranks_held_back_runs_and_draws_their_ellipses() {
         .arg(&svg)
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_success(&out);
     let text = String::from_utf8_lossy(&out.stdout);
     let json = isnet().args(args).arg("--json").output().unwrap();
     let plan: serde_json::Value = serde_json::from_slice(&json.stdout).unwrap();
