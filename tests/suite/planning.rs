@@ -57,6 +57,7 @@ fn a_plan_predicts_what_adding_the_traverse_does_on_both_engines() {
         (Engine::Dense, None),
         (Engine::Blocked, None),
         (Engine::Dense, Some(60.0)),
+        (Engine::Blocked, Some(60.0)),
     ] {
         let net = without_last_with(&ds, held, engine, tau);
         let revision = net.revision();

@@ -197,6 +197,7 @@ fn a_restart_from_a_snapshot_answers_as_before_and_as_a_full_replay() {
         (Engine::Auto, None),
         (Engine::Blocked, None),
         (Engine::Auto, Some(60.0)),
+        (Engine::Blocked, Some(60.0)),
     ] {
         let mut ds = base.clone();
         ds.config.model.correlation.tau_minutes = tau;
