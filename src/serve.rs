@@ -53,7 +53,7 @@ pub async fn serve_until(
     };
     tokio::select! {
         result = server => result,
-        _ = drain => {
+        () = drain => {
             tracing::warn!("drain timeout reached; closing remaining connections");
             Ok(())
         }
@@ -77,8 +77,8 @@ pub async fn shutdown_signal() {
     #[cfg(not(unix))]
     let terminate = std::future::pending::<()>();
     tokio::select! {
-        _ = ctrl_c => {},
-        _ = terminate => {},
+        () = ctrl_c => {},
+        () = terminate => {},
     }
     tracing::info!("shutdown signal received; draining");
 }

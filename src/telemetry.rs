@@ -36,8 +36,7 @@ pub fn trace_layer() -> TraceLayer<
             let route = req
                 .extensions()
                 .get::<MatchedPath>()
-                .map(MatchedPath::as_str)
-                .unwrap_or("unmatched");
+                .map_or("unmatched", MatchedPath::as_str);
             tracing::info_span!("request", method = %req.method(), route, uri = %req.uri())
         })
         .on_response(DefaultOnResponse::new().level(Level::INFO))

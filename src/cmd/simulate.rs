@@ -107,7 +107,7 @@ impl SimulateArgs {
             None => SurveyPlan::default(),
         };
         if let Some(v) = &self.network {
-            plan.network = v.clone();
+            plan.network.clone_from(v);
         }
         macro_rules! set {
             ($($f:ident),*) => { $(if let Some(v) = self.$f { plan.$f = v; })* };

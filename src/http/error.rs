@@ -39,6 +39,7 @@ impl ApiError {
     }
 
     /// Adds structured details.
+    #[must_use]
     pub fn with_details(mut self, details: Value) -> Self {
         self.details = details;
         self

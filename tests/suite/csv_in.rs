@@ -226,7 +226,7 @@ fn bad_csv_is_4xx_with_its_line_and_column_and_changes_nothing() {
             Some(4),
             None,
         ),
-        ("".into(), good.clone(), 400, "missing_id", None, None),
+        (String::new(), good.clone(), 400, "missing_id", None, None),
         (
             format!("{}&direction=up", query(t)),
             good.clone(),

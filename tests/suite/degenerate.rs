@@ -141,7 +141,7 @@ fn duplicates_in_a_data_set_are_typed_errors() {
     let t = traverse(GOOD);
     let ds = Dataset {
         network: "d".into(),
-        config: Default::default(),
+        config: isnet::dataset::DatasetConfig::default(),
         control: vec![],
         traverses: vec![t.clone(), t],
     };

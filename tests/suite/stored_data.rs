@@ -82,14 +82,13 @@ fn serves_the_recorded_answers(snapshots: bool) {
         assert_eq!(etag, r.etag, "{what}: ETag");
         let body = answer.body_mut().read_to_vec().unwrap();
         let expected = std::fs::read(fixture().join("answers").join(&r.body)).unwrap();
-        if body != expected {
-            panic!(
-                "{what}: the body differs from answers/{}\n got: {}\nwant: {}",
-                r.body,
-                String::from_utf8_lossy(&body),
-                String::from_utf8_lossy(&expected)
-            );
-        }
+        assert!(
+            body == expected,
+            "{what}: the body differs from answers/{}\n got: {}\nwant: {}",
+            r.body,
+            String::from_utf8_lossy(&body),
+            String::from_utf8_lossy(&expected)
+        );
     }
 }
 
