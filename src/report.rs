@@ -472,29 +472,55 @@ pub fn write_report(
     let (net, _) =
         crate::dataset::adjust(dataset, |_, _| {}).map_err(|e: DatasetError| e.to_string())?;
     std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
-    let write = |name: &str, text: &str| {
-        std::fs::write(out.join(name), text)
-            .map_err(|e| format!("{}: {e}", out.join(name).display()))
-    };
+    let out = Output(out);
     let q = views::quality(&net);
     let table = views::checkpoints(&net);
-    write("network.svg", &network_map(&net))?;
+    out.write("network.svg", &network_map(&net))?;
+    out.write("checkpoints.svg", &checkpoint_map(&net, &table))?;
+    let mut md = String::new();
+    header(&mut md, &net, &q, source);
+    quality_section(&mut md, &net, &q);
+    md.push_str("## Check points (the paper's Fig. 3)\n\n![check point residual vectors](checkpoints.svg)\n\n");
+    checkpoint_table(&mut md, &table);
+    let mut summary = baseline_section(&mut md, &net, truth);
+    if let Some(experiment) = SecondExperiment::run(&net)? {
+        out.write("experiment.svg", &experiment.map(&net))?;
+        experiment.section(&mut md, &net);
+        summary.experiment_points = experiment.names;
+        summary.experiment_max_shift_m = experiment.max_shift_m;
+    }
+    out.write("report.md", &md)?;
+    Ok(summary)
+}
+
+/// The report's directory.
+struct Output<'a>(&'a Path);
+
+impl Output<'_> {
+    /// Writes file `name` of the report; the error names it.
+    fn write(&self, name: &str, text: &str) -> Result<(), String> {
+        let path = self.0.join(name);
+        std::fs::write(&path, text).map_err(|e| format!("{}: {e}", path.display()))
+    }
+}
+
+/// The paper's Fig. 3: the check points' published minus adjusted vectors.
+fn checkpoint_map(net: &Network, table: &CheckPoints) -> String {
     let vectors: Vec<(String, f64, f64)> = table
         .points
         .iter()
         .map(|p| (p.station.clone(), p.d_north_m, p.d_east_m))
         .collect();
-    write(
-        "checkpoints.svg",
-        &vector_map(
-            &net,
-            "Check points: published minus adjusted",
-            &vectors,
-            "#d62728",
-        ),
-    )?;
+    vector_map(
+        net,
+        "Check points: published minus adjusted",
+        &vectors,
+        "#d62728",
+    )
+}
 
-    let mut md = String::new();
+/// The title, what made the report, and the network's size.
+fn header(md: &mut String, net: &Network, q: &views::Quality, source: &str) {
     let constraints = net
         .controls()
         .values()
@@ -514,6 +540,11 @@ pub fn write_report(
         q.prior_observations
     );
     md.push_str("## The network (the paper's Fig. 2)\n\n![network](network.svg)\n\n");
+}
+
+/// The global test, the largest |w| and the traverses that failed their
+/// innovation test.
+fn quality_section(md: &mut String, net: &Network, q: &views::Quality) {
     let _ = writeln!(
         md,
         "## Adjustment quality\n\n- v'Pv = {:.2} with {} degrees of freedom: sigma0^2 = {}.\n- Global test (chi-square, two-sided, alpha {}): bounds {} to {}; **{}**.",
@@ -540,7 +571,7 @@ pub fn write_report(
             crate::stats::W_CRITICAL
         );
     }
-    let failed: Vec<String> = views::traverse_summaries(&net)
+    let failed: Vec<String> = views::traverse_summaries(net)
         .into_iter()
         .filter(|t| !t.innovation.passed)
         .map(|t| t.id)
@@ -555,12 +586,12 @@ pub fn write_report(
             failed.join(", ")
         }
     );
+}
 
-    md.push_str("## Check points (the paper's Fig. 3)\n\n![check point residual vectors](checkpoints.svg)\n\n");
-    checkpoint_table(&mut md, &table);
-
-    // Area survey against the single-traverse baseline.
-    let smoothed = single_traverse_smoothing(&net);
+/// The area survey against the single-traverse baseline, both against the
+/// truth when there is one; the summary's RMS fields.
+fn baseline_section(md: &mut String, net: &Network, truth: Option<&Truth>) -> ReportSummary {
+    let smoothed = single_traverse_smoothing(net);
     let smoothable = smoothed.iter().filter(|t| t.smoothable).count();
     let baseline = baseline_positions(&smoothed);
     let _ = writeln!(
@@ -575,47 +606,115 @@ pub fn write_report(
         experiment_points: vec![],
         experiment_max_shift_m: 0.0,
     };
-    if let Some(truth) = truth {
-        let constrained = |s: &str| {
-            net.controls()
-                .get(s)
-                .is_some_and(|c| c.role == ControlRole::Constraint)
-        };
-        let area: Vec<(String, f64, f64)> = views::stations(&net)
-            .into_iter()
-            .filter(|s| baseline.contains_key(&s.station) && !constrained(&s.station))
-            .map(|s| (s.station, s.lat, s.lon))
-            .collect();
-        let base: Vec<(String, f64, f64)> = area
-            .iter()
-            .map(|(s, _, _)| (s.clone(), baseline[s].0, baseline[s].1))
-            .collect();
-        let (ra, n) = rms_against_truth(&area, truth);
-        let (rb, _) = rms_against_truth(&base, truth);
-        let _ = writeln!(
-            md,
-            "\nAgainst the simulation's truth, over the {n} stations that are not constraints:\n\n| solution | RMS horizontal error (m) |\n|---|---:|\n| single-traverse smoothing | {rb:.2} |\n| area-survey adjustment | {ra:.2} |\n\nThe area survey is **{:.1} times** closer to the truth.",
-            rb / ra
-        );
-        summary.area_rms_m = Some(ra);
-        summary.baseline_rms_m = Some(rb);
-        summary.compared_stations = n;
-    } else {
+    let Some(truth) = truth else {
         md.push_str("\n(No truth given: run with `--truth` to compare against it.)\n");
+        return summary;
+    };
+    let constrained = |s: &str| {
+        net.controls()
+            .get(s)
+            .is_some_and(|c| c.role == ControlRole::Constraint)
+    };
+    let area: Vec<(String, f64, f64)> = views::stations(net)
+        .into_iter()
+        .filter(|s| baseline.contains_key(&s.station) && !constrained(&s.station))
+        .map(|s| (s.station, s.lat, s.lon))
+        .collect();
+    let base: Vec<(String, f64, f64)> = area
+        .iter()
+        .map(|(s, _, _)| (s.clone(), baseline[s].0, baseline[s].1))
+        .collect();
+    let (ra, n) = rms_against_truth(&area, truth);
+    let (rb, _) = rms_against_truth(&base, truth);
+    let _ = writeln!(
+        md,
+        "\nAgainst the simulation's truth, over the {n} stations that are not constraints:\n\n| solution | RMS horizontal error (m) |\n|---|---:|\n| single-traverse smoothing | {rb:.2} |\n| area-survey adjustment | {ra:.2} |\n\nThe area survey is **{:.1} times** closer to the truth.",
+        rb / ra
+    );
+    summary.area_rms_m = Some(ra);
+    summary.baseline_rms_m = Some(rb);
+    summary.compared_stations = n;
+    summary
+}
+
+/// The paper's second experiment: two interior check points added as
+/// constraints and the network re-solved.
+struct SecondExperiment {
+    /// The two check points, north one first.
+    names: Vec<String>,
+    /// Every station's shift (north, east metres), largest first.
+    moves: Vec<(String, f64, f64)>,
+    /// The stations that move by 5 cm or more, largest first.
+    significant: Vec<(String, f64, f64)>,
+    /// The largest shift, metres.
+    max_shift_m: f64,
+}
+
+impl SecondExperiment {
+    /// Runs the experiment; `None` with fewer than two check points in the
+    /// solution.
+    fn run(net: &Network) -> Result<Option<Self>, String> {
+        let chosen = Self::choose(net);
+        if chosen.is_empty() {
+            return Ok(None);
+        }
+        let mut second = net.clone();
+        for c in &chosen {
+            let input = ControlInput {
+                lat: c.lat,
+                lon: c.lon,
+                sigma_arcsec: None,
+                sigma_lat_arcsec: Some(second.model().control_sigma_arcsec),
+                sigma_lon_arcsec: Some(second.model().control_sigma_arcsec),
+                role: ControlRole::Constraint,
+            };
+            second
+                .put_control(&c.station, &input)
+                .map_err(|e| e.to_string())?;
+        }
+        second.solve().map_err(|e| e.to_string())?;
+        let mut moves: Vec<(String, f64, f64)> = views::stations(net)
+            .into_iter()
+            .filter_map(|a| {
+                let b = views::station(&second, &a.station)?;
+                let (north, east) = metres_per_arcsec(a.lat);
+                Some((
+                    a.station,
+                    (b.lat - a.lat) * 3600.0 * north,
+                    (b.lon - a.lon) * 3600.0 * east,
+                ))
+            })
+            .collect();
+        moves.sort_by(|x, y| y.1.hypot(y.2).total_cmp(&x.1.hypot(x.2)));
+        let significant = moves
+            .iter()
+            .filter(|m| m.1.hypot(m.2) >= 0.05)
+            .cloned()
+            .collect();
+        Ok(Some(Self {
+            names: chosen.iter().map(|c| c.station.clone()).collect(),
+            max_shift_m: moves.first().map_or(0.0, |m| m.1.hypot(m.2)),
+            moves,
+            significant,
+        }))
     }
 
-    // The paper's second experiment.
-    let checks: Vec<_> = net
-        .controls()
-        .values()
-        .filter(|c| {
-            c.role == ControlRole::Check && net.solution().params().station(&c.station).is_some()
-        })
-        .cloned()
-        .collect();
-    if checks.len() >= 2 {
-        // One check point in each half, nearest the middle of its half, as the
-        // paper chose one update point in the north and one in the south.
+    /// One check point in each half, nearest the middle of its half, as the
+    /// paper chose one update point in the north and one in the south; none
+    /// with fewer than two check points in the solution.
+    fn choose(net: &Network) -> Vec<crate::model::ControlPoint> {
+        let checks: Vec<_> = net
+            .controls()
+            .values()
+            .filter(|c| {
+                c.role == ControlRole::Check
+                    && net.solution().params().station(&c.station).is_some()
+            })
+            .cloned()
+            .collect();
+        if checks.len() < 2 {
+            return Vec::new();
+        }
         let lats = checks.iter().map(|c| c.lat);
         let (lo, hi) = (
             lats.clone().fold(f64::MAX, f64::min),
@@ -636,75 +735,42 @@ pub fn write_report(
                 .cloned()
         };
         let (north_target, south_target) = (0.5 * (mid_lat + hi), 0.5 * (mid_lat + lo));
-        let chosen: Vec<_> = [pick(north_target, true), pick(south_target, false)]
+        [pick(north_target, true), pick(south_target, false)]
             .into_iter()
             .flatten()
-            .collect();
-        let mut second = net.clone();
-        for c in &chosen {
-            let input = ControlInput {
-                lat: c.lat,
-                lon: c.lon,
-                sigma_arcsec: None,
-                sigma_lat_arcsec: Some(second.model().control_sigma_arcsec),
-                sigma_lon_arcsec: Some(second.model().control_sigma_arcsec),
-                role: ControlRole::Constraint,
-            };
-            second
-                .put_control(&c.station, &input)
-                .map_err(|e| e.to_string())?;
-        }
-        second.solve().map_err(|e| e.to_string())?;
-        let mut moves: Vec<(String, f64, f64)> = views::stations(&net)
-            .into_iter()
-            .filter_map(|a| {
-                let b = views::station(&second, &a.station)?;
-                let (north, east) = metres_per_arcsec(a.lat);
-                Some((
-                    a.station,
-                    (b.lat - a.lat) * 3600.0 * north,
-                    (b.lon - a.lon) * 3600.0 * east,
-                ))
-            })
-            .collect();
-        moves.sort_by(|x, y| y.1.hypot(y.2).total_cmp(&x.1.hypot(x.2)));
-        let names: Vec<String> = chosen.iter().map(|c| c.station.clone()).collect();
-        summary.experiment_points = names.clone();
-        summary.experiment_max_shift_m = moves.first().map_or(0.0, |m| m.1.hypot(m.2));
-        let significant: Vec<_> = moves
-            .iter()
-            .filter(|m| m.1.hypot(m.2) >= 0.05)
-            .cloned()
-            .collect();
-        write(
-            "experiment.svg",
-            &vector_map(
-                &net,
-                &format!(
-                    "Station shifts when {} are constrained",
-                    names.join(" and ")
-                ),
-                &significant,
-                "#9467bd",
+            .collect()
+    }
+
+    /// The figure of the significant shifts.
+    fn map(&self, net: &Network) -> String {
+        vector_map(
+            net,
+            &format!(
+                "Station shifts when {} are constrained",
+                self.names.join(" and ")
             ),
-        )?;
+            &self.significant,
+            "#9467bd",
+        )
+    }
+
+    /// The report's section: what was constrained and what moved.
+    fn section(&self, md: &mut String, net: &Network) {
         let _ = writeln!(
             md,
             "\n## The paper's second experiment\n\nThe interior check points {} are added as constraints (sigma {}\") and the network is re-solved. \
              Stations that move by 5 cm or more:\n\n![shifts](experiment.svg)\n\n| station | north (m) | east (m) | shift (m) |\n|---|---:|---:|---:|",
-            names.join(" and "),
+            self.names.join(" and "),
             net.model().control_sigma_arcsec
         );
-        for (s, n, e) in significant.iter().take(25) {
+        for (s, n, e) in self.significant.iter().take(25) {
             let _ = writeln!(md, "| {s} | {n:.2} | {e:.2} | {:.2} |", n.hypot(*e));
         }
         let _ = writeln!(
             md,
             "\n{} of {} stations move by 5 cm or more; the rest by less.",
-            significant.len(),
-            moves.len()
+            self.significant.len(),
+            self.moves.len()
         );
     }
-    write("report.md", &md)?;
-    Ok(summary)
 }
