@@ -15,7 +15,7 @@ use axum::http::{HeaderMap, StatusCode, header};
 use axum::response::{IntoResponse, Response};
 use axum::routing::get;
 use axum::{Json, Router};
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 use serde_json::json;
 use std::time::Instant;
 
@@ -27,6 +27,17 @@ pub fn router() -> Router<AppState> {
             "/v1/networks/{network}/traverses/{id}",
             get(show).delete(delete),
         )
+}
+
+/// The answer to `DELETE .../traverses/{id}`: the network's revision after
+/// the traverse left it. (Its two keys are in alphabetical order, as the
+/// `json!` it replaces wrote them.)
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct TraverseDeleted {
+    /// Network name.
+    pub network: String,
+    /// Revision after the deletion.
+    pub revision: u64,
 }
 
 fn conflict(id: &str) -> ApiError {
@@ -228,7 +239,10 @@ async fn delete(
         .write(&network, move |s| {
             let entry = JournalEntry::DeleteTraverse { id };
             s.apply(&entry)?;
-            let answer = json!({"network": s.network.name(), "revision": s.network.revision()});
+            let answer = TraverseDeleted {
+                network: s.network.name().into(),
+                revision: s.network.revision(),
+            };
             Ok((Some(entry), answer))
         })
         .await?;
