@@ -10,11 +10,12 @@
 //!   `engines` (property tests; their regression seeds are the
 //!   `.proptest-regressions` files beside them), `network_changes`,
 //!   `degenerate`, `truth_recovery`, `manitoba`, `diagnostics`.
-//! - The service over real HTTP, in process: `bad_input`, `concurrency`,
-//!   `csv_in`, `exchange` (GDAL), `ingest`, `monitoring` (Prometheus),
-//!   `openapi`, `planning`, `reliability`, `robustness`, `security`,
-//!   `semantics`, `snapshots`, `dashboard` (Chromium).
-//! - The real binary as a child process: `cli`, `crash`, `hostile`,
+//! - The service in process, over real HTTP (`common::TestApp`):
+//!   `bad_input`, `concurrency`, `csv_in`, `exchange` (GDAL), `ingest`,
+//!   `monitoring` (Prometheus), `planning`, `reliability`, `robustness`,
+//!   `security`, `semantics`, `snapshots`, `dashboard` (Chromium); or the
+//!   router called directly: `hostile`, `openapi`.
+//! - The real binary as a child process (`common::Server`): `cli`, `crash`,
 //!   `readonly`, `stored_data`.
 
 #[path = "../common/mod.rs"]
