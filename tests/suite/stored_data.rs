@@ -9,6 +9,11 @@
 //! the fixture), and nothing in them measures the run. `/metrics` (request
 //! counters and latencies of this run) is not among the requests for that
 //! reason.
+//!
+//! The re-posts answer bytes stored in the journal and must never change. The
+//! GETs answer what the engine computes from the stored data: a change meant
+//! to compute differently re-records them from the same data directory with
+//! `make.py --answers-only` (which checks the re-posts again), and says so.
 
 use crate::common;
 
