@@ -152,10 +152,7 @@ struct AcceptedFields<'a> {
 }
 
 impl Serialize for TraverseAccepted {
-    /// Keys in alphabetical order at every level: through a
-    /// `serde_json::Value`, whose maps are sorted (the crate does not enable
-    /// serde_json's `preserve_order`; the test below fails if something
-    /// does).
+    /// Keys in alphabetical order at every level ([`sorted_keys`]).
     fn serialize<S: Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
         // Destructured without `..`, so a new field cannot be forgotten here.
         let Self {
@@ -178,10 +175,22 @@ impl Serialize for TraverseAccepted {
             quality,
             linearization,
         };
-        serde_json::to_value(fields)
-            .map_err(serde::ser::Error::custom)?
-            .serialize(serializer)
+        sorted_keys(&fields, serializer)
     }
+}
+
+/// Serializes `value` with the keys of every object, nested ones included,
+/// in alphabetical order: through a `serde_json::Value`, whose maps are
+/// sorted (the crate does not enable serde_json's `preserve_order`; the
+/// tests below fail if something does). For the answers that were first
+/// written as `json!` values and must keep those bytes.
+pub fn sorted_keys<T: Serialize, S: Serializer>(
+    value: &T,
+    serializer: S,
+) -> Result<S::Ok, S::Error> {
+    serde_json::to_value(value)
+        .map_err(serde::ser::Error::custom)?
+        .serialize(serializer)
 }
 
 #[cfg(test)]

@@ -155,6 +155,43 @@ async fn history(
     Ok(tagged(&headers, &snap, || snap.history.clone()))
 }
 
+/// The answer to `POST .../solve`: the quality after the re-solve, the
+/// largest coordinate change and the Gauss-Newton iterations. Its JSON has
+/// its keys in alphabetical order at every level, as the `json!` value it
+/// replaces had ([`crate::journal::sorted_keys`]).
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+pub struct Solved {
+    /// Quality after the re-solve.
+    pub quality: crate::views::Quality,
+    /// Largest change of a station position, metres.
+    pub max_change_m: f64,
+    /// Gauss-Newton iterations.
+    pub iterations: usize,
+}
+
+impl serde::Serialize for Solved {
+    fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        #[derive(serde::Serialize)]
+        struct Fields<'a> {
+            quality: &'a crate::views::Quality,
+            max_change_m: f64,
+            iterations: usize,
+        }
+        // Destructured without `..`, so a new field cannot be forgotten here.
+        let Self {
+            quality,
+            max_change_m,
+            iterations,
+        } = self;
+        let fields = Fields {
+            quality,
+            max_change_m: *max_change_m,
+            iterations: *iterations,
+        };
+        crate::journal::sorted_keys(&fields, serializer)
+    }
+}
+
 #[tracing::instrument(skip(state))]
 async fn solve(
     State(state): State<AppState>,
@@ -163,11 +200,11 @@ async fn solve(
     let (tag, answer) = state
         .write(&network, move |s| {
             let report = s.solve()?;
-            let answer = json!({
-                "quality": &*s.quality,
-                "max_change_m": report.max_change_m,
-                "iterations": report.iterations,
-            });
+            let answer = Solved {
+                quality: (*s.quality).clone(),
+                max_change_m: report.max_change_m,
+                iterations: report.iterations,
+            };
             Ok((Some(JournalEntry::Solve), (super::etag(s), answer)))
         })
         .await?;
