@@ -272,7 +272,7 @@ pub fn figure(rows: &[TauRow]) -> String {
         for (k, row) in rows.iter().enumerate() {
             let _ = writeln!(
                 svg,
-                r##"<text x="{}" y="{}" text-anchor="middle">{}</text>"##,
+                r#"<text x="{}" y="{}" text-anchor="middle">{}</text>"#,
                 x(taus[k]),
                 margin + panel_h + 16.0,
                 row.tau_minutes

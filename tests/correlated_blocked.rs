@@ -405,7 +405,7 @@ fn peak_rss_mib() -> f64 {
 /// not run). Run: `cargo test --release --test correlated_blocked -- \
 /// --ignored --nocapture measure`.
 #[test]
-#[ignore]
+#[ignore = "a measurement that prints, run by hand"]
 fn measure_per_post_cost() {
     use isnet::batch::Observed;
     use isnet::model::ControlRole;
