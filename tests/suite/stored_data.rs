@@ -9,6 +9,11 @@
 //! the fixture), and nothing in them measures the run. `/metrics` (request
 //! counters and latencies of this run) is not among the requests for that
 //! reason.
+//!
+//! The re-posts answer bytes stored in the journal and must never change. The
+//! GETs answer what the engine computes from the stored data: a change meant
+//! to compute differently re-records them from the same data directory with
+//! `make.py --answers-only` (which checks the re-posts again), and says so.
 
 use crate::common;
 
@@ -82,14 +87,13 @@ fn serves_the_recorded_answers(snapshots: bool) {
         assert_eq!(etag, r.etag, "{what}: ETag");
         let body = answer.body_mut().read_to_vec().unwrap();
         let expected = std::fs::read(fixture().join("answers").join(&r.body)).unwrap();
-        if body != expected {
-            panic!(
-                "{what}: the body differs from answers/{}\n got: {}\nwant: {}",
-                r.body,
-                String::from_utf8_lossy(&body),
-                String::from_utf8_lossy(&expected)
-            );
-        }
+        assert!(
+            body == expected,
+            "{what}: the body differs from answers/{}\n got: {}\nwant: {}",
+            r.body,
+            String::from_utf8_lossy(&body),
+            String::from_utf8_lossy(&expected)
+        );
     }
 }
 
