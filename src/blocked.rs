@@ -1342,7 +1342,7 @@ impl Solution {
 /// `N_JJ - N_Jg N_gg^-1 N_gJ`), a dense Cholesky of the junction system,
 /// back substitution, iterated to convergence; `Q_JJ` is the inverse of the
 /// last Schur complement. The junctions are the system parameters and the
-/// traverses' origins, and with correlated rows the stations [`partition`]
+/// traverses' origins, and with correlated rows the stations `partition`
 /// splits off (in an area survey, the crossings).
 pub fn adjust(
     model: &ModelConfig,
