@@ -1873,3 +1873,87 @@ impl Normal {
         Ok((jj, rhs, out))
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::simulate::{SurveyPlan, simulate};
+    use crate::solution::Engine;
+
+    /// Every float and index of a blocked form: `Q_JJ` and the junction
+    /// estimate, the places, the junctions' global indices, and each group.
+    type Fingerprint = (Vec<u64>, Vec<Place>, Vec<usize>, Vec<(usize, Vec<u64>)>);
+
+    /// The [`Fingerprint`] of `b`, for comparisons by bits.
+    fn fingerprint(b: &Blocks) -> Fingerprint {
+        let n = b.junctions.params.len();
+        let q = (0..n)
+            .flat_map(|a| (0..=a).map(move |c| (a, c)))
+            .map(|(a, c)| b.q(a, c).to_bits())
+            .chain(b.junctions.x.iter().map(|v| v.to_bits()))
+            .collect();
+        let mut groups: Vec<(usize, Vec<u64>)> = b
+            .groups
+            .iter()
+            .map(|(&key, g)| {
+                let floats = g
+                    .info
+                    .iter()
+                    .chain(&g.cof)
+                    .chain(&g.coupling)
+                    .chain(&g.gain)
+                    .map(|v| v.to_bits())
+                    .chain(g.stations.iter().chain(&g.cols).map(|&i| i as u64))
+                    .collect();
+                (key, floats)
+            })
+            .collect();
+        groups.sort_unstable_by_key(|g| g.0);
+        (q, b.place.clone(), b.global_of.clone(), groups)
+    }
+
+    /// A split for good and its undo (what a failed dense update leaves)
+    /// restore the blocked form to its bits; and the split itself keeps
+    /// every cofactor.
+    #[test]
+    fn a_split_keeps_the_cofactors_and_its_undo_restores_the_bits() {
+        let mut plan = SurveyPlan::default();
+        plan.model.correlation.tau_minutes = Some(30.0);
+        let (ds, _) = simulate(&plan);
+        let net = ds.to_network_with(Engine::Blocked, |_, _| {}).unwrap();
+        let s = net.solution();
+        let before = s.blocks.as_ref().unwrap();
+        let (&key, g) = before
+            .groups
+            .iter()
+            .filter(|(_, g)| g.stations.len() >= 3)
+            .min_by_key(|(key, _)| **key)
+            .expect("a group of several stations");
+        let moved = g.stations[1];
+        let mut b = before.clone();
+        let mut undo = Undo {
+            junctions: b.junctions.params.len(),
+            global_of: b.global_of.len(),
+            removed: Vec::new(),
+            added: Vec::new(),
+            places: Vec::new(),
+        };
+        b.split(key, &[1], &s.params, &s.x, &mut undo).unwrap();
+        assert!(matches!(b.place[moved], Place::Junction(_)));
+        let u = s.params.len();
+        for i in (0..u).step_by(3) {
+            for j in (0..u).step_by(2) {
+                let (was, is) = (before.cofactor(i, j), b.cofactor(i, j));
+                let scale = (before.cofactor(i, i) * before.cofactor(j, j)).sqrt();
+                // The same cofactor through another ordering: rounding of
+                // sums over the junctions and the group (1e-10 relative).
+                assert!(
+                    (was - is).abs() <= 1e-10 * scale,
+                    "Q[{i}, {j}]: {was} against {is}"
+                );
+            }
+        }
+        b.restore(undo);
+        assert!(fingerprint(&b) == fingerprint(before));
+    }
+}
