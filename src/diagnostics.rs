@@ -149,23 +149,27 @@ pub fn helmert_fit(points: &[FitPoint]) -> Option<HelmertFit> {
 }
 
 /// Check points of a network as Helmert fit points, in local metres about
-/// the first one.
-pub fn check_fit_points(net: &Network, points: &[crate::views::CheckPoint]) -> Vec<FitPoint> {
+/// the first one: each given as its station and its published minus
+/// adjusted north and east, metres (the check point view's fields).
+pub fn check_fit_points<'a>(
+    net: &Network,
+    points: impl IntoIterator<Item = (&'a str, f64, f64)>,
+) -> Vec<FitPoint> {
     let s = net.solution();
     let mut origin = None;
     points
-        .iter()
-        .filter_map(|p| {
-            let i = s.params().station(&p.station)?;
+        .into_iter()
+        .filter_map(|(station, d_north_m, d_east_m)| {
+            let i = s.params().station(station)?;
             let (lat, lon) = (s.value(i), s.value(i + 1));
             let (lat0, lon0) = *origin.get_or_insert((lat, lon));
             let (north, east) = metres_per_arcsec(lat0 / 3600.0);
             Some(FitPoint {
-                station: p.station.clone(),
+                station: station.into(),
                 north_m: (lat - lat0) * north,
                 east_m: (lon - lon0) * east,
-                d_north_m: p.d_north_m,
-                d_east_m: p.d_east_m,
+                d_north_m,
+                d_east_m,
             })
         })
         .collect()

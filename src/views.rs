@@ -789,7 +789,10 @@ pub fn checkpoints(net: &Network) -> CheckPoints {
         rms_after_mean_north_m: Some(rms(&n0)),
         rms_after_mean_east_m: Some(rms(&e0)),
         helmert: crate::diagnostics::helmert_fit(&crate::diagnostics::check_fit_points(
-            net, &points,
+            net,
+            points
+                .iter()
+                .map(|p| (p.station.as_str(), p.d_north_m, p.d_east_m)),
         )),
         points,
     }

@@ -115,7 +115,12 @@ fn the_helmert_fit_recovers_a_transformation_applied_to_the_check_points() {
     let mut net = ds.to_network(|_, _| {}).unwrap();
     let (tn, te, rot_arcsec, scale_ppm) = (1.5, -0.8, 3.0, 12.0);
     let points = views::checkpoints(&net).points;
-    let frame = check_fit_points(&net, &points);
+    let frame = check_fit_points(
+        &net,
+        points
+            .iter()
+            .map(|p| (p.station.as_str(), p.d_north_m, p.d_east_m)),
+    );
     let (cn, ce) = (
         frame.iter().map(|p| p.north_m).sum::<f64>() / frame.len() as f64,
         frame.iter().map(|p| p.east_m).sum::<f64>() / frame.len() as f64,
