@@ -19,6 +19,7 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
+use std::collections::HashSet;
 
 /// A blunder added to one observation.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -291,31 +292,114 @@ fn distance_km(a: TruePosition, b: TruePosition) -> f64 {
 /// assert_eq!(truth.traverses.len(), 12);
 /// ```
 pub fn simulate(plan: &SurveyPlan) -> (Dataset, Truth) {
+    // One generator, drawn from in this order (constraints, check points,
+    // runs), so that a seed gives the same survey as it always has.
     let mut rng = ChaCha8Rng::seed_from_u64(plan.seed);
-    let (lat0, lat1) = plan.lat_range;
-    let (lon0, lon1) = plan.lon_range;
-    let ns = plan.ns_routes.max(1);
-    let ew = plan.ew_routes.max(1);
-    let route_lon = |i: usize| lon0 + (i as f64 + 0.5) * (lon1 - lon0) / ns as f64;
-    let route_lat = |j: usize| lat0 + (j as f64 + 0.5) * (lat1 - lat0) / ew as f64;
+    let grid = Grid::lay(plan);
+    let (mut control, constraint_set) = constraints(plan, &grid, &mut rng);
+    let (checks, control_errors) = check_points(plan, &grid, &mut rng);
+    control.extend(checks);
+    let (traverses, true_params) = runs(plan, &grid, &constraint_set, &mut rng);
+    let dataset = Dataset {
+        network: plan.network.clone(),
+        config: DatasetConfig { model: plan.model },
+        control,
+        traverses,
+    };
+    let truth = Truth {
+        plan: plan.clone(),
+        stations: grid.stations,
+        traverses: true_params,
+        blunders: plan.blunders.clone(),
+        control_errors,
+    };
+    (dataset, truth)
+}
 
-    let mut stations: BTreeMap<String, TruePosition> = BTreeMap::new();
-    let mut peripheral = Vec::new();
-    let mut crossings = Vec::new();
-    let mut routes = Vec::new();
-    let k = plan.between;
-    // Stations along a line of `nodes` (fixed positions), with `k` between each pair.
-    let lay = |prefix: &str,
-               nodes: &[(String, TruePosition)],
-               stations: &mut BTreeMap<String, TruePosition>| {
+/// The routes of a plan and their stations' true positions.
+struct Grid {
+    /// Every station's true position.
+    stations: BTreeMap<String, TruePosition>,
+    /// The routes' end points, in route order (south and north, west and east).
+    peripheral: Vec<String>,
+    /// The crossings of north-south and east-west routes, sorted.
+    crossings: Vec<String>,
+    /// North-south routes, then east-west ones.
+    routes: Vec<Route>,
+}
+
+impl Grid {
+    /// North-south routes at evenly spaced longitudes, east-west ones at
+    /// evenly spaced latitudes, each from one edge of the area to the other
+    /// through every crossing, with `plan.between` stations between nodes.
+    fn lay(plan: &SurveyPlan) -> Self {
+        let (lat0, lat1) = plan.lat_range;
+        let (lon0, lon1) = plan.lon_range;
+        let ns = plan.ns_routes.max(1);
+        let ew = plan.ew_routes.max(1);
+        let route_lon = |i: usize| lon0 + (i as f64 + 0.5) * (lon1 - lon0) / ns as f64;
+        let route_lat = |j: usize| lat0 + (j as f64 + 0.5) * (lat1 - lat0) / ew as f64;
+        let at = |lat: f64, lon: f64| TruePosition { lat, lon };
+        let mut grid = Self {
+            stations: BTreeMap::new(),
+            peripheral: Vec::new(),
+            crossings: Vec::new(),
+            routes: Vec::new(),
+        };
+        for i in 0..ns {
+            let lon = route_lon(i);
+            let mut nodes = vec![(format!("PS{i:02}"), at(lat0, lon))];
+            nodes.extend((0..ew).map(|j| (format!("X{i:02}{j:02}"), at(route_lat(j), lon))));
+            nodes.push((format!("PN{i:02}"), at(lat1, lon)));
+            grid.route(
+                format!("NS{i:02}"),
+                Direction::NS,
+                &format!("N{i:02}"),
+                &nodes,
+                plan.between,
+            );
+        }
+        for j in 0..ew {
+            let lat = route_lat(j);
+            let mut nodes = vec![(format!("PW{j:02}"), at(lat, lon0))];
+            for i in 0..ns {
+                let id = format!("X{i:02}{j:02}");
+                nodes.push((id.clone(), at(lat, route_lon(i))));
+                grid.crossings.push(id);
+            }
+            nodes.push((format!("PE{j:02}"), at(lat, lon1)));
+            grid.route(
+                format!("EW{j:02}"),
+                Direction::EW,
+                &format!("E{j:02}"),
+                &nodes,
+                plan.between,
+            );
+        }
+        grid.crossings.sort();
+        grid
+    }
+
+    /// Adds a route through `nodes` (fixed positions) with `between`
+    /// stations evenly between each pair, named `{prefix}-{node}{k}`.
+    fn route(
+        &mut self,
+        id: String,
+        direction: Direction,
+        prefix: &str,
+        nodes: &[(String, TruePosition)],
+        between: usize,
+    ) {
+        self.peripheral.push(nodes[0].0.clone());
+        self.peripheral.push(nodes[nodes.len() - 1].0.clone());
         let mut ids = Vec::new();
-        for (n, (id, pos)) in nodes.iter().enumerate() {
+        for (n, (node, pos)) in nodes.iter().enumerate() {
             if n > 0 {
                 let prev = nodes[n - 1].1;
-                for b in 1..=k {
-                    let f = b as f64 / (k + 1) as f64;
+                for b in 1..=between {
+                    let f = b as f64 / (between + 1) as f64;
                     let sid = format!("{prefix}-{n:02}{b}");
-                    stations.insert(
+                    self.stations.insert(
                         sid.clone(),
                         TruePosition {
                             lat: prev.lat + f * (pos.lat - prev.lat),
@@ -325,201 +409,145 @@ pub fn simulate(plan: &SurveyPlan) -> (Dataset, Truth) {
                     ids.push(sid);
                 }
             }
-            stations.insert(id.clone(), *pos);
-            ids.push(id.clone());
+            self.stations.insert(node.clone(), *pos);
+            ids.push(node.clone());
         }
-        ids
-    };
-    for i in 0..ns {
-        let lon = route_lon(i);
-        let mut nodes = vec![(format!("PS{i:02}"), TruePosition { lat: lat0, lon })];
-        for j in 0..ew {
-            nodes.push((
-                format!("X{i:02}{j:02}"),
-                TruePosition {
-                    lat: route_lat(j),
-                    lon,
-                },
-            ));
-        }
-        nodes.push((format!("PN{i:02}"), TruePosition { lat: lat1, lon }));
-        peripheral.push(nodes[0].0.clone());
-        peripheral.push(nodes[nodes.len() - 1].0.clone());
-        let ids = lay(&format!("N{i:02}"), &nodes, &mut stations);
-        routes.push(Route {
-            id: format!("NS{i:02}"),
-            direction: Direction::NS,
+        self.routes.push(Route {
+            id,
+            direction,
             stations: ids,
         });
     }
-    for j in 0..ew {
-        let lat = route_lat(j);
-        let mut nodes = vec![(format!("PW{j:02}"), TruePosition { lat, lon: lon0 })];
-        for i in 0..ns {
-            let id = format!("X{i:02}{j:02}");
-            nodes.push((
-                id.clone(),
-                TruePosition {
-                    lat,
-                    lon: route_lon(i),
-                },
-            ));
-            crossings.push(id);
-        }
-        nodes.push((format!("PE{j:02}"), TruePosition { lat, lon: lon1 }));
-        peripheral.push(nodes[0].0.clone());
-        peripheral.push(nodes[nodes.len() - 1].0.clone());
-        let ids = lay(&format!("E{j:02}"), &nodes, &mut stations);
-        routes.push(Route {
-            id: format!("EW{j:02}"),
-            direction: Direction::EW,
-            stations: ids,
-        });
-    }
-    crossings.sort();
+}
 
-    // Control: constraints on peripheral points, check points on crossings.
-    let model = plan.model;
+/// Constraints on the first and every `constraint_every`-th peripheral
+/// point, published with the control sigma's noise; and the set of their
+/// stations (the origins that count as control).
+fn constraints(
+    plan: &SurveyPlan,
+    grid: &Grid,
+    rng: &mut ChaCha8Rng,
+) -> (Vec<ControlRecord>, HashSet<String>) {
     let mut control = Vec::new();
-    let mut constraint_set = std::collections::HashSet::new();
-    for (n, id) in peripheral.iter().enumerate() {
+    let mut set = HashSet::new();
+    for (n, id) in grid.peripheral.iter().enumerate() {
         if n == 0 || (plan.constraint_every > 0 && n % plan.constraint_every == 0) {
-            let t = stations[id];
-            let s = model.control_sigma_arcsec;
+            let t = grid.stations[id];
+            let s = plan.model.control_sigma_arcsec;
             control.push(ControlRecord {
                 station: id.clone(),
-                lat: t.lat + s * normal(&mut rng) / 3600.0,
-                lon: t.lon + s * normal(&mut rng) / 3600.0,
+                lat: t.lat + s * normal(rng) / 3600.0,
+                lon: t.lon + s * normal(rng) / 3600.0,
                 sigma_arcsec: Some(s),
                 sigma_lat_arcsec: None,
                 sigma_lon_arcsec: None,
                 role: ControlRole::Constraint,
             });
-            constraint_set.insert(id.clone());
+            set.insert(id.clone());
         }
     }
-    let mid_lat = 0.5 * (lat0 + lat1);
-    let mut control_errors = Vec::new();
-    if plan.check_every > 0 {
-        for (n, id) in crossings.iter().enumerate() {
-            if n % plan.check_every != 0 {
-                continue;
-            }
-            let t = stations[id];
-            let (mut dn, mut de) = (0.0, 0.0);
-            for rule in &plan.control_errors {
-                match rule {
-                    ControlErrorRule::SouthernChecks {
-                        d_north_m,
-                        d_east_m,
-                    } if t.lat < mid_lat => {
-                        dn = *d_north_m;
-                        de = *d_east_m;
-                    }
-                    ControlErrorRule::Station(e) if e.station == *id => {
-                        dn = e.d_north_m;
-                        de = e.d_east_m;
-                    }
-                    _ => {}
+    (control, set)
+}
+
+/// Check points on every `check_every`-th crossing, published with their
+/// noise and the plan's control errors; and the errors applied.
+fn check_points(
+    plan: &SurveyPlan,
+    grid: &Grid,
+    rng: &mut ChaCha8Rng,
+) -> (Vec<ControlRecord>, Vec<ControlError>) {
+    let mut control = Vec::new();
+    let mut errors = Vec::new();
+    if plan.check_every == 0 {
+        return (control, errors);
+    }
+    let mid_lat = 0.5 * (plan.lat_range.0 + plan.lat_range.1);
+    for id in grid.crossings.iter().step_by(plan.check_every) {
+        let t = grid.stations[id];
+        let (mut dn, mut de) = (0.0, 0.0);
+        for rule in &plan.control_errors {
+            match rule {
+                ControlErrorRule::SouthernChecks {
+                    d_north_m,
+                    d_east_m,
+                } if t.lat < mid_lat => {
+                    dn = *d_north_m;
+                    de = *d_east_m;
                 }
+                ControlErrorRule::Station(e) if e.station == *id => {
+                    dn = e.d_north_m;
+                    de = e.d_east_m;
+                }
+                _ => {}
             }
-            let (north, east) = metres_per_arcsec(t.lat);
-            let noise_n = plan.check_noise_m * normal(&mut rng);
-            let noise_e = plan.check_noise_m * normal(&mut rng);
-            if dn != 0.0 || de != 0.0 {
-                control_errors.push(ControlError {
-                    station: id.clone(),
-                    d_north_m: dn,
-                    d_east_m: de,
-                });
-            }
-            control.push(ControlRecord {
+        }
+        let (north, east) = metres_per_arcsec(t.lat);
+        let noise_n = plan.check_noise_m * normal(rng);
+        let noise_e = plan.check_noise_m * normal(rng);
+        if dn != 0.0 || de != 0.0 {
+            errors.push(ControlError {
                 station: id.clone(),
-                lat: t.lat + (dn + noise_n) / north / 3600.0,
-                lon: t.lon + (de + noise_e) / east / 3600.0,
-                sigma_arcsec: None,
-                sigma_lat_arcsec: None,
-                sigma_lon_arcsec: None,
-                role: ControlRole::Check,
+                d_north_m: dn,
+                d_east_m: de,
             });
         }
+        control.push(ControlRecord {
+            station: id.clone(),
+            lat: t.lat + (dn + noise_n) / north / 3600.0,
+            lon: t.lon + (de + noise_e) / east / 3600.0,
+            sigma_arcsec: None,
+            sigma_lat_arcsec: None,
+            sigma_lon_arcsec: None,
+            role: ControlRole::Check,
+        });
     }
+    (control, errors)
+}
 
-    // Runs: direct, then reverse, each after the previous one.
-    let start: DateTime<Utc> = DateTime::parse_from_rfc3339("1980-06-10T14:00:00Z")
+/// Every route run direct (and reverse, if the plan says so), each run
+/// after the previous one with half an hour between; with each run's true
+/// system parameters.
+fn runs(
+    plan: &SurveyPlan,
+    grid: &Grid,
+    constraint_set: &HashSet<String>,
+    rng: &mut ChaCha8Rng,
+) -> (Vec<TraverseInput>, BTreeMap<String, TrueSystemParameters>) {
+    let mut clock: DateTime<Utc> = DateTime::parse_from_rfc3339("1980-06-10T14:00:00Z")
         .expect("fixed start time")
         .with_timezone(&Utc);
-    let mut clock = start;
     let mut traverses = Vec::new();
     let mut true_params = BTreeMap::new();
-    let omega = model.schuler_omega_per_s();
-    for route in &routes {
-        let runs: Vec<(String, Vec<String>)> = if plan.reverse {
+    for route in &grid.routes {
+        let mut runs = vec![(format!("{}-D", route.id), route.stations.clone())];
+        if plan.reverse {
             let mut rev = route.stations.clone();
             rev.reverse();
-            vec![
-                (format!("{}-D", route.id), route.stations.clone()),
-                (format!("{}-R", route.id), rev),
-            ]
-        } else {
-            vec![(format!("{}-D", route.id), route.stations.clone())]
-        };
+            runs.push((format!("{}-R", route.id), rev));
+        }
         for (id, seq) in runs {
+            let m = &plan.model.prior_sigma;
             let p = TrueSystemParameters {
-                scale_lat: model.prior_sigma.scale * normal(&mut rng),
-                scale_lon: model.prior_sigma.scale * normal(&mut rng),
-                misalignment_n: model.prior_sigma.misalignment * normal(&mut rng),
-                misalignment_e: model.prior_sigma.misalignment * normal(&mut rng),
-                schuler_amplitude_arcsec: model.prior_sigma.schuler_amplitude_arcsec
-                    * normal(&mut rng),
+                scale_lat: m.scale * normal(rng),
+                scale_lon: m.scale * normal(rng),
+                misalignment_n: m.misalignment * normal(rng),
+                misalignment_e: m.misalignment * normal(rng),
+                schuler_amplitude_arcsec: m.schuler_amplitude_arcsec * normal(rng),
             };
-            true_params.insert(id.clone(), p);
             let origin = if constraint_set.contains(&seq[0]) {
                 Origin::Control
             } else {
                 Origin::Smoothed
             };
-            let s0 = stations[&seq[0]];
-            let mut noise = Noise::new(&model, route.direction, origin);
-            let mut elapsed = 0.0_f64;
-            let mut points = Vec::new();
-            for (n, sid) in seq.iter().enumerate() {
-                let pos = stations[sid];
-                if n > 0 {
-                    let hours = distance_km(stations[&seq[n - 1]], pos) / plan.speed_kmh;
-                    let zupts = (hours * 60.0 / plan.zupt_interval_min).floor();
-                    elapsed +=
-                        (hours * 3600.0 + zupts * plan.zupt_stop_s + plan.station_stop_s).round();
-                }
-                let [e_lat, e_lon] = noise.draw(&mut rng, elapsed);
-                let dphi = (pos.lat - s0.lat) * 3600.0;
-                let dlam = (pos.lon - s0.lon) * 3600.0;
-                let mut lat =
-                    pos.lat * 3600.0 + p.scale_lat * dphi + p.misalignment_n * dlam + e_lat;
-                let mut lon = pos.lon * 3600.0
-                    + p.scale_lon * dlam
-                    + p.misalignment_e * dphi
-                    + p.schuler_amplitude_arcsec * (omega * elapsed).sin()
-                    + e_lon;
-                let (north, east) = metres_per_arcsec(pos.lat);
-                for b in plan
-                    .blunders
-                    .iter()
-                    .filter(|b| b.traverse == id && b.point == n)
-                {
-                    match b.component {
-                        Component::Lat => lat += b.metres / north,
-                        Component::Lon => lon += b.metres / east,
-                    }
-                }
-                points.push(PointInput {
-                    station: sid.clone(),
-                    time: (clock + Duration::seconds(elapsed as i64))
-                        .to_rfc3339_opts(chrono::SecondsFormat::Secs, true),
-                    lat: lat / 3600.0,
-                    lon: lon / 3600.0,
-                });
-            }
+            let run = Run {
+                id: &id,
+                direction: route.direction,
+                origin,
+                truth: &p,
+                start: clock,
+            };
+            let (points, elapsed) = run.observe(plan, grid, &seq, rng);
+            true_params.insert(id.clone(), p);
             clock += Duration::seconds(elapsed as i64 + 1800);
             traverses.push(TraverseInput {
                 id,
@@ -529,20 +557,76 @@ pub fn simulate(plan: &SurveyPlan) -> (Dataset, Truth) {
             });
         }
     }
-    let dataset = Dataset {
-        network: plan.network.clone(),
-        config: DatasetConfig { model },
-        control,
-        traverses,
-    };
-    let truth = Truth {
-        plan: plan.clone(),
-        stations,
-        traverses: true_params,
-        blunders: plan.blunders.clone(),
-        control_errors,
-    };
-    (dataset, truth)
+    (traverses, true_params)
+}
+
+/// One run of a route, as it is observed.
+struct Run<'a> {
+    id: &'a str,
+    direction: Direction,
+    origin: Origin,
+    /// Its true system parameters.
+    truth: &'a TrueSystemParameters,
+    /// The time of its first point.
+    start: DateTime<Utc>,
+}
+
+impl Run<'_> {
+    /// The observed points of the run through `seq` (travel at the plan's
+    /// speed with ZUPT and station stops, the paper's systematic errors,
+    /// the noise of the model, the plan's blunders), and the seconds from
+    /// its first point to its last.
+    fn observe(
+        &self,
+        plan: &SurveyPlan,
+        grid: &Grid,
+        seq: &[String],
+        rng: &mut ChaCha8Rng,
+    ) -> (Vec<PointInput>, f64) {
+        let p = self.truth;
+        let omega = plan.model.schuler_omega_per_s();
+        let s0 = grid.stations[&seq[0]];
+        let mut noise = Noise::new(&plan.model, self.direction, self.origin);
+        let mut elapsed = 0.0_f64;
+        let mut points = Vec::new();
+        for (n, sid) in seq.iter().enumerate() {
+            let pos = grid.stations[sid];
+            if n > 0 {
+                let hours = distance_km(grid.stations[&seq[n - 1]], pos) / plan.speed_kmh;
+                let zupts = (hours * 60.0 / plan.zupt_interval_min).floor();
+                elapsed +=
+                    (hours * 3600.0 + zupts * plan.zupt_stop_s + plan.station_stop_s).round();
+            }
+            let [e_lat, e_lon] = noise.draw(rng, elapsed);
+            let dphi = (pos.lat - s0.lat) * 3600.0;
+            let dlam = (pos.lon - s0.lon) * 3600.0;
+            let mut lat = pos.lat * 3600.0 + p.scale_lat * dphi + p.misalignment_n * dlam + e_lat;
+            let mut lon = pos.lon * 3600.0
+                + p.scale_lon * dlam
+                + p.misalignment_e * dphi
+                + p.schuler_amplitude_arcsec * (omega * elapsed).sin()
+                + e_lon;
+            let (north, east) = metres_per_arcsec(pos.lat);
+            for b in plan
+                .blunders
+                .iter()
+                .filter(|b| b.traverse == self.id && b.point == n)
+            {
+                match b.component {
+                    Component::Lat => lat += b.metres / north,
+                    Component::Lon => lon += b.metres / east,
+                }
+            }
+            points.push(PointInput {
+                station: sid.clone(),
+                time: (self.start + Duration::seconds(elapsed as i64))
+                    .to_rfc3339_opts(chrono::SecondsFormat::Secs, true),
+                lat: lat / 3600.0,
+                lon: lon / 3600.0,
+            });
+        }
+        (points, elapsed)
+    }
 }
 
 #[cfg(test)]
