@@ -473,16 +473,37 @@ impl Solution {
 
     /// Steps 4 to 6 of DESIGN.md section 5 on an eliminated block.
     fn commit(&mut self, block: Block, context: &str) -> Result<Absorbed> {
-        let u_old = self.x.len();
         let Block {
             touched,
             new,
             bottom,
         } = block;
+        let r = bottom.nrows();
+        // Step 4: gain-form update of the old parameters with the bottom block.
+        let (increment, d_o) = self.update_old(&touched, &bottom, context)?;
+        // Step 5: append the new parameters from the top block.
+        if let Some((r_n, top)) = new {
+            self.append_new(&touched, &d_o, &r_n, &top);
+        }
+        self.vtpv += increment;
+        Ok(Absorbed {
+            vtpv: increment,
+            dof: r,
+        })
+    }
+
+    /// Step 4 of DESIGN.md section 5: the gain-form update of x and Q with
+    /// the bottom block `[C | l_b]` on the `touched` old parameters. Returns
+    /// the v'Pv increment and the corrections of the old parameters.
+    fn update_old(
+        &mut self,
+        touched: &[usize],
+        bottom: &Mat<f64>,
+        context: &str,
+    ) -> Result<(f64, Vec<f64>)> {
+        let u_old = self.x.len();
         let t = touched.len();
         let r = bottom.nrows();
-
-        // Step 4: gain-form update of the old parameters with the bottom block.
         let mut increment = 0.0;
         let mut d_o = vec![0.0; u_old];
         if r > 0 {
@@ -491,7 +512,7 @@ impl Solution {
             if t == 0 {
                 increment = l_b.squared_norm_l2();
             } else {
-                let q_t = self.gather_rows(&touched); // t x u_old
+                let q_t = self.gather_rows(touched); // t x u_old
                 let flops = 2.0 * (r * t * u_old) as f64;
                 let mut g = Mat::<f64>::zeros(r, u_old); // C Q
                 matmul(
@@ -549,65 +570,65 @@ impl Solution {
             }
         }
 
-        // Step 5: append the new parameters from the top block.
-        if let Some((r_n, top)) = new {
-            let p = r_n.nrows();
-            let b = top.subcols(0, t);
-            let d_t: Vec<f64> = touched.iter().map(|&i| d_o[i]).collect();
-            let d_n = new_corrections(&r_n, &top, &d_t);
-            let q_t = self.gather_rows(&touched); // updated Q_oo rows, t x u_old
-            // Q_no = -R^-1 B Q_oo(T, :)
-            let mut q_no = Mat::<f64>::zeros(p, u_old);
-            matmul(
-                q_no.as_mut(),
-                Accum::Replace,
-                b,
-                q_t.as_ref(),
-                -1.0,
-                par_for((2 * p * t * u_old) as f64),
-            );
-            solve_upper_triangular_in_place(
-                r_n.as_ref(),
-                q_no.as_mut(),
-                par_for((p * p * u_old) as f64),
-            );
-            // Q_nn = R^-1 (I + B Q_TT B') R^-T
-            let mut q_tt = Mat::<f64>::zeros(t, t);
-            for (k, &i) in touched.iter().enumerate() {
-                q_tt.col_mut(k).copy_from(q_t.col(i));
-            }
-            let bq = b * &q_tt;
-            let mut s = Mat::<f64>::identity(p, p);
-            matmul(
-                s.as_mut(),
-                Accum::Add,
-                bq.as_ref(),
-                b.transpose(),
-                1.0,
-                Par::Seq,
-            );
-            solve_upper_triangular_in_place(r_n.as_ref(), s.as_mut(), Par::Seq);
-            let mut q_nn = s.transpose().to_owned();
-            solve_upper_triangular_in_place(r_n.as_ref(), q_nn.as_mut(), Par::Seq);
-            self.grow(u_old + p);
-            for col in 0..u_old {
-                for row in 0..p {
-                    self.q[(u_old + row, col)] = q_no[(row, col)];
-                }
-            }
-            for col in 0..p {
-                for row in col..p {
-                    self.q[(u_old + row, u_old + col)] =
-                        0.5 * (q_nn[(row, col)] + q_nn[(col, row)]);
-                }
-            }
-            self.x[u_old..u_old + p].copy_from_slice(&d_n);
+        Ok((increment, d_o))
+    }
+
+    /// Step 5 of DESIGN.md section 5: appends the new parameters from the
+    /// top block `[B | l_t]` and `R_n`, given the old parameters' corrections
+    /// `d_o` (Q already updated).
+    fn append_new(&mut self, touched: &[usize], d_o: &[f64], r_n: &Mat<f64>, top: &Mat<f64>) {
+        let u_old = self.x.len();
+        let t = touched.len();
+        let p = r_n.nrows();
+        let b = top.subcols(0, t);
+        let d_t: Vec<f64> = touched.iter().map(|&i| d_o[i]).collect();
+        let d_n = new_corrections(r_n, top, &d_t);
+        let q_t = self.gather_rows(touched); // updated Q_oo rows, t x u_old
+        // Q_no = -R^-1 B Q_oo(T, :)
+        let mut q_no = Mat::<f64>::zeros(p, u_old);
+        matmul(
+            q_no.as_mut(),
+            Accum::Replace,
+            b,
+            q_t.as_ref(),
+            -1.0,
+            par_for((2 * p * t * u_old) as f64),
+        );
+        solve_upper_triangular_in_place(
+            r_n.as_ref(),
+            q_no.as_mut(),
+            par_for((p * p * u_old) as f64),
+        );
+        // Q_nn = R^-1 (I + B Q_TT B') R^-T
+        let mut q_tt = Mat::<f64>::zeros(t, t);
+        for (k, &i) in touched.iter().enumerate() {
+            q_tt.col_mut(k).copy_from(q_t.col(i));
         }
-        self.vtpv += increment;
-        Ok(Absorbed {
-            vtpv: increment,
-            dof: r,
-        })
+        let bq = b * &q_tt;
+        let mut s = Mat::<f64>::identity(p, p);
+        matmul(
+            s.as_mut(),
+            Accum::Add,
+            bq.as_ref(),
+            b.transpose(),
+            1.0,
+            Par::Seq,
+        );
+        solve_upper_triangular_in_place(r_n.as_ref(), s.as_mut(), Par::Seq);
+        let mut q_nn = s.transpose().to_owned();
+        solve_upper_triangular_in_place(r_n.as_ref(), q_nn.as_mut(), Par::Seq);
+        self.grow(u_old + p);
+        for col in 0..u_old {
+            for row in 0..p {
+                self.q[(u_old + row, col)] = q_no[(row, col)];
+            }
+        }
+        for col in 0..p {
+            for row in col..p {
+                self.q[(u_old + row, u_old + col)] = 0.5 * (q_nn[(row, col)] + q_nn[(col, row)]);
+            }
+        }
+        self.x[u_old..u_old + p].copy_from_slice(&d_n);
     }
 
     /// Rows `idx` of the full symmetric Q, gathered from its lower triangle.
