@@ -304,7 +304,7 @@ fn auto_turns_blocked_with_correlation_and_keeps_the_solution() {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 96, .. ProptestConfig::default() })]
+    #![proptest_config(ProptestConfig { cases: 256, .. ProptestConfig::default() })]
 
     /// Random area surveys (direct and reverse or direct only), random
     /// correlation time, random order, constraints early or late, random
