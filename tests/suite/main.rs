@@ -7,7 +7,7 @@
 //!
 //! - The numerical core against independent references: `small_network`
 //!   (the paper's equations written out again), `sequential_vs_batch` and
-//!   `engines` (property tests; their regression seeds are the
+//!   `engines` and `correlated_blocked` (property tests; their regression seeds are the
 //!   `.proptest-regressions` files beside them), `network_changes`,
 //!   `degenerate`, `truth_recovery`, `manitoba`, `diagnostics`.
 //! - The service in process, over real HTTP (`common::TestApp`):
@@ -24,6 +24,7 @@ mod common;
 mod bad_input;
 mod cli;
 mod concurrency;
+mod correlated_blocked;
 mod crash;
 mod csv_in;
 mod dashboard;

@@ -8,9 +8,8 @@
 //! (cofactors, station blocks, `Q g`, quadratic forms, the snapshot form)
 //! against its definition.
 
-mod common;
-
-use common::{assert_resolved_matches_batch, assert_sequential_matches_batch};
+use crate::common;
+use crate::common::{assert_resolved_matches_batch, assert_sequential_matches_batch};
 use isnet::codec::{Reader, Writer};
 use isnet::correlation::weighted_traverse_rows;
 use isnet::dataset::Dataset;
@@ -304,7 +303,13 @@ fn auto_turns_blocked_with_correlation_and_keeps_the_solution() {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 256, .. ProptestConfig::default() })]
+    #![proptest_config(ProptestConfig {
+        cases: 256,
+        failure_persistence: Some(Box::new(
+            proptest::test_runner::FileFailurePersistence::WithSource("proptest-regressions"),
+        )),
+        .. ProptestConfig::default()
+    })]
 
     /// Random area surveys (direct and reverse or direct only), random
     /// correlation time, random order, constraints early or late, random
@@ -328,7 +333,7 @@ proptest! {
 /// normal matrix), for [`measure_per_post_cost`]; without GTSAM it runs
 /// SuperLU only.
 #[allow(dead_code)]
-#[path = "../benches/ingest/peers.rs"]
+#[path = "../../benches/ingest/peers.rs"]
 mod peers;
 
 /// Writes the normal matrix N = A'PA + P2 of `items` at the solution `at`
@@ -425,7 +430,7 @@ fn peak_rss_mib() -> f64 {
 /// `ISNET_MEASURE_MODELS` (default `diagonal,correlated`)
 /// picks the surveys, `ISNET_MEASURE_TAU` the correlation time (default 30
 /// minutes), `ISNET_BENCH_PYTHON` a Python with SciPy for SuperLU (none:
-/// not run). Run: `cargo test --release --test correlated_blocked -- \
+/// not run). Run: `cargo test --release --test suite correlated_blocked -- \
 /// --ignored --nocapture measure`.
 #[test]
 #[ignore = "a measurement that prints, run by hand"]
