@@ -8,7 +8,7 @@
 use crate::correlation::weighted_traverse_rows;
 use crate::error::{AdjustmentError, Result};
 use crate::model::{ControlPoint, ModelConfig, Traverse};
-use crate::observation::{ObservationRow, constraint_rows, system_prior_rows};
+use crate::observation::{ObservationRow, constraint_rows, system_prior_rows, traverse_rows};
 use crate::params::ParameterSet;
 use crate::solution::Solution;
 use faer::linalg::solvers::{DenseSolveCore, Solve};
@@ -115,13 +115,30 @@ pub fn item_rows(
     params: &ParameterSet,
     value: impl Fn(usize) -> f64 + Copy,
 ) -> Result<(Vec<ObservationRow>, usize, usize)> {
+    item_rows_as(model, item, params, value, true)
+}
+
+/// [`item_rows`], with the traverse rows whitened (as the engines take
+/// them) or as the observation equations give them (`whiten` false: each
+/// row one observation, for [`crate::correlation::weighted_misclosures`]).
+pub fn item_rows_as(
+    model: &ModelConfig,
+    item: &Observed<'_>,
+    params: &ParameterSet,
+    value: impl Fn(usize) -> f64 + Copy,
+    whiten: bool,
+) -> Result<(Vec<ObservationRow>, usize, usize)> {
     Ok(match item {
         Observed::Constraint(c) => {
             let i = params.station(&c.station).expect("constrained station");
             (constraint_rows(c, i, value).to_vec(), 0, 2)
         }
         Observed::Traverse(t) => {
-            let mut rows = weighted_traverse_rows(model, t, params, value)?;
+            let mut rows = if whiten {
+                weighted_traverse_rows(model, t, params, value)?
+            } else {
+                traverse_rows(model, t, params, value)
+            };
             let n1 = rows.len();
             rows.extend(system_prior_rows(
                 model,

@@ -29,8 +29,11 @@ use crate::error::{AdjustmentError, Result};
 use crate::model::{ModelConfig, Traverse};
 use crate::observation::{ObservationRow, traverse_rows};
 use crate::params::{Component, ParameterSet};
-use faer::linalg::triangular_solve::solve_lower_triangular_in_place;
+use faer::linalg::triangular_solve::{
+    solve_lower_triangular_in_place, solve_upper_triangular_in_place,
+};
 use faer::{Mat, Par, Side};
+use std::sync::Arc;
 
 /// The covariance of one component of a traverse, arcseconds squared: point
 /// by point, in the traverse's order. `tau_hours` is the correlation time.
@@ -98,6 +101,65 @@ pub fn weighted_traverse_rows(
     )
 }
 
+/// For each raw row of `traverse` (as [`crate::observation::traverse_rows`]
+/// builds them, followed by any rows of other observations, such as the
+/// system priors, which are uncorrelated), a weight and a misclosure whose
+/// product is `(P e)_i`: `(1/sigma_i^2, e_i)` for an uncorrelated row, as
+/// the diagonal model has always summed it, and `(1, (Sigma^-1 e)_i)`
+/// under the correlated model. Then `A' P e = sum_i a_i w_i e'_i` and
+/// `e' P e = sum_i w_i e'_i e_i` come from the raw rows: two triangular
+/// solves per component instead of whitening the whole design.
+pub fn weighted_misclosures(
+    model: &ModelConfig,
+    traverse: &Traverse,
+    rows: &[ObservationRow],
+) -> Result<Vec<(f64, f64)>> {
+    let mut out: Vec<(f64, f64)> = rows
+        .iter()
+        .map(|r| (1.0 / (r.sigma * r.sigma), r.misclosure))
+        .collect();
+    let Some(tau) = model.correlation.tau_hours() else {
+        return Ok(out);
+    };
+    let n = traverse.points.len();
+    let factors = factors(model, traverse, tau)?;
+    for (c, l) in factors.iter().enumerate() {
+        let mut e = Mat::from_fn(n, 1, |j, _| rows[2 * j + c].misclosure);
+        solve_lower_triangular_in_place(l.as_ref(), e.as_mut(), Par::Seq);
+        solve_upper_triangular_in_place(l.transpose(), e.as_mut(), Par::Seq);
+        for j in 0..n {
+            out[2 * j + c] = (1.0, e[(j, 0)]);
+        }
+    }
+    Ok(out)
+}
+
+/// The lower Cholesky factors of the traverse's latitude and longitude
+/// covariances at correlation time `tau` hours, from its cache when they
+/// were computed before for the same model terms.
+fn factors(model: &ModelConfig, traverse: &Traverse, tau: f64) -> Result<Arc<[Mat<f64>; 2]>> {
+    let (sigma_o, omega) = model.error_terms(traverse.direction, traverse.origin);
+    let key = [
+        tau.to_bits(),
+        sigma_o.to_bits(),
+        omega[0].to_bits(),
+        omega[1].to_bits(),
+    ];
+    if let Some(f) = traverse.covariance_factors.get(key) {
+        return Ok(f);
+    }
+    let lower = |component| {
+        cholesky(
+            &covariance(model, traverse, component, tau),
+            traverse,
+            component,
+        )
+    };
+    let f = Arc::new([lower(Component::Lat)?, lower(Component::Lon)?]);
+    traverse.covariance_factors.keep(key, Arc::clone(&f));
+    Ok(f)
+}
+
 /// The lower Cholesky factor `L` of a component's covariance.
 fn cholesky(sigma: &Mat<f64>, traverse: &Traverse, component: Component) -> Result<Mat<f64>> {
     let llt = sigma
@@ -125,11 +187,10 @@ pub fn whiten(
     let Some(tau) = model.correlation.tau_hours() else {
         return Ok(rows);
     };
-    for (c, component) in [Component::Lat, Component::Lon].into_iter().enumerate() {
-        let sigma = covariance(model, traverse, component, tau);
-        let l = cholesky(&sigma, traverse, component)?;
+    let factors = factors(model, traverse, tau)?;
+    for (c, l) in factors.iter().enumerate() {
         let block: Vec<&ObservationRow> = rows.iter().skip(c).step_by(2).collect();
-        let whitened = whiten_block(&block, &l);
+        let whitened = whiten_block(&block, l);
         for (k, row) in whitened.into_iter().enumerate() {
             rows[2 * k + c] = row;
         }
@@ -204,8 +265,11 @@ pub fn block_test(
         .correlation
         .tau_hours()
         .expect("block tests are for the correlated model");
-    let sigma = covariance(model, traverse, component, tau);
-    let l = cholesky(&sigma, traverse, component)?;
+    let factors = factors(model, traverse, tau)?;
+    let l = match component {
+        Component::Lat => &factors[0],
+        Component::Lon => &factors[1],
+    };
     let n = v.len();
     // P = Sigma^-1 = W' W with W = L^-1 (a triangular solve of the identity).
     let mut w = Mat::<f64>::identity(n, n);

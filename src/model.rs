@@ -462,6 +462,56 @@ pub struct Traverse {
     pub origin: Origin,
     /// Observed points in time order; `points[0]` is the initial station.
     pub points: Vec<TraversePoint>,
+    /// The Cholesky factors of its covariances under the correlated model
+    /// (DESIGN.md section 8), once computed: they depend on its times and
+    /// the model alone, and every relinearization step needs them.
+    #[serde(skip)]
+    pub covariance_factors: CovarianceCache,
+}
+
+/// A traverse's correlated covariance factors (latitude, longitude), kept
+/// with the model terms they were computed for (`crate::correlation`
+/// fills it). Never stored, and never part of what makes two traverses
+/// equal.
+#[derive(Clone, Default)]
+pub struct CovarianceCache(
+    std::sync::OnceLock<(CovarianceKey, std::sync::Arc<[faer::Mat<f64>; 2]>)>,
+);
+
+/// The model terms a traverse's covariance follows from: the bits of tau
+/// (hours), sigma_o and the two drift rates.
+pub type CovarianceKey = [u64; 4];
+
+impl CovarianceCache {
+    /// The factors computed for `key`, if they are here.
+    pub fn get(&self, key: CovarianceKey) -> Option<std::sync::Arc<[faer::Mat<f64>; 2]>> {
+        self.0
+            .get()
+            .filter(|(k, _)| *k == key)
+            .map(|(_, f)| std::sync::Arc::clone(f))
+    }
+
+    /// Keeps `factors` for `key` (a cache that already holds some keeps
+    /// those).
+    pub fn keep(&self, key: CovarianceKey, factors: std::sync::Arc<[faer::Mat<f64>; 2]>) {
+        let _ = self.0.set((key, factors));
+    }
+}
+
+impl PartialEq for CovarianceCache {
+    fn eq(&self, _: &Self) -> bool {
+        true
+    }
+}
+
+impl std::fmt::Debug for CovarianceCache {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(if self.0.get().is_some() {
+            "CovarianceCache(filled)"
+        } else {
+            "CovarianceCache(empty)"
+        })
+    }
 }
 
 fn parse_time(s: &str) -> std::result::Result<DateTime<FixedOffset>, String> {
@@ -545,6 +595,7 @@ impl Traverse {
             direction,
             origin,
             points,
+            covariance_factors: CovarianceCache::default(),
         })
     }
 

@@ -44,7 +44,8 @@
 //! `Q g`: O(u^2) in the dense form, O(u_J^2 + u) in the blocked one (see
 //! [`crate::blocked`]), against O(u^2 k) and O(u_J^2 k) for the update.
 
-use crate::batch::{Observed, item_rows};
+use crate::batch::{Observed, item_rows_as};
+use crate::correlation::weighted_misclosures;
 use crate::error::Result;
 use crate::geodesy::metres_per_arcsec;
 use crate::model::ModelConfig;
@@ -92,6 +93,10 @@ pub struct Relinearization {
     pub last_step_m: f64,
 }
 
+/// One item's raw rows with their weights and weighted misclosures
+/// ([`weighted_misclosures`]).
+type WeightedRows = (Vec<ObservationRow>, Vec<(f64, f64)>);
+
 impl Solution {
     /// Moves the estimate onto the batch solution of `items` (everything the
     /// solution holds, in order of entry) by Gauss-Newton steps with the
@@ -137,24 +142,40 @@ impl Solution {
             // depend on the thread count.
             let params = &self.params;
             let x_now = &x;
-            let rows: Result<Vec<Vec<ObservationRow>>> = items
+            let parts: Result<Vec<WeightedRows>> = items
                 .par_iter()
-                .map(|item| Ok(item_rows(model, item, params, |i| params.x0(i) + x_now[i])?.0))
+                .map(|item| {
+                    let value = |i: usize| params.x0(i) + x_now[i];
+                    let rows = item_rows_as(model, item, params, value, false)?.0;
+                    let weighted = match item {
+                        Observed::Traverse(t) => weighted_misclosures(model, t, &rows)?,
+                        Observed::Constraint(_) => rows
+                            .iter()
+                            .map(|r| (1.0 / (r.sigma * r.sigma), r.misclosure))
+                            .collect(),
+                    };
+                    Ok((rows, weighted))
+                })
                 .collect();
             // The rows' covariances depend on the times alone, and every
             // item's were factored when it was absorbed: they cannot fail
             // now, and if they did the estimate would stay where it is.
-            let Ok(rows) = rows else { break };
+            let Ok(parts) = parts else { break };
             let mut g = vec![0.0; u];
             let mut epe = 0.0;
-            for row in rows.iter().flatten() {
-                // Every row was absorbed, so its sigma is a positive number.
-                let w = 1.0 / (row.sigma * row.sigma);
-                epe += w * row.misclosure * row.misclosure;
-                for &(i, a) in &row.coefficients {
-                    g[i] += a * w * row.misclosure;
+            for (rows, weighted) in &parts {
+                for (row, &(w, e)) in rows.iter().zip(weighted) {
+                    // g = A' P e and e' P e from the raw rows: with the
+                    // diagonal model w = 1/sigma^2 and e the misclosure,
+                    // summed as they always were; correlated, w = 1 and e
+                    // the row's (Sigma^-1 e).
+                    epe += w * e * row.misclosure;
+                    for &(i, a) in &row.coefficients {
+                        g[i] += a * w * e;
+                    }
                 }
             }
+            let rows: Vec<Vec<ObservationRow>> = parts.into_iter().map(|(r, _)| r).collect();
             let dx = self.cofactor_product(&g);
             if dx.iter().any(|d| !d.is_finite()) {
                 break;

@@ -321,6 +321,7 @@ impl Encode for Traverse {
             direction,
             origin,
             points,
+            covariance_factors: _,
         } = self;
         w.str(id);
         w.put(direction);
@@ -336,6 +337,7 @@ impl Decode for Traverse {
             direction: r.get()?,
             origin: r.get()?,
             points: r.get()?,
+            covariance_factors: crate::model::CovarianceCache::default(),
         })
     }
 }
