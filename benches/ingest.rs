@@ -22,7 +22,8 @@
 //!
 //! A second table says where the time of a write goes: the service's write
 //! path run in-process on the same survey (clone of the served state,
-//! `ServedNetwork::add_traverse` and within it the engine and the quality
+//! `ServedNetwork::add_traverse` and within it the engine, split into the
+//! sequential update and the re-linearization after it, and the quality
 //! summary, journal append), each the median of the last 10 traverses and
 //! its share of the write.
 //!
@@ -36,6 +37,9 @@
 //! its settings are and which variables change them
 //! (`ISNET_BENCH_ISAM2_VARIANTS`, `ISNET_BENCH_SUPERLU_ORDERINGS`, ...), and
 //! `ISNET_BENCH_PEER_DIR=DIR` keeps the problems it was given.
+//! `ISNET_BENCH_TAU_MINUTES=T` simulates and adjusts the surveys with the
+//! correlated model (`model.correlation.tau_minutes = T`; the peers get the
+//! same whitened normal matrix); unset, the diagonal model.
 //! `ISNET_BENCH_PLOT=FILE` writes an SVG plot. Machine facts go to the first
 //! lines of the output. The bench sets the server's allocator settings
 //! (`isnet::heap`) first, so that in-process times are the server's.
@@ -212,6 +216,15 @@ struct Breakdown {
     /// `Network::add_validated_traverse` alone (the sequential update with
     /// its re-linearization), measured on a copy.
     engine: Vec<f64>,
+    /// Within the engine, the sequential update alone
+    /// (`Solution::add_traverse`), on a copy of the served solution.
+    update: Vec<f64>,
+    /// Within the engine, the re-linearization after the update
+    /// (`Solution::relinearize` over every item, at the network's
+    /// tolerance), on the copy the update was made on.
+    relinearization: Vec<f64>,
+    /// Correction steps of that re-linearization.
+    steps: Vec<usize>,
     /// `views::quality`, recomputed on the new revision: the summary each
     /// write computes for its answer and its readers.
     quality: Vec<f64>,
@@ -244,13 +257,44 @@ fn breakdown(ds: &Dataset) -> Breakdown {
     let mut b = Breakdown {
         clone: Vec::with_capacity(n),
         engine: Vec::with_capacity(n),
+        update: Vec::with_capacity(n),
+        relinearization: Vec::with_capacity(n),
+        steps: Vec::with_capacity(n),
         quality: Vec::with_capacity(n),
         write: Vec::with_capacity(n),
         journal: Vec::with_capacity(n),
     };
+    // The traverses absorbed so far, for the re-linearization's items.
+    let mut absorbed: Vec<Traverse> = Vec::with_capacity(n);
     for input in &ds.traverses {
         let traverse =
             Traverse::from_input(input, |s| current.network.controls().contains_key(s)).unwrap();
+        // The engine's two parts, as `Network::add_validated_traverse` runs
+        // them, on a copy of the served solution: the update, then the
+        // re-linearization over every item in order of entry (constraints
+        // first, as the simulated surveys put them, then the traverses).
+        {
+            let network = &current.network;
+            let mut solution = network.solution().clone();
+            let start = Instant::now();
+            solution.add_traverse(network.model(), &traverse).unwrap();
+            b.update.push(ms(start));
+            absorbed.push(traverse.clone());
+            let controls = network.controls();
+            let items: Vec<Observed> = ds
+                .control
+                .iter()
+                .filter_map(|c| controls.get(&c.station))
+                .filter(|c| c.role == ControlRole::Constraint)
+                .map(Observed::Constraint)
+                .chain(absorbed.iter().map(Observed::Traverse))
+                .collect();
+            let start = Instant::now();
+            let r =
+                solution.relinearize(network.model(), &items, network.relinearization_tolerance());
+            b.relinearization.push(ms(start));
+            b.steps.push(r.steps);
+        }
         // The engine alone, on a copy made first, so that the write below
         // follows its own clone as in the server (with the clone in cache).
         let mut probe = current.network.clone();
@@ -488,6 +532,24 @@ fn main() {
     let sizes = std::env::var("ISNET_BENCH_SIZES").unwrap_or_else(|_| "500,2k,5k,20k,50k".into());
     let with_http = std::env::var("ISNET_BENCH_HTTP").map_or(true, |v| v != "0");
     let with_breakdown = std::env::var("ISNET_BENCH_BREAKDOWN").map_or(true, |v| v != "0");
+    // The model's correlation time for the simulated surveys (their noise
+    // and the adjustment both); unset, the diagonal model.
+    let tau_minutes = std::env::var("ISNET_BENCH_TAU_MINUTES").ok().map(|v| {
+        let tau: f64 = v
+            .parse()
+            .unwrap_or_else(|_| panic!("ISNET_BENCH_TAU_MINUTES={v}: not a number"));
+        assert!(
+            tau.is_finite() && tau > 0.0,
+            "ISNET_BENCH_TAU_MINUTES={v}: must be a positive number of minutes"
+        );
+        tau
+    });
+    println!(
+        "model: {}",
+        tau_minutes.map_or("diagonal (no correlation time)".into(), |t| format!(
+            "correlated, correlation.tau_minutes = {t}"
+        ))
+    );
     let python = if std::env::var("ISNET_BENCH_PEERS").is_ok_and(|v| v == "0") {
         Err("ISNET_BENCH_PEERS=0".to_string())
     } else {
@@ -546,6 +608,8 @@ fn main() {
             lon_range: (-100.0, -97.0),
             ..SurveyPlan::default()
         };
+        let mut plan = plan;
+        plan.model.correlation.tau_minutes = tau_minutes;
         let (ds, _) = simulate(&plan);
         let (blocked_times, blocked, traverses, net) = ingest(&ds, Engine::Blocked);
         let u = blocked.parameter_count();
@@ -604,11 +668,15 @@ fn main() {
                 let m = last10_median(v);
                 format!("{} ({:.0} %)", fmt(Some(m)), 100.0 * m / t)
             };
+            let steps = &b.steps[n.saturating_sub(10)..];
             phases.push(format!(
-                "| {u} | {} | {} | {} | {} | {} | {} |",
+                "| {u} | {} | {} | {} | {} | {} ({:.1}) | {} | {} | {} |",
                 cell(&b.clone),
                 cell(&b.write),
                 cell(&b.engine),
+                cell(&b.update),
+                cell(&b.relinearization),
+                steps.iter().sum::<usize>() as f64 / steps.len().max(1) as f64,
                 cell(&b.quality),
                 cell(&b.journal),
                 fmt(Some(t)),
@@ -710,9 +778,9 @@ fn main() {
             "\nWhere a write's time goes (in-process write path, median of the last 10 traverses, ms):\n"
         );
         println!(
-            "| u | clone + drop | add_traverse | of which engine | of which quality summary | journal append | write path total |"
+            "| u | clone + drop | add_traverse | of which engine | engine: update | engine: relinearization (mean steps) | of which quality summary | journal append | write path total |"
         );
-        println!("|---:|---:|---:|---:|---:|---:|---:|");
+        println!("|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
         for row in &phases {
             println!("{row}");
         }

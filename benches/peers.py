@@ -65,6 +65,14 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 
+class TooManyKeys(Exception):
+    """A factor on more than three keys: gtsam's Python `JacobianFactor`
+    takes at most three (key, block) pairs. The correlated model
+    (`ISNET_BENCH_TAU_MINUTES`) whitens a traverse's rows together, so each
+    row then reaches every station of its traverse; iSAM2 is not run then,
+    SuperLU still is."""
+
+
 def load(directory, name, dtype):
     return np.fromfile(os.path.join(directory, name), dtype=dtype)
 
@@ -150,7 +158,9 @@ def isam2(directory, meta, x_isnet, threshold, variants):
                 if k not in fkeys:
                     fkeys.append(k)
         if len(fkeys) > 3:
-            raise SystemExit(f"factor {f} has {len(fkeys)} keys; at most 3 expected")
+            raise TooManyKeys(
+                f"factor {f} has {len(fkeys)} keys, gtsam's Python JacobianFactor takes at most 3"
+            )
         blocks = {k: np.zeros((len(rows), keys[k][1])) for k in fkeys}
         b = np.empty(len(rows))
         for i, r in enumerate(rows):
@@ -273,7 +283,7 @@ def main():
 
         out["gtsam"] = version("gtsam")
         out["isam2"] = isam2(directory, meta, x_isnet, threshold, variants)
-    except ImportError as e:
+    except (ImportError, TooManyKeys) as e:
         out["isam2_error"] = str(e)
     print("PEERS_JSON " + json.dumps(out), flush=True)
 
