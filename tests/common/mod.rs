@@ -516,3 +516,16 @@ impl Drop for TestApp {
         self.shutdown();
     }
 }
+
+/// The property tests' configuration: `cases` random cases, failing cases
+/// kept in the `.proptest-regressions` file beside the test's source (with
+/// one test binary, proptest's default would look in one directory for all).
+pub fn property_config(cases: u32) -> proptest::test_runner::Config {
+    proptest::test_runner::Config {
+        cases,
+        failure_persistence: Some(Box::new(
+            proptest::test_runner::FileFailurePersistence::WithSource("proptest-regressions"),
+        )),
+        ..proptest::test_runner::Config::default()
+    }
+}

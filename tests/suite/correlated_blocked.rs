@@ -303,13 +303,7 @@ fn auto_turns_blocked_with_correlation_and_keeps_the_solution() {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig {
-        cases: 256,
-        failure_persistence: Some(Box::new(
-            proptest::test_runner::FileFailurePersistence::WithSource("proptest-regressions"),
-        )),
-        .. ProptestConfig::default()
-    })]
+    #![proptest_config(common::property_config(256))]
 
     /// Random area surveys (direct and reverse or direct only), random
     /// correlation time, random order, constraints early or late, random

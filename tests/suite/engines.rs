@@ -117,13 +117,7 @@ proptest! {
     // The regression seeds are in the `.proptest-regressions` file beside
     // this one (proptest's default would look in tests/proptest-regressions/,
     // since this directory has a main.rs).
-    #![proptest_config(ProptestConfig {
-        cases: 48,
-        failure_persistence: Some(Box::new(
-            proptest::test_runner::FileFailurePersistence::WithSource("proptest-regressions"),
-        )),
-        .. ProptestConfig::default()
-    })]
+    #![proptest_config(common::property_config(48))]
 
     /// Random area surveys (direct and reverse or direct only), random order
     /// of traverses, constraints early or late, sometimes a deletion: both

@@ -132,13 +132,7 @@ proptest! {
     // The regression seeds are in the `.proptest-regressions` file beside
     // this one (proptest's default would look in tests/proptest-regressions/,
     // since this directory has a main.rs).
-    #![proptest_config(ProptestConfig {
-        cases: 128,
-        failure_persistence: Some(Box::new(
-            proptest::test_runner::FileFailurePersistence::WithSource("proptest-regressions"),
-        )),
-        .. ProptestConfig::default()
-    })]
+    #![proptest_config(common::property_config(128))]
 
     /// Area surveys as the paper runs them: every route direct and reverse,
     /// in random order, constraints early or late, on either engine, with
