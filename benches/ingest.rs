@@ -568,7 +568,7 @@ fn main() {
         .unwrap_or_default();
     let machine = format!(
         "{cpu}, {} threads",
-        std::thread::available_parallelism().map_or(1, |n| n.get())
+        std::thread::available_parallelism().map_or(1, std::num::NonZero::get)
     );
     println!("machine: {machine}");
     let mut series: Vec<Series> = vec![

@@ -665,8 +665,8 @@ mod tests {
                     let expected = if i == j { sigma_o * sigma_o } else { 0.0 }
                         + omega[c].powi(2) * ti * tj * (-(ti - tj).abs() / 0.75).exp();
                     let var = |k: usize| sigma_o * sigma_o + (omega[c] * times[k] / 3600.0).powi(2);
-                    let se = ((var(i) * var(j) + expected * expected) / n as f64).sqrt();
-                    let got = sum[i][j] / n as f64;
+                    let se = ((var(i) * var(j) + expected * expected) / f64::from(n)).sqrt();
+                    let got = sum[i][j] / f64::from(n);
                     assert!(
                         (got - expected).abs() < 5.0 * se,
                         "component {c} ({i}, {j}): {got} against {expected} (se {se})"

@@ -628,7 +628,10 @@ impl SnapshotStore {
         &self,
         f: impl FnOnce(&mut Connection) -> rusqlite::Result<T>,
     ) -> Result<T, SnapshotError> {
-        let mut conn = self.conn.lock().unwrap_or_else(|p| p.into_inner());
+        let mut conn = self
+            .conn
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner);
         f(&mut conn).map_err(|source| SnapshotError::Sqlite {
             path: self.path.clone(),
             source,
@@ -901,7 +904,7 @@ impl Snapshotter {
             .name("isnet-snapshots".into())
             .spawn(move || {
                 set_priority(false);
-                run(store, policy, covered, rx)
+                run(store, policy, covered, rx);
             })?;
         Ok(Self { tx })
     }
@@ -956,7 +959,7 @@ fn set_priority(urgent: bool) {
         libc::syscall(
             libc::SYS_ioprio_set,
             IOPRIO_WHO_PROCESS,
-            tid as libc::c_long,
+            libc::c_long::from(tid),
             best_effort,
         );
     }

@@ -61,7 +61,7 @@ fn correlation_section(
     let bar = super::progress_bar(total, false);
     bar.set_message("study");
     let rows = correlation_study(plan, &args.study_tau_minutes, surveys, |done, _| {
-        bar.set_position(done as u64)
+        bar.set_position(done as u64);
     })
     .map_err(|e| Failure::failed(e.to_string()))?;
     bar.finish_and_clear();

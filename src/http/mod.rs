@@ -141,13 +141,16 @@ impl NetworkHandle {
     pub fn snapshot(&self) -> Arc<ServedNetwork> {
         self.current
             .read()
-            .unwrap_or_else(|p| p.into_inner())
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
             .clone()
     }
 
     fn publish(&self, state: ServedNetwork) -> Arc<ServedNetwork> {
         let state = Arc::new(state);
-        *self.current.write().unwrap_or_else(|p| p.into_inner()) = state.clone();
+        *self
+            .current
+            .write()
+            .unwrap_or_else(std::sync::PoisonError::into_inner) = state.clone();
         state
     }
 }
@@ -294,7 +297,7 @@ impl AppState {
         self.shared
             .networks
             .read()
-            .unwrap_or_else(|p| p.into_inner())
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
             .get(name)
             .cloned()
             .ok_or_else(|| ApiError::no_network(name))
@@ -311,7 +314,7 @@ impl AppState {
             .shared
             .networks
             .read()
-            .unwrap_or_else(|p| p.into_inner());
+            .unwrap_or_else(std::sync::PoisonError::into_inner);
         map.values().map(|h| h.snapshot()).collect()
     }
 
@@ -385,7 +388,7 @@ impl AppState {
             .shared
             .networks
             .read()
-            .unwrap_or_else(|p| p.into_inner())
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
             .len();
         if count >= self.shared.settings.max_networks {
             return Err(ApiError::new(
@@ -407,7 +410,7 @@ impl AppState {
             shared
                 .networks
                 .write()
-                .unwrap_or_else(|p| p.into_inner())
+                .unwrap_or_else(std::sync::PoisonError::into_inner)
                 .insert(owned, Arc::new(NetworkHandle::new(state)));
             Ok::<_, ApiError>(())
         })

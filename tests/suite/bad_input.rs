@@ -41,7 +41,7 @@ fn bad_requests_are_4xx_in_the_error_shape_and_change_nothing() {
             point(
                 &format!("P{k}"),
                 &format!("1980-06-10T{:02}:{:02}:00Z", 10 + k / 60, k % 60),
-                49.0 + k as f64 * 1e-3,
+                49.0 + f64::from(k) * 1e-3,
                 -98.0,
             )
         })

@@ -126,7 +126,7 @@ fn assert_reads_consistent(net: &Network) {
     for w in stations.windows(7).step_by(5) {
         rows.push(vec![(w[0], 1.0), (w[6] + 1, -0.5), (w[3], 0.25)]);
     }
-    let refs: Vec<&[(usize, f64)]> = rows.iter().map(|r| r.as_slice()).collect();
+    let refs: Vec<&[(usize, f64)]> = rows.iter().map(std::vec::Vec::as_slice).collect();
     let forms = s.quadratic_forms(&refs);
     for (row, &f) in rows.iter().zip(&forms) {
         let mut direct = 0.0;

@@ -147,7 +147,7 @@ fn duplicates_in_a_data_set_are_typed_errors() {
     };
     match ds.to_network(|_, _| {}) {
         Err(DatasetError::Adjustment(AdjustmentError::DuplicateTraverse(id))) => {
-            assert_eq!(id, "T1")
+            assert_eq!(id, "T1");
         }
         other => panic!("expected a duplicate traverse error, got {other:?}"),
     }
