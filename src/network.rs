@@ -358,7 +358,7 @@ impl Network {
     /// adjustment of every stored observation.
     pub fn solve(&mut self) -> Result<SolveReport> {
         let (solution, report) = {
-            let items = self.observed(&self.entries);
+            let items = self.observed_items();
             resolve(&self.model, &items, &self.solution)?
         };
         let max_change_m = max_station_change_m(&self.solution, &solution);
@@ -374,19 +374,20 @@ impl Network {
     /// The batch adjustment of everything in the network from the data alone,
     /// independent of the sequential solution (the reference it must equal).
     pub fn batch_reference(&self) -> Result<Solution> {
-        let items = self.observed(&self.entries);
+        let items = self.observed_items();
         batch::adjust(&self.model, &items, None).map(|(s, _)| s)
     }
 
     /// [`Network::batch_reference`] computed in blocked form, for networks
     /// too large for a dense normal matrix.
     pub fn blocked_reference(&self) -> Result<Solution> {
-        let items = self.observed(&self.entries);
+        let items = self.observed_items();
         blocked::adjust(&self.model, &items, None).map(|(s, _)| s)
     }
 
     /// Relinearizes the solution over everything the network holds.
     fn relinearize(&mut self) -> Relinearization {
+        // The fields, not `observed_items`: the solution is borrowed mutably.
         let items = observed_items(&self.entries, &self.controls, &self.traverses);
         self.solution
             .relinearize(&self.model, &items, self.tolerance_m)
@@ -398,6 +399,12 @@ impl Network {
             .filter(|e| *e != entry)
             .cloned()
             .collect()
+    }
+
+    /// Everything the solution holds (constraints and traverses), in order
+    /// of entry: what the batch adjustment and the relinearization take.
+    pub fn observed_items(&self) -> Vec<Observed<'_>> {
+        self.observed(&self.entries)
     }
 
     fn observed<'a>(&'a self, entries: &'a [Entry]) -> Vec<Observed<'a>> {

@@ -429,8 +429,6 @@ fn peak_rss_mib() -> f64 {
 #[test]
 #[ignore = "a measurement that prints, run by hand"]
 fn measure_per_post_cost() {
-    use isnet::batch::Observed;
-    use isnet::model::ControlRole;
     use std::time::Instant;
     let sizes = std::env::var("ISNET_MEASURE_SIZES").unwrap_or_else(|_| "5k".into());
     let tau: f64 = std::env::var("ISNET_MEASURE_TAU").map_or(30.0, |t| t.parse().unwrap());
@@ -497,13 +495,7 @@ fn measure_per_post_cost() {
                 let (mut batch_ms, mut superlu_ms) = ("-".to_string(), "-".to_string());
                 let mut steps = "-".to_string();
                 if engine == Engine::Blocked {
-                    let items: Vec<Observed> = net
-                        .controls()
-                        .values()
-                        .filter(|c| c.role == ControlRole::Constraint)
-                        .map(Observed::Constraint)
-                        .chain(net.traverses().map(Observed::Traverse))
-                        .collect();
+                    let items = net.observed_items();
                     // What a relinearization step is made of: every row
                     // (whitened), and one product Q g.
                     let time3 = |f: &dyn Fn()| {
