@@ -26,7 +26,7 @@
 //! `Q_vv = Sigma - A Q A'`.
 
 use crate::error::{AdjustmentError, Result};
-use crate::model::{ModelConfig, Traverse};
+use crate::model::{CovarianceFactors, ModelConfig, Traverse};
 use crate::observation::{ObservationRow, traverse_rows};
 use crate::params::{Component, ParameterSet};
 use faer::linalg::triangular_solve::{
@@ -123,7 +123,7 @@ pub fn weighted_misclosures(
     };
     let n = traverse.points.len();
     let factors = factors(model, traverse, tau)?;
-    for (c, l) in factors.iter().enumerate() {
+    for (c, l) in factors.lower.iter().enumerate() {
         let mut e = Mat::from_fn(n, 1, |j, _| rows[2 * j + c].misclosure);
         solve_lower_triangular_in_place(l.as_ref(), e.as_mut(), Par::Seq);
         solve_upper_triangular_in_place(l.transpose(), e.as_mut(), Par::Seq);
@@ -134,10 +134,10 @@ pub fn weighted_misclosures(
     Ok(out)
 }
 
-/// The lower Cholesky factors of the traverse's latitude and longitude
-/// covariances at correlation time `tau` hours, from its cache when they
-/// were computed before for the same model terms.
-fn factors(model: &ModelConfig, traverse: &Traverse, tau: f64) -> Result<Arc<[Mat<f64>; 2]>> {
+/// The factors of the traverse's latitude and longitude covariances at
+/// correlation time `tau` hours (`L` and `P = Sigma^-1`), from its cache
+/// when they were computed before for the same model terms.
+fn factors(model: &ModelConfig, traverse: &Traverse, tau: f64) -> Result<Arc<CovarianceFactors>> {
     let (sigma_o, omega) = model.error_terms(traverse.direction, traverse.origin);
     let key = [
         tau.to_bits(),
@@ -155,7 +155,14 @@ fn factors(model: &ModelConfig, traverse: &Traverse, tau: f64) -> Result<Arc<[Ma
             component,
         )
     };
-    let f = Arc::new([lower(Component::Lat)?, lower(Component::Lon)?]);
+    let lower = [lower(Component::Lat)?, lower(Component::Lon)?];
+    // P = Sigma^-1 = W' W with W = L^-1 (a triangular solve of the identity).
+    let weight = lower.each_ref().map(|l| {
+        let mut w = Mat::<f64>::identity(l.nrows(), l.nrows());
+        solve_lower_triangular_in_place(l.as_ref(), w.as_mut(), Par::Seq);
+        w.transpose() * &w
+    });
+    let f = Arc::new(CovarianceFactors { lower, weight });
     traverse.covariance_factors.keep(key, Arc::clone(&f));
     Ok(f)
 }
@@ -188,7 +195,7 @@ pub fn whiten(
         return Ok(rows);
     };
     let factors = factors(model, traverse, tau)?;
-    for (c, l) in factors.iter().enumerate() {
+    for (c, l) in factors.lower.iter().enumerate() {
         let block: Vec<&ObservationRow> = rows.iter().skip(c).step_by(2).collect();
         let whitened = whiten_block(&block, l);
         for (k, row) in whitened.into_iter().enumerate() {
@@ -266,19 +273,15 @@ pub fn block_test(
         .tau_hours()
         .expect("block tests are for the correlated model");
     let factors = factors(model, traverse, tau)?;
-    let l = match component {
-        Component::Lat => &factors[0],
-        Component::Lon => &factors[1],
+    let p = match component {
+        Component::Lat => &factors.weight[0],
+        Component::Lon => &factors.weight[1],
     };
     let n = v.len();
-    // P = Sigma^-1 = W' W with W = L^-1 (a triangular solve of the identity).
-    let mut w = Mat::<f64>::identity(n, n);
-    solve_lower_triangular_in_place(l.as_ref(), w.as_mut(), Par::Seq);
-    let p = w.transpose() * &w;
     let v = Mat::from_fn(n, 1, |i, _| v[i]);
-    let pv = &p * &v;
+    let pv = p * &v;
     // H P, whose diagonal gives r and, with P, that of P H P.
-    let hp = aqa * &p;
+    let hp = aqa * p;
     let phpd: Vec<f64> = (0..n)
         .map(|i| (0..n).map(|j| p[(i, j)] * hp[(j, i)]).sum())
         .collect();

@@ -462,21 +462,30 @@ pub struct Traverse {
     pub origin: Origin,
     /// Observed points in time order; `points[0]` is the initial station.
     pub points: Vec<TraversePoint>,
-    /// The Cholesky factors of its covariances under the correlated model
-    /// (DESIGN.md section 8), once computed: they depend on its times and
-    /// the model alone, and every relinearization step needs them.
+    /// The factors of its covariances under the correlated model (DESIGN.md
+    /// section 8), once computed: they depend on its times and the model
+    /// alone, and every relinearization step and every write's w-tests
+    /// need them.
     #[serde(skip)]
     pub covariance_factors: CovarianceCache,
 }
 
-/// A traverse's correlated covariance factors (latitude, longitude), kept
-/// with the model terms they were computed for (`crate::correlation`
-/// fills it). Never stored, and never part of what makes two traverses
-/// equal.
+/// A traverse's correlated covariance factors, kept with the model terms
+/// they were computed for (`crate::correlation` fills it). Never stored,
+/// and never part of what makes two traverses equal.
 #[derive(Clone, Default)]
-pub struct CovarianceCache(
-    std::sync::OnceLock<(CovarianceKey, std::sync::Arc<[faer::Mat<f64>; 2]>)>,
-);
+pub struct CovarianceCache(std::sync::OnceLock<(CovarianceKey, std::sync::Arc<CovarianceFactors>)>);
+
+/// The factors of a traverse's two covariances (latitude, longitude), each
+/// n x n over its points.
+#[derive(Debug)]
+pub struct CovarianceFactors {
+    /// The lower Cholesky factor `L` of `Sigma`: whitening and `P e`.
+    pub lower: [faer::Mat<f64>; 2],
+    /// The weight matrix `P = Sigma^-1`: the correlated w-tests, at every
+    /// write.
+    pub weight: [faer::Mat<f64>; 2],
+}
 
 /// The model terms a traverse's covariance follows from: the bits of tau
 /// (hours), sigma_o and the two drift rates.
@@ -484,7 +493,7 @@ pub type CovarianceKey = [u64; 4];
 
 impl CovarianceCache {
     /// The factors computed for `key`, if they are here.
-    pub fn get(&self, key: CovarianceKey) -> Option<std::sync::Arc<[faer::Mat<f64>; 2]>> {
+    pub fn get(&self, key: CovarianceKey) -> Option<std::sync::Arc<CovarianceFactors>> {
         self.0
             .get()
             .filter(|(k, _)| *k == key)
@@ -493,7 +502,7 @@ impl CovarianceCache {
 
     /// Keeps `factors` for `key` (a cache that already holds some keeps
     /// those).
-    pub fn keep(&self, key: CovarianceKey, factors: std::sync::Arc<[faer::Mat<f64>; 2]>) {
+    pub fn keep(&self, key: CovarianceKey, factors: std::sync::Arc<CovarianceFactors>) {
         let _ = self.0.set((key, factors));
     }
 }
