@@ -101,6 +101,15 @@ pub fn weighted_traverse_rows(
     )
 }
 
+/// `(1/sigma_i^2, e_i)` for each row: the weights and misclosures of
+/// uncorrelated observations (constraints, priors, the diagonal model), as
+/// [`weighted_misclosures`] gives them.
+pub fn uncorrelated_weights(rows: &[ObservationRow]) -> Vec<(f64, f64)> {
+    rows.iter()
+        .map(|r| (1.0 / (r.sigma * r.sigma), r.misclosure))
+        .collect()
+}
+
 /// For each raw row of `traverse` (as [`crate::observation::traverse_rows`]
 /// builds them, followed by any rows of other observations, such as the
 /// system priors, which are uncorrelated), a weight and a misclosure whose
@@ -114,10 +123,7 @@ pub fn weighted_misclosures(
     traverse: &Traverse,
     rows: &[ObservationRow],
 ) -> Result<Vec<(f64, f64)>> {
-    let mut out: Vec<(f64, f64)> = rows
-        .iter()
-        .map(|r| (1.0 / (r.sigma * r.sigma), r.misclosure))
-        .collect();
+    let mut out = uncorrelated_weights(rows);
     let Some(tau) = model.correlation.tau_hours() else {
         return Ok(out);
     };

@@ -45,7 +45,7 @@
 //! [`crate::blocked`]), against O(u^2 k) and O(u_J^2 k) for the update.
 
 use crate::batch::{Observed, item_rows_as};
-use crate::correlation::weighted_misclosures;
+use crate::correlation::{uncorrelated_weights, weighted_misclosures};
 use crate::error::Result;
 use crate::geodesy::metres_per_arcsec;
 use crate::model::ModelConfig;
@@ -149,10 +149,7 @@ impl Solution {
                     let rows = item_rows_as(model, item, params, value, false)?.0;
                     let weighted = match item {
                         Observed::Traverse(t) => weighted_misclosures(model, t, &rows)?,
-                        Observed::Constraint(_) => rows
-                            .iter()
-                            .map(|r| (1.0 / (r.sigma * r.sigma), r.misclosure))
-                            .collect(),
+                        Observed::Constraint(_) => uncorrelated_weights(&rows),
                     };
                     Ok((rows, weighted))
                 })
