@@ -1,24 +1,13 @@
 // Drives the dashboard in Debian's headless Chromium through playwright-core.
-// Run by tests/api/dashboard.rs:
+// Run by tests/suite/dashboard.rs:
 //   node dashboard.mjs URL NETWORK STATIONS SIGMA0_TEXT NEXT_TRAVERSE.json [SCREENSHOT.png]
 // Prints one JSON object with what it saw; exits 1 on any failed check.
-import { chromium } from "playwright-core";
+import { drive } from "./drive.mjs";
 import { readFileSync } from "node:fs";
 
 const [url, network, stations, sigma0, nextFile, screenshot] = process.argv.slice(2);
 const next = JSON.parse(readFileSync(nextFile, "utf8"));
-const browser = await chromium.launch({
-  executablePath: process.env.CHROMIUM || "/usr/bin/chromium",
-  args: ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-         "--disable-background-networking", "--disable-component-update", "--disable-sync"],
-});
-const failures = [];
-const seen = {};
-const errors = [];
-try {
-  const page = await browser.newPage({ viewport: { width: 1400, height: 900 } });
-  page.on("console", (m) => { if (m.type() === "error") errors.push(m.text()); });
-  page.on("pageerror", (e) => errors.push(String(e)));
+await drive(async (page, seen, failures) => {
   await page.goto(`${url}/?network=${encodeURIComponent(network)}`);
   await page.waitForSelector("#stations [data-station]", { timeout: 10000 });
 
@@ -112,11 +101,4 @@ try {
     await page.locator("#stations [data-station]").first().click();
     await page.screenshot({ path: screenshot, fullPage: true });
   }
-} catch (e) {
-  failures.push(String(e));
-} finally {
-  await browser.close();
-}
-if (errors.length) failures.push(`console errors: ${errors.join(" | ")}`);
-console.log(JSON.stringify({ seen, errors, failures }));
-process.exit(failures.length ? 1 : 0);
+});

@@ -1,24 +1,13 @@
 // The dashboard on a national-scale network in Debian's headless Chromium.
-// Run by tests/api/dashboard.rs:
+// Run by tests/suite/dashboard.rs:
 //   node national.mjs URL NETWORK STATIONS STATION_ID
 // Prints one JSON object with what it saw and measured; exits 1 on any
 // failed check. Times are measured and reported, never pass/fail.
-import { chromium } from "playwright-core";
+import { drive } from "./drive.mjs";
 
 const [url, network, stations, wanted] = process.argv.slice(2);
 const LOD_LIMIT = 2000;
-const browser = await chromium.launch({
-  executablePath: process.env.CHROMIUM || "/usr/bin/chromium",
-  args: ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-         "--disable-background-networking", "--disable-component-update", "--disable-sync"],
-});
-const failures = [];
-const seen = {};
-const errors = [];
-try {
-  const page = await browser.newPage({ viewport: { width: 1400, height: 900 } });
-  page.on("console", (m) => { if (m.type() === "error") errors.push(m.text()); });
-  page.on("pageerror", (e) => errors.push(String(e)));
+await drive(async (page, seen, failures) => {
   // From opening the page to the searched station's details.
   const opened = Date.now();
   await page.goto(`${url}/?network=${encodeURIComponent(network)}`);
@@ -100,11 +89,4 @@ try {
   seen.ellipsesZoomedIn = await page.locator("#ellipses ellipse").count();
   if (seen.ellipsesZoomedIn !== seen.markersZoomedIn) failures.push("zoomed in, not every marker has its ellipse");
   seen.stations = Number(stations);
-} catch (e) {
-  failures.push(String(e));
-} finally {
-  await browser.close();
-}
-if (errors.length) failures.push(`console errors: ${errors.join(" | ")}`);
-console.log(JSON.stringify({ seen, errors, failures }));
-process.exit(failures.length ? 1 : 0);
+});
