@@ -246,7 +246,9 @@ pub fn figure(rows: &[TauRow]) -> String {
             .collect();
         let top = series.iter().flatten().copied().fold(*expected, f64::max) * 1.15;
         let x = |t: f64| x0 + (t - t0) / (t1 - t0) * panel_w;
-        let y = |v: f64| margin + panel_h - v / top * panel_h;
+        // Pixels to a tenth, so that a last-bit change of a mean does not
+        // change the file.
+        let y = |v: f64| ((margin + panel_h - v / top * panel_h) * 10.0).round() / 10.0;
         let _ = writeln!(
             svg,
             r##"<rect x="{x0}" y="{margin}" width="{panel_w}" height="{panel_h}" fill="none" stroke="#444"/>
