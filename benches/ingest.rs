@@ -51,8 +51,8 @@ mod peers;
 
 use faer::linalg::matmul::triangular::{BlockStructure, matmul};
 use faer::{Accum, Mat};
-use isnet::batch::Observed;
 use isnet::dataset::Dataset;
+use isnet::factors::Observed;
 use isnet::model::{ControlRole, Traverse};
 use isnet::network::Network;
 use isnet::service::ServedNetwork;

@@ -5,11 +5,10 @@
 //! converged estimate. It is the reference the sequential engine must equal
 //! and the re-solve that re-linearizes a network.
 
-use crate::correlation::weighted_traverse_rows;
 use crate::error::{AdjustmentError, Result};
-use crate::model::{ControlPoint, ModelConfig, Traverse};
-use crate::observation::{ObservationRow, constraint_rows, system_prior_rows, traverse_rows};
-use crate::params::ParameterSet;
+use crate::factors::{Observed, all_rows, initial_parameters, vtpv_at, weight};
+use crate::model::ModelConfig;
+use crate::observation::ObservationRow;
 use crate::solution::Solution;
 use faer::linalg::solvers::{DenseSolveCore, Solve};
 use faer::{Mat, Side};
@@ -43,15 +42,6 @@ pub fn converged(step: f64, previous: f64) -> bool {
 /// Iterations after which the adjustment gives up.
 pub const MAX_ITERATIONS: usize = 50;
 
-/// Something the batch adjustment observes, in order of entry.
-#[derive(Debug, Clone, Copy)]
-pub enum Observed<'a> {
-    /// A constrained control point.
-    Constraint(&'a ControlPoint),
-    /// A traverse.
-    Traverse(&'a Traverse),
-}
-
 /// How the iteration went.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct BatchReport {
@@ -61,100 +51,12 @@ pub struct BatchReport {
     pub last_step: f64,
 }
 
-/// Parameters in order of entry, exactly as the sequential engine enters them:
-/// a constraint brings its station at the published value, a traverse its
-/// system parameters and then its new stations at their first observation.
-pub fn initial_parameters(items: &[Observed<'_>]) -> ParameterSet {
-    let mut params = ParameterSet::default();
-    for item in items {
-        match item {
-            Observed::Constraint(c) => {
-                if params.station(&c.station).is_none() {
-                    params.push_station(&c.station, c.lat, c.lon);
-                }
-            }
-            Observed::Traverse(t) => {
-                params.push_traverse(&t.id);
-                for p in &t.points {
-                    if params.station(&p.station).is_none() {
-                        params.push_station(&p.station, p.lat, p.lon);
-                    }
-                }
-            }
-        }
-    }
-    params
-}
-
-/// Every observation row (traverses, system priors, constraints) at `value`,
-/// with the number of traverse rows n1 and of prior rows n2. Traverse rows
-/// are whitened when the model is correlated.
-pub fn all_rows(
-    model: &ModelConfig,
-    items: &[Observed<'_>],
-    params: &ParameterSet,
-    value: impl Fn(usize) -> f64 + Copy,
-) -> Result<(Vec<ObservationRow>, usize, usize)> {
-    let mut rows = Vec::new();
-    let (mut n1, mut n2) = (0, 0);
-    for item in items {
-        let (r, k1, k2) = item_rows(model, item, params, value)?;
-        rows.extend(r);
-        n1 += k1;
-        n2 += k2;
-    }
-    Ok((rows, n1, n2))
-}
-
-/// The observation rows of one item at `value`: a constraint's two, or a
-/// traverse's own followed by its five system priors; with the item's
-/// traverse and prior row counts.
-pub fn item_rows(
-    model: &ModelConfig,
-    item: &Observed<'_>,
-    params: &ParameterSet,
-    value: impl Fn(usize) -> f64 + Copy,
-) -> Result<(Vec<ObservationRow>, usize, usize)> {
-    item_rows_as(model, item, params, value, true)
-}
-
-/// [`item_rows`], with the traverse rows whitened (as the engines take
-/// them) or as the observation equations give them (`whiten` false: each
-/// row one observation, for [`crate::correlation::weighted_misclosures`]).
-pub fn item_rows_as(
-    model: &ModelConfig,
-    item: &Observed<'_>,
-    params: &ParameterSet,
-    value: impl Fn(usize) -> f64 + Copy,
-    whiten: bool,
-) -> Result<(Vec<ObservationRow>, usize, usize)> {
-    Ok(match item {
-        Observed::Constraint(c) => {
-            let i = params.station(&c.station).expect("constrained station");
-            (constraint_rows(c, i, value).to_vec(), 0, 2)
-        }
-        Observed::Traverse(t) => {
-            let mut rows = if whiten {
-                weighted_traverse_rows(model, t, params, value)?
-            } else {
-                traverse_rows(model, t, params, value)
-            };
-            let n1 = rows.len();
-            rows.extend(system_prior_rows(
-                model,
-                params.traverse(&t.id).expect("traverse"),
-                value,
-            ));
-            (rows, n1, 5)
-        }
-    })
-}
-
 /// Adjusts `items` from `start` (its parameters and estimate; the initial
 /// parameters of `items` when `None`), iterating to convergence.
 ///
 /// ```
-/// use isnet::batch::{adjust, Observed};
+/// use isnet::batch::adjust;
+/// use isnet::factors::Observed;
 /// use isnet::model::{ModelConfig, Traverse, TraverseInput};
 /// let input: TraverseInput = serde_json::from_str(r#"{"id": "T1", "points": [
 ///   {"station": "A", "time": "1980-06-10T14:00:00Z", "lat": 49.0, "lon": -98.0},
@@ -231,30 +133,6 @@ pub fn adjust(
     })
 }
 
-/// v'Pv of every observation at the corrections `x` to the X0 of `params`.
-pub(crate) fn vtpv_at(
-    model: &ModelConfig,
-    items: &[Observed<'_>],
-    params: &ParameterSet,
-    x: &[f64],
-) -> Result<f64> {
-    let (rows, _, _) = all_rows(model, items, params, |i| params.x0(i) + x[i])?;
-    Ok(rows.iter().map(|r| (r.misclosure / r.sigma).powi(2)).sum())
-}
-
-/// The weight 1/sigma^2 of a row; a sigma that is not a positive number is
-/// refused.
-pub(crate) fn weight(row: &ObservationRow) -> Result<f64> {
-    if row.sigma.is_finite() && row.sigma > 0.0 {
-        Ok(1.0 / (row.sigma * row.sigma))
-    } else {
-        Err(AdjustmentError::NotFinite(format!(
-            "observation sigma {}",
-            row.sigma
-        )))
-    }
-}
-
 /// The normal equations of `rows`, entry by entry: every product of A'PA as
 /// `entry(i, j, value)` (both triangles, duplicates not summed), A'P L summed
 /// into the u x 1 `rhs`.
@@ -290,7 +168,8 @@ fn normal_equations(rows: &[ObservationRow], u: usize) -> Result<(Mat<f64>, Mat<
 /// (to the same X0 as `start`) after the step.
 ///
 /// ```
-/// use isnet::batch::{adjust, sparse_step, Observed};
+/// use isnet::batch::{adjust, sparse_step};
+/// use isnet::factors::Observed;
 /// use isnet::model::{ModelConfig, Traverse, TraverseInput};
 /// let input: TraverseInput = serde_json::from_str(r#"{"id": "T1", "points": [
 ///   {"station": "A", "time": "1980-06-10T14:00:00Z", "lat": 49.0, "lon": -98.0},

@@ -53,8 +53,9 @@
 
 mod codec;
 
-use crate::batch::{BatchReport, MAX_ITERATIONS, Observed, all_rows, converged, vtpv_at, weight};
+use crate::batch::{BatchReport, MAX_ITERATIONS, converged};
 use crate::error::{AdjustmentError, Result};
+use crate::factors::{Observed, all_rows, initial_parameters, vtpv_at, weight};
 use crate::model::{ControlPoint, ModelConfig, Traverse};
 use crate::observation::{ObservationRow, constraint_rows};
 use crate::params::{Component, ParamKey, ParameterSet};
@@ -1352,7 +1353,7 @@ pub fn adjust(
     let (params, mut x) = match start {
         Some(s) => (s.params.clone(), s.x.clone()),
         None => {
-            let p = crate::batch::initial_parameters(items);
+            let p = initial_parameters(items);
             let n = p.len();
             (p, vec![0.0; n])
         }

@@ -20,6 +20,9 @@
 //! - [`observation`]: the paper's observation equations, linearized into rows.
 //! - [`correlation`]: the correlated model of DESIGN.md section 8: each
 //!   traverse's covariance in time, whitened rows, correlated w-tests.
+//! - [`factors`]: what an adjustment observes ([`factors::Observed`]), its
+//!   observation rows at an estimate, v'Pv over them and the one check of a
+//!   row's weight.
 //! - [`solution`]: estimate, cofactor matrix and v'Pv bookkeeping.
 //! - [`sequential`]: the sequential (Uotila) update of a [`solution::Solution`].
 //! - [`batch`]: the batch Gauss-Newton adjustment.
@@ -75,6 +78,7 @@ pub mod dataset;
 pub mod diagnostics;
 pub mod error;
 pub mod export;
+pub mod factors;
 pub mod geodesy;
 pub mod heap;
 pub mod http;

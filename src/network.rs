@@ -10,9 +10,10 @@
 
 mod codec;
 
-use crate::batch::{self, Observed};
+use crate::batch;
 use crate::blocked;
 use crate::error::{AdjustmentError, Result};
+use crate::factors::Observed;
 use crate::model::{ControlInput, ControlPoint, ControlRole, ModelConfig, Traverse, TraverseInput};
 use crate::relinearization::{DEFAULT_TOLERANCE_M, Relinearization};
 use crate::sequential::{LocalLinearization, TraverseUpdate};

@@ -44,9 +44,9 @@
 //! `Q g`: O(u^2) in the dense form, O(u_J^2 + u) in the blocked one (see
 //! [`crate::blocked`]), against O(u^2 k) and O(u_J^2 k) for the update.
 
-use crate::batch::{Observed, item_rows_as};
 use crate::correlation::{uncorrelated_weights, weighted_misclosures};
 use crate::error::Result;
+use crate::factors::{Observed, item_rows_as};
 use crate::geodesy::metres_per_arcsec;
 use crate::model::ModelConfig;
 use crate::observation::ObservationRow;
@@ -106,7 +106,8 @@ impl Solution {
     /// was, reported as not converged.
     ///
     /// ```
-    /// use isnet::batch::{adjust, Observed};
+    /// use isnet::batch::adjust;
+    /// use isnet::factors::Observed;
     /// use isnet::model::{ModelConfig, Traverse, TraverseInput};
     /// use isnet::solution::Solution;
     /// let input: TraverseInput = serde_json::from_str(r#"{"id": "T1", "points": [

@@ -33,6 +33,7 @@
 //! anything is written, and a failed update rolls back what it appended.
 
 use crate::error::{AdjustmentError, Result};
+use crate::factors::root_weight;
 use crate::model::{ControlPoint, ModelConfig, Traverse};
 use crate::observation::{ObservationRow, constraint_rows, system_prior_sigma, traverse_rows};
 use crate::params::SystemParameter;
@@ -359,13 +360,7 @@ impl Solution {
         let mut an = Mat::<f64>::zeros(m, p);
         let mut ao = Mat::<f64>::zeros(m, t + 1);
         for (k, row) in rows.iter().enumerate() {
-            if !(row.sigma.is_finite() && row.sigma > 0.0) {
-                return Err(AdjustmentError::InvalidTraverse {
-                    traverse: context.into(),
-                    reason: format!("observation sigma {} is not positive", row.sigma),
-                });
-            }
-            let w = 1.0 / row.sigma;
+            let w = root_weight(row)?;
             for &(i, a) in &row.coefficients {
                 if i >= u_old {
                     an[(k, i - u_old)] += a * w;

@@ -3,7 +3,7 @@
 //!
 //! [`export`] writes the survey's least-squares problem, linearized at the
 //! converged batch solution, into a directory of raw little-endian arrays
-//! built with the crate's own row builder ([`isnet::batch::all_rows`]), as
+//! built with the crate's own row builder ([`isnet::factors::all_rows`]), as
 //! [`isnet::batch::sparse_step`] assembles it:
 //!
 //! - `meta.json`: `u`, the number of updates (update 0 holds the constraints,
@@ -24,7 +24,7 @@
 //! `A x - b` with `b = A x_batch - L`. Its solution is x_batch to within the
 //! batch's convergence, so a peer's answer can be checked.
 
-use isnet::batch::{Observed, all_rows};
+use isnet::factors::{Observed, all_rows};
 use isnet::model::ModelConfig;
 use isnet::solution::Solution;
 use serde::Deserialize;

@@ -340,7 +340,7 @@ mod peers;
 fn export_normal(
     dir: &std::path::Path,
     model: &isnet::model::ModelConfig,
-    items: &[isnet::batch::Observed<'_>],
+    items: &[isnet::factors::Observed<'_>],
     at: &Solution,
 ) {
     use std::io::Write;
@@ -352,7 +352,7 @@ fn export_normal(
         Default::default();
     for item in items {
         let (rows, _, _) =
-            isnet::batch::all_rows(model, std::slice::from_ref(item), params, |i| at.value(i))
+            isnet::factors::all_rows(model, std::slice::from_ref(item), params, |i| at.value(i))
                 .unwrap();
         let mut index: Vec<usize> = rows
             .iter()
@@ -510,7 +510,7 @@ fn measure_per_post_cost() {
                         t[1]
                     };
                     let rows_ms = time3(&|| {
-                        isnet::batch::all_rows(net.model(), &items, s.params(), |i| s.value(i))
+                        isnet::factors::all_rows(net.model(), &items, s.params(), |i| s.value(i))
                             .unwrap();
                     });
                     let g: Vec<f64> = (0..u).map(|i| (i as f64).cos()).collect();
