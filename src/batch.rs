@@ -5,6 +5,7 @@
 //! converged estimate. It is the reference the sequential engine must equal
 //! and the re-solve that re-linearizes a network.
 
+use crate::dense::DenseSolution;
 use crate::error::{AdjustmentError, Result};
 use crate::factors::{Observed, all_rows, initial_parameters, vtpv_at, weight};
 use crate::model::ModelConfig;
@@ -73,7 +74,7 @@ pub fn adjust(
     start: Option<&Solution>,
 ) -> Result<(Solution, BatchReport)> {
     let (params, mut x) = match start {
-        Some(s) => (s.params.clone(), s.x.clone()),
+        Some(s) => (s.params().clone(), s.x().to_vec()),
         None => {
             let p = initial_parameters(items);
             let n = p.len();
@@ -108,7 +109,7 @@ pub fn adjust(
             // the last correction.
             let vtpv = vtpv_at(model, items, &params, &x)?;
             let q = llt.inverse();
-            let solution = Solution {
+            let solution = Solution::Dense(DenseSolution {
                 params,
                 x,
                 capacity: q.nrows(),
@@ -116,8 +117,7 @@ pub fn adjust(
                 vtpv,
                 n1,
                 n2,
-                blocks: None,
-            };
+            });
             return Ok((
                 solution,
                 BatchReport {
@@ -187,8 +187,8 @@ pub fn sparse_step(
     start: &Solution,
 ) -> Result<Vec<f64>> {
     use faer::sparse::{SparseColMat, Triplet};
-    let u = start.params.len();
-    let (rows, _, _) = all_rows(model, items, &start.params, |i| start.value(i))?;
+    let u = start.parameter_count();
+    let (rows, _, _) = all_rows(model, items, start.params(), |i| start.value(i))?;
     let mut triplets = Vec::with_capacity(rows.len() * 28);
     let mut rhs = Mat::<f64>::zeros(u, 1);
     normal_entries(&rows, &mut rhs, |i, j, v| {
@@ -204,5 +204,6 @@ pub fn sparse_step(
             context: "sparse batch normal matrix".into(),
         })?;
     let dx = llt.solve(&rhs);
-    Ok((0..u).map(|i| start.x[i] - dx[(i, 0)]).collect())
+    let x = start.x();
+    Ok((0..u).map(|i| x[i] - dx[(i, 0)]).collect())
 }

@@ -30,7 +30,7 @@
 //!
 //! A traverse arrives: each group it visits is *promoted* into the junction
 //! set with its exact marginal and cross cofactors; the dense engine
-//! ([`crate::sequential`]) absorbs the traverse in the junction space
+//! ([`crate::dense`]) absorbs the traverse in the junction space
 //! exactly as it would in the full one; then every station of the traverse
 //! but its origin, and the rest of the promoted groups, are *demoted* again,
 //! grouped as the rows and the old groups tie them, each group's
@@ -54,12 +54,12 @@
 mod codec;
 
 use crate::batch::{BatchReport, MAX_ITERATIONS, converged};
+use crate::dense::{Absorbed, DenseSolution, TraverseUpdate};
 use crate::error::{AdjustmentError, Result};
 use crate::factors::{Observed, all_rows, initial_parameters, vtpv_at, weight};
 use crate::model::{ControlPoint, ModelConfig, Traverse};
 use crate::observation::{ObservationRow, constraint_rows};
 use crate::params::{Component, ParamKey, ParameterSet};
-use crate::sequential::{Absorbed, TraverseUpdate};
 use crate::solution::Solution;
 use faer::linalg::matmul::matmul;
 use faer::linalg::solvers::{DenseSolveCore, Solve};
@@ -83,7 +83,7 @@ enum Place {
 pub struct Blocks {
     /// Dense solution over the junction parameters only: their estimate and
     /// `Q_JJ`. Its parameter set names them as the global one does.
-    pub(crate) junctions: Solution,
+    pub(crate) junctions: DenseSolution,
     /// Place of each global parameter.
     place: Vec<Place>,
     /// Global index of each junction parameter.
@@ -1161,9 +1161,33 @@ fn global_index(params: &ParameterSet, key: &ParamKey) -> usize {
         .expect("every junction parameter is a global one")
 }
 
-impl Solution {
+/// A solution in blocked form: the global parameters, estimate and v'Pv
+/// bookkeeping, and the cofactors as [`Blocks`].
+#[derive(Debug, Clone, Default)]
+pub struct BlockedSolution {
+    /// The unknowns, their names and fixed approximate values X0.
+    pub(crate) params: ParameterSet,
+    /// Corrections x to X0 (internal units), so the estimate is X0 + x.
+    pub(crate) x: Vec<f64>,
+    /// Running weighted sum of squared residuals v'Pv.
+    pub(crate) vtpv: f64,
+    /// Number of traverse observations (2 per point).
+    pub(crate) n1: usize,
+    /// Number of prior observations (5 per traverse, 2 per constraint).
+    pub(crate) n2: usize,
+    /// The cofactors: the junctions' dense solution and the groups (boxed,
+    /// so that the two forms of a solution are about the same size).
+    pub(crate) blocks: Box<Blocks>,
+}
+
+impl BlockedSolution {
+    /// Number of junction parameters.
+    pub(crate) fn junction_count(&self) -> usize {
+        self.blocks.junctions.params.len()
+    }
+
     /// [`Solution::add_traverse`] of a blocked solution.
-    pub(crate) fn add_traverse_blocked(
+    pub(crate) fn add_traverse(
         &mut self,
         model: &ModelConfig,
         traverse: &Traverse,
@@ -1171,10 +1195,12 @@ impl Solution {
         if self.params.traverse(&traverse.id).is_some() {
             return Err(AdjustmentError::DuplicateTraverse(traverse.id.clone()));
         }
-        let Solution {
-            params, x, blocks, ..
+        let BlockedSolution {
+            params,
+            x,
+            blocks: b,
+            ..
         } = self;
-        let b = blocks.as_mut().expect("a blocked solution");
         // The groups the traverse visits, with the positions of the stations
         // it visits in each, in order of the first visit.
         let mut visits: Vec<(usize, Vec<usize>)> = Vec::new();
@@ -1270,11 +1296,13 @@ impl Solution {
     }
 
     /// [`Solution::add_constraint`] of a blocked solution.
-    pub(crate) fn add_constraint_blocked(&mut self, control: &ControlPoint) -> Result<Absorbed> {
-        let Solution {
-            params, x, blocks, ..
+    pub(crate) fn add_constraint(&mut self, control: &ControlPoint) -> Result<Absorbed> {
+        let BlockedSolution {
+            params,
+            x,
+            blocks: b,
+            ..
         } = self;
-        let b = blocks.as_mut().expect("a blocked solution");
         let Some(lat) = params.station(&control.station) else {
             // A station no traverse has reached: a group of its own, its
             // prior its conditional.
@@ -1351,7 +1379,7 @@ pub fn adjust(
     start: Option<&Solution>,
 ) -> Result<(Solution, BatchReport)> {
     let (params, mut x) = match start {
-        Some(s) => (s.params.clone(), s.x.clone()),
+        Some(s) => (s.params().clone(), s.x().to_vec()),
         None => {
             let p = initial_parameters(items);
             let n = p.len();
@@ -1417,7 +1445,7 @@ pub fn adjust(
                 }
             }
             let q = llt.inverse();
-            let junctions = Solution {
+            let junctions = DenseSolution {
                 x: global_of.iter().map(|&g| x[g]).collect(),
                 params: jparams,
                 capacity: h,
@@ -1425,7 +1453,6 @@ pub fn adjust(
                 vtpv,
                 n1,
                 n2,
-                blocks: None,
             };
             let blocks = Blocks {
                 junctions,
@@ -1436,16 +1463,14 @@ pub fn adjust(
                     .map(|(key, (c, _))| (key, Arc::new(c)))
                     .collect(),
             };
-            let solution = Solution {
+            let solution = Solution::Blocked(BlockedSolution {
                 params,
                 x,
-                q: Mat::zeros(0, 0),
-                capacity: 0,
                 vtpv,
                 n1,
                 n2,
-                blocks: Some(Box::new(blocks)),
-            };
+                blocks: Box::new(blocks),
+            });
             return Ok((
                 solution,
                 BatchReport {
@@ -1878,8 +1903,52 @@ impl Normal {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::simulate::{SurveyPlan, simulate};
-    use crate::solution::Engine;
+    use crate::model::TraverseInput;
+
+    /// A traverse `id` through `stations` (name, latitude, longitude), a
+    /// point every 5 minutes from `hour`, each observation a few centimetres
+    /// off (deterministically), so that the rows have residuals.
+    fn traverse(id: &str, hour: u32, stations: &[(String, f64, f64)]) -> Traverse {
+        let points: Vec<String> = stations
+            .iter()
+            .enumerate()
+            .map(|(k, (name, lat, lon))| {
+                let e = 1e-6 * (1.7 * k as f64).sin();
+                format!(
+                    r#"{{"station": "{name}", "time": "1980-06-10T{hour:02}:{:02}:00Z", "lat": {}, "lon": {}}}"#,
+                    5 * k,
+                    lat + e,
+                    lon - e
+                )
+            })
+            .collect();
+        let json = format!(r#"{{"id": "{id}", "points": [{}]}}"#, points.join(", "));
+        let input: TraverseInput = serde_json::from_str(&json).expect("a traverse body");
+        Traverse::from_input(&input, |_| false).expect("a valid traverse")
+    }
+
+    /// The blocked solution of two crossing routes under the correlated
+    /// model (tau 30 minutes): a route north through N0..N7, then one east
+    /// through E0..E6 that crosses it at N3, which it splits off the first
+    /// route's group.
+    fn crossing_routes() -> BlockedSolution {
+        let mut model = ModelConfig::default();
+        model.correlation.tau_minutes = Some(30.0);
+        let north: Vec<(String, f64, f64)> = (0..8)
+            .map(|k| (format!("N{k}"), 49.0 + 0.05 * f64::from(k), -98.0))
+            .collect();
+        let east: Vec<(String, f64, f64)> = (0..7)
+            .map(|k| match k {
+                3 => ("N3".to_string(), 49.15, -98.0),
+                _ => (format!("E{k}"), 49.15, -98.15 + 0.05 * f64::from(k)),
+            })
+            .collect();
+        let mut s = BlockedSolution::default();
+        for t in [traverse("R1", 14, &north), traverse("R2", 16, &east)] {
+            s.add_traverse(&model, &t).expect("an accepted traverse");
+        }
+        s
+    }
 
     /// Every float and index of a blocked form: `Q_JJ` and the junction
     /// estimate, the places, the junctions' global indices, and each group.
@@ -1918,12 +1987,12 @@ mod tests {
     /// every cofactor.
     #[test]
     fn a_split_keeps_the_cofactors_and_its_undo_restores_the_bits() {
-        let mut plan = SurveyPlan::default();
-        plan.model.correlation.tau_minutes = Some(30.0);
-        let (ds, _) = simulate(&plan);
-        let net = ds.to_network_with(Engine::Blocked, |_, _| {}).unwrap();
-        let s = net.solution();
-        let before = s.blocks.as_ref().unwrap();
+        let s = crossing_routes();
+        let before = &s.blocks;
+        assert!(matches!(
+            before.place[s.params.station("N3").unwrap()],
+            Place::Junction(_)
+        ));
         let (&key, g) = before
             .groups
             .iter()

@@ -15,10 +15,10 @@
 //! those bytes exactly (`tests/suite/stored_data.rs` holds it to a store of
 //! that version), while everything in Rust reads it by field.
 
+use crate::dense::LocalLinearization;
 use crate::model::{ControlInput, Traverse, TraverseInput};
 use crate::network::TraverseRecord;
 use crate::relinearization::Relinearization;
-use crate::sequential::LocalLinearization;
 use crate::stats::Innovation;
 use crate::views::Quality;
 use serde::{Deserialize, Serialize, Serializer};

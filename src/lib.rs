@@ -23,13 +23,16 @@
 //! - [`factors`]: what an adjustment observes ([`factors::Observed`]), its
 //!   observation rows at an estimate, v'Pv over them and the one check of a
 //!   row's weight.
-//! - [`solution`]: estimate, cofactor matrix and v'Pv bookkeeping.
-//! - [`sequential`]: the sequential (Uotila) update of a [`solution::Solution`].
+//! - [`dense`]: the dense form of a solution (the whole cofactor matrix)
+//!   and the sequential (Uotila) update on it.
+//! - [`blocked`]: Helmert blocking for large networks: the blocked form
+//!   (a dense solution over the junctions, inner groups' conditionals), its
+//!   sequential update and its batch normal equations.
+//! - [`solution`]: [`solution::Solution`], the dense or the blocked form,
+//!   and what the views read of it (estimate, cofactors, v'Pv).
 //! - [`batch`]: the batch Gauss-Newton adjustment.
 //! - [`relinearization`]: after each update, Gauss-Newton steps with the
 //!   solution's cofactors that keep the estimate on the batch solution.
-//! - [`blocked`]: Helmert blocking, the sequential and batch engines for
-//!   large networks (dense junction cofactors, inner station conditionals).
 //! - [`network`]: one network's control, traverses and solution, with
 //!   re-solves and rebuilds; the interface the service and the CLI use.
 //! - [`views`]: stations, traverses, residuals, quality and check points as
@@ -75,6 +78,7 @@ pub mod codec;
 pub mod correlation;
 pub mod csv_in;
 pub mod dataset;
+pub mod dense;
 pub mod diagnostics;
 pub mod error;
 pub mod export;
@@ -90,7 +94,6 @@ pub mod params;
 pub mod planning;
 pub mod relinearization;
 pub mod report;
-pub mod sequential;
 pub mod serve;
 pub mod service;
 pub mod simulate;

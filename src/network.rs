@@ -12,11 +12,11 @@ mod codec;
 
 use crate::batch;
 use crate::blocked;
+use crate::dense::{LocalLinearization, TraverseUpdate};
 use crate::error::{AdjustmentError, Result};
 use crate::factors::Observed;
 use crate::model::{ControlInput, ControlPoint, ControlRole, ModelConfig, Traverse, TraverseInput};
 use crate::relinearization::{DEFAULT_TOLERANCE_M, Relinearization};
-use crate::sequential::{LocalLinearization, TraverseUpdate};
 use crate::solution::{AUTO_BLOCKED_FROM, Engine, Solution};
 use crate::stats::Innovation;
 use chrono::{DateTime, Utc};

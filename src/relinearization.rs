@@ -133,15 +133,15 @@ impl Solution {
         items: &[Observed<'_>],
         tolerance_m: f64,
     ) -> Relinearization {
-        let u = self.params.len();
-        let mut x = self.x.clone();
+        let u = self.parameter_count();
+        let mut x = self.x().to_vec();
         let mut report = Relinearization::default();
-        let mut vtpv = self.vtpv;
+        let mut vtpv = self.vtpv();
         for _ in 0..MAX_STEPS {
             // Rows item by item in parallel (building them is most of a
             // step's time), summed in item order so the result does not
             // depend on the thread count.
-            let params = &self.params;
+            let params = self.params();
             let x_now = &x;
             let parts: Result<Vec<WeightedRows>> = items
                 .par_iter()
@@ -202,8 +202,7 @@ impl Solution {
                 break;
             }
         }
-        self.set_estimate(x);
-        self.vtpv = vtpv;
+        self.set_estimate(x, vtpv);
         report
     }
 
@@ -211,7 +210,7 @@ impl Solution {
     /// (at the estimate `x`) or to an adjusted observation (rows in
     /// arcseconds; the system parameters' prior rows are not positions).
     fn step_metres(&self, rows: &[Vec<ObservationRow>], dx: &[f64], x: &[f64]) -> f64 {
-        let params = &self.params;
+        let params = self.params();
         let stations = params
             .stations()
             .par_iter()

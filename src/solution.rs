@@ -1,25 +1,32 @@
 //! A least-squares solution: estimate, cofactor matrix and bookkeeping.
 //!
-//! Both engines produce a [`Solution`]: the sequential one
-//! ([`crate::sequential`]) updates it traverse by traverse, the batch one
+//! Both engines produce a [`Solution`]: the sequential one updates it
+//! traverse by traverse ([`Solution::add_traverse`]), the batch one
 //! ([`crate::batch`]) computes it from every observation at once. Views and
 //! statistics ([`crate::views`]) only read it.
 //!
 //! A solution keeps its cofactors in one of two forms ([`Engine`]):
 //!
-//! - **dense**: the whole cofactor matrix `Q`, of which only the lower
-//!   triangle is kept current (the rank-k update of the sequential engine
-//!   writes nothing else);
-//! - **blocked** ([`crate::blocked`]): Helmert blocking, a dense `Q` over the
-//!   junction parameters and each inner station's conditional given them.
+//! - [`Solution::Dense`] ([`crate::dense`]): the whole cofactor matrix `Q`,
+//!   of which only the lower triangle is kept current, and the sequential
+//!   (Uotila) update on it;
+//! - [`Solution::Blocked`] ([`crate::blocked`]): Helmert blocking, a dense
+//!   solution over the junction parameters and each inner group's
+//!   conditional given them.
 //!
-//! Both answer every cofactor exactly; [`Solution::cofactor`] hides which.
+//! Both answer every cofactor exactly; the methods of [`Solution`] dispatch
+//! to the form and hide which. The engines layer as [`crate::factors`] ->
+//! [`crate::dense`] -> [`crate::blocked`] -> `solution` -> [`crate::batch`],
+//! [`crate::relinearization`] and [`crate::network`]: each imports only
+//! the ones before it.
 
 mod codec;
 
-use crate::blocked::Blocks;
+use crate::blocked::BlockedSolution;
+use crate::dense::{Absorbed, DenseSolution, TraverseUpdate};
+use crate::error::Result;
+use crate::model::{ControlPoint, ModelConfig, Traverse};
 use crate::params::ParameterSet;
-use faer::Mat;
 use serde::{Deserialize, Serialize};
 
 /// Which form a network's solution keeps its cofactors in.
@@ -52,80 +59,27 @@ impl std::str::FromStr for Engine {
     }
 }
 
-/// Estimate, cofactor matrix and the v'Pv bookkeeping of one network.
-#[derive(Debug)]
-pub struct Solution {
-    /// The unknowns, their names and fixed approximate values X0.
-    pub(crate) params: ParameterSet,
-    /// Corrections x to X0 (internal units), so the estimate is X0 + x.
-    pub(crate) x: Vec<f64>,
-    /// Cofactor matrix (A'PA + P2)^-1 of the estimate; lower triangle valid.
-    pub(crate) q: Mat<f64>,
-    /// Rows reserved in `q`, so that growth is amortized instead of a copy of
-    /// the whole matrix per traverse.
-    pub(crate) capacity: usize,
-    /// Running weighted sum of squared residuals v'Pv.
-    pub(crate) vtpv: f64,
-    /// Number of traverse observations (2 per point).
-    pub(crate) n1: usize,
-    /// Number of prior observations (5 per traverse, 2 per constraint).
-    pub(crate) n2: usize,
-    /// The blocked form, when the solution keeps one (then `q` is empty).
-    pub(crate) blocks: Option<Box<Blocks>>,
+/// Estimate, cofactors and the v'Pv bookkeeping of one network, in the
+/// dense or the blocked form.
+#[derive(Debug, Clone)]
+pub enum Solution {
+    /// The whole cofactor matrix ([`crate::dense`]).
+    Dense(DenseSolution),
+    /// Helmert blocking ([`crate::blocked`]).
+    Blocked(BlockedSolution),
 }
 
 impl Default for Solution {
+    /// An empty dense solution.
     fn default() -> Self {
-        Self {
-            params: ParameterSet::default(),
-            x: Vec::new(),
-            q: Mat::zeros(0, 0),
-            capacity: 0,
-            vtpv: 0.0,
-            n1: 0,
-            n2: 0,
-            blocks: None,
-        }
-    }
-}
-
-impl Clone for Solution {
-    /// Copies the lower triangle of `Q` column by column into a matrix with
-    /// the same reserved capacity. (faer's own clone copies element by
-    /// element into an exact fit, so the next growth would reallocate and
-    /// copy the whole matrix again: that cost a service, which clones the
-    /// solution on every write, a full copy of `Q` per promoted station.)
-    fn clone(&self) -> Self {
-        let n = self.q.nrows();
-        let cap = self.capacity.max(n);
-        let mut q = Mat::<f64>::zeros(0, 0);
-        q.reserve(cap, cap);
-        q.resize_with(n, n, |_, _| 0.0);
-        for j in 0..n {
-            q.col_mut(j)
-                .subrows_mut(j, n - j)
-                .copy_from(self.q.col(j).subrows(j, n - j));
-        }
-        Self {
-            params: self.params.clone(),
-            x: self.x.clone(),
-            q,
-            capacity: cap,
-            vtpv: self.vtpv,
-            n1: self.n1,
-            n2: self.n2,
-            blocks: self.blocks.clone(),
-        }
+        Solution::Dense(DenseSolution::default())
     }
 }
 
 impl Solution {
     /// An empty solution that keeps its cofactors in Helmert blocks.
     pub fn blocked() -> Self {
-        Self {
-            blocks: Some(Box::default()),
-            ..Self::default()
-        }
+        Solution::Blocked(BlockedSolution::default())
     }
 
     /// An empty solution of the form `engine` starts in.
@@ -138,40 +92,49 @@ impl Solution {
 
     /// Whether the cofactors are kept in Helmert blocks.
     pub fn is_blocked(&self) -> bool {
-        self.blocks.is_some()
+        matches!(self, Solution::Blocked(_))
     }
 
     /// Number of junction parameters of a blocked solution (all of them
     /// when dense).
     pub fn junction_count(&self) -> usize {
-        self.blocks
-            .as_ref()
-            .map_or(self.params.len(), |b| b.junctions.params.len())
+        match self {
+            Solution::Dense(d) => d.params.len(),
+            Solution::Blocked(b) => b.junction_count(),
+        }
     }
 
     /// The parameters in index order.
     pub fn params(&self) -> &ParameterSet {
-        &self.params
+        match self {
+            Solution::Dense(d) => &d.params,
+            Solution::Blocked(b) => &b.params,
+        }
+    }
+
+    /// The corrections x to X0 (internal units), so the estimate is X0 + x.
+    pub(crate) fn x(&self) -> &[f64] {
+        match self {
+            Solution::Dense(d) => &d.x,
+            Solution::Blocked(b) => &b.x,
+        }
     }
 
     /// Number of parameters u.
     pub fn parameter_count(&self) -> usize {
-        self.params.len()
+        self.params().len()
     }
 
     /// Current estimate X0 + x of parameter `i`, internal units.
     pub fn value(&self, i: usize) -> f64 {
-        self.params.x0(i) + self.x[i]
+        self.params().x0(i) + self.x()[i]
     }
 
     /// Element (i, j) of the cofactor matrix.
     pub fn cofactor(&self, i: usize, j: usize) -> f64 {
-        if let Some(b) = &self.blocks {
-            b.cofactor(i, j)
-        } else if i >= j {
-            self.q[(i, j)]
-        } else {
-            self.q[(j, i)]
+        match self {
+            Solution::Dense(d) => d.cofactor(i, j),
+            Solution::Blocked(b) => b.blocks.cofactor(i, j),
         }
     }
 
@@ -201,19 +164,10 @@ impl Solution {
     /// }
     /// ```
     pub fn cofactor_block(&self, indices: &[usize]) -> faer::Mat<f64> {
-        if let Some(b) = &self.blocks {
-            return b.cofactor_block(indices);
+        match self {
+            Solution::Dense(d) => d.cofactor_block(indices),
+            Solution::Blocked(b) => b.blocks.cofactor_block(indices),
         }
-        let k = indices.len();
-        let mut q = faer::Mat::<f64>::zeros(k, k);
-        for b in 0..k {
-            for a in b..k {
-                let v = self.cofactor(indices[a], indices[b]);
-                q[(a, b)] = v;
-                q[(b, a)] = v;
-            }
-        }
-        q
     }
 
     /// Standard deviation (a priori, unit weight) of parameter `i`.
@@ -223,63 +177,62 @@ impl Solution {
 
     /// Weighted sum of squared residuals.
     pub fn vtpv(&self) -> f64 {
-        self.vtpv
+        match self {
+            Solution::Dense(d) => d.vtpv,
+            Solution::Blocked(b) => b.vtpv,
+        }
     }
 
     /// Number of traverse observations n1.
     pub fn n1(&self) -> usize {
-        self.n1
+        match self {
+            Solution::Dense(d) => d.n1,
+            Solution::Blocked(b) => b.n1,
+        }
     }
 
     /// Number of prior observations n2.
     pub fn n2(&self) -> usize {
-        self.n2
+        match self {
+            Solution::Dense(d) => d.n2,
+            Solution::Blocked(b) => b.n2,
+        }
     }
 
     /// Degrees of freedom n1 + n2 - u.
     pub fn dof(&self) -> i64 {
-        self.n1 as i64 + self.n2 as i64 - self.params.len() as i64
+        self.n1() as i64 + self.n2() as i64 - self.params().len() as i64
     }
 
     /// A posteriori variance of unit weight, `None` without redundancy.
     pub fn sigma0_squared(&self) -> Option<f64> {
         let dof = self.dof();
-        (dof > 0).then(|| self.vtpv / dof as f64)
+        (dof > 0).then(|| self.vtpv() / dof as f64)
     }
 
     /// The 2 x 2 cofactor block of the station whose latitude is index `i`.
     pub fn station_cofactor(&self, i: usize) -> [[f64; 2]; 2] {
-        if let Some(b) = &self.blocks {
-            return b.station_cofactor(i);
+        match self {
+            Solution::Dense(d) => d.station_cofactor(i),
+            Solution::Blocked(b) => b.blocks.station_cofactor(i),
         }
-        let off = self.cofactor(i, i + 1);
-        [
-            [self.cofactor(i, i), off],
-            [off, self.cofactor(i + 1, i + 1)],
-        ]
     }
 
     /// Quadratic forms a Q a' of sparse rows, one per row: faster than
     /// [`Solution::quadratic_form`] row by row for a blocked solution.
     pub fn quadratic_forms(&self, rows: &[&[(usize, f64)]]) -> Vec<f64> {
-        match &self.blocks {
-            Some(b) => b.quadratic_forms(rows),
-            None => rows.iter().map(|r| self.quadratic_form(r)).collect(),
+        match self {
+            Solution::Dense(d) => rows.iter().map(|r| d.quadratic_form(r)).collect(),
+            Solution::Blocked(b) => b.blocks.quadratic_forms(rows),
         }
     }
 
     /// Quadratic form a Q a' of a sparse row.
     pub fn quadratic_form(&self, row: &[(usize, f64)]) -> f64 {
-        if let Some(b) = &self.blocks {
-            return b.quadratic_forms(&[row])[0];
+        match self {
+            Solution::Dense(d) => d.quadratic_form(row),
+            Solution::Blocked(b) => b.blocks.quadratic_forms(&[row])[0],
         }
-        let mut s = 0.0;
-        for &(i, ai) in row {
-            for &(j, aj) in row {
-                s += ai * aj * self.cofactor(i, j);
-            }
-        }
-        s
     }
 
     /// The product `Q g` of the full cofactor matrix with a vector, in
@@ -304,75 +257,64 @@ impl Solution {
     /// }
     /// ```
     pub fn cofactor_product(&self, g: &[f64]) -> Vec<f64> {
-        if let Some(b) = &self.blocks {
-            return b.cofactor_product(g);
+        match self {
+            Solution::Dense(d) => d.cofactor_product(g),
+            Solution::Blocked(b) => b.blocks.cofactor_product(g),
         }
-        let n = self.q.nrows();
-        let mut y = vec![0.0; n];
-        for j in 0..n {
-            let col = &self.q.col_as_slice(j)[j..];
-            let gj = g[j];
-            let mut s = col[0] * gj;
-            for (k, &q) in col.iter().enumerate().skip(1) {
-                y[j + k] += q * gj;
-                s += q * g[j + k];
-            }
-            y[j] += s;
-        }
-        y
     }
 
     /// Replaces the corrections x (to the same X0), keeping every form's
-    /// copy of the estimate in step.
-    pub(crate) fn set_estimate(&mut self, x: Vec<f64>) {
-        if let Some(b) = &mut self.blocks {
-            b.set_estimate(&x);
-        }
-        self.x = x;
-    }
-
-    /// Grows `q` and `x` to `n` parameters, new entries zero. Reserves ahead so
-    /// that a sequence of small growths costs amortized O(u^2) in all.
-    pub(crate) fn grow(&mut self, n: usize) {
-        if n > self.capacity {
-            let cap = (n + n / 4).max(64);
-            self.q.reserve(cap, cap);
-            self.capacity = cap;
-        }
-        self.q.resize_with(n, n, |_, _| 0.0);
-        self.x.resize(n, 0.0);
-    }
-
-    /// Keeps, of the parameters from index `start` on, those with `keep` set,
-    /// in order: `Q`, `x` and the parameter set shrink together. Only the
-    /// rows from `start` on move, so the cost is O(start) per kept index.
-    pub(crate) fn retain_tail(&mut self, start: usize, keep: &[bool]) {
-        let kept: Vec<usize> = (0..keep.len())
-            .filter(|&k| keep[k])
-            .map(|k| start + k)
-            .collect();
-        for (r, &old) in kept.iter().enumerate() {
-            let new = start + r;
-            if new != old {
-                for c in 0..start {
-                    self.q[(new, c)] = self.q[(old, c)];
-                }
+    /// copy of the estimate in step, and v'Pv.
+    pub(crate) fn set_estimate(&mut self, x: Vec<f64>, vtpv: f64) {
+        match self {
+            Solution::Dense(d) => {
+                d.x = x;
+                d.vtpv = vtpv;
             }
-            for (rc, &oldc) in kept[..=r].iter().enumerate() {
-                self.q[(new, start + rc)] = self.q[(old, oldc)];
+            Solution::Blocked(b) => {
+                b.blocks.set_estimate(&x);
+                b.x = x;
+                b.vtpv = vtpv;
             }
-            self.x[new] = self.x[old];
         }
-        let n = start + kept.len();
-        self.q.truncate(n, n);
-        self.x.truncate(n);
-        self.params.retain_tail(start, keep);
     }
 
-    /// Drops every parameter from index `n` on (rollback of a failed update).
-    pub(crate) fn truncate(&mut self, n: usize) {
-        self.q.truncate(n, n);
-        self.x.truncate(n);
-        self.params.truncate(n);
+    /// Adds a traverse (DESIGN.md section 5, steps 1 to 6). On error the
+    /// solution is unchanged.
+    ///
+    /// ```
+    /// use isnet::model::{ModelConfig, Traverse, TraverseInput};
+    /// use isnet::solution::Solution;
+    /// let input: TraverseInput = serde_json::from_str(r#"{"id": "T1", "points": [
+    ///   {"station": "A", "time": "1980-06-10T14:00:00Z", "lat": 49.0, "lon": -98.0},
+    ///   {"station": "B", "time": "1980-06-10T14:30:00Z", "lat": 49.2, "lon": -98.0}]}"#).unwrap();
+    /// let t = Traverse::from_input(&input, |_| false).unwrap();
+    /// let mut s = Solution::default();
+    /// let up = s.add_traverse(&ModelConfig::default(), &t).unwrap();
+    /// assert_eq!(up.new_stations, ["A", "B"]);
+    /// // 4 observations + 5 priors - (4 coordinates + 5 system parameters) = 0.
+    /// assert_eq!(s.dof(), 0);
+    /// assert_eq!(up.innovation.dof, 0);
+    /// ```
+    pub fn add_traverse(
+        &mut self,
+        model: &ModelConfig,
+        traverse: &Traverse,
+    ) -> Result<TraverseUpdate> {
+        match self {
+            Solution::Dense(d) => d.add_traverse_dense(model, traverse).map(|(up, _)| up),
+            Solution::Blocked(b) => b.add_traverse(model, traverse),
+        }
+    }
+
+    /// Adds a constraint (a priori observation of a control point). A station
+    /// already in the solution gets the identity-row update; one that no
+    /// traverse has reached yet enters as a parameter carrying the constraint
+    /// as its prior. On error the solution is unchanged.
+    pub fn add_constraint(&mut self, control: &ControlPoint) -> Result<Absorbed> {
+        match self {
+            Solution::Dense(d) => d.add_constraint(control),
+            Solution::Blocked(b) => b.add_constraint(control),
+        }
     }
 }

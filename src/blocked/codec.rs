@@ -1,5 +1,7 @@
 //! The snapshot form of [`Blocks`] ([`crate::codec`]): the junction
-//! solution (its `Q_JJ` as a lower triangle), the place of every parameter,
+//! solution (its `Q_JJ` as a lower triangle) followed by a zero byte (the
+//! blocked form it has not: the junctions were written as a solution of
+//! their own before the forms became an enum), the place of every parameter,
 //! the junctions' global indices, and every group's conditional as it is
 //! (the derived cofactor and gain too, so that nothing is recomputed and
 //! every float comes back with its bits).
@@ -89,6 +91,7 @@ impl Encode for Blocks {
             groups,
         } = self;
         w.put(junctions);
+        w.u8(0);
         w.put(place);
         w.put(global_of);
         encode_map(w, groups);
@@ -97,8 +100,12 @@ impl Encode for Blocks {
 
 impl Decode for Blocks {
     fn decode(r: &mut Reader<'_>) -> DecodeResult<Self> {
+        let junctions = r.get()?;
+        if r.u8()? != 0 {
+            return Err(r.invalid("blocked junctions"));
+        }
         let b = Blocks {
-            junctions: r.get()?,
+            junctions,
             place: r.get()?,
             global_of: r.get()?,
             groups: decode_map(r)?,

@@ -6,8 +6,8 @@
 
 use super::{Entry, Network, TraverseRecord};
 use crate::codec::{Decode, DecodeResult, Encode, Reader, Writer, decode_map, encode_map};
+use crate::dense::LocalLinearization;
 use crate::relinearization::Relinearization;
-use crate::sequential::LocalLinearization;
 use crate::solution::Engine;
 use chrono::{DateTime, Utc};
 

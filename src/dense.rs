@@ -1,4 +1,14 @@
-//! Uotila's sequential observation equations (DESIGN.md section 5), dense.
+//! The dense form of a solution ([`DenseSolution`]: estimate, the whole
+//! cofactor matrix `Q` and v'Pv) and Uotila's sequential observation
+//! equations on it (DESIGN.md section 5).
+//!
+//! Of `Q` only the lower triangle is kept current (the rank-k update below
+//! writes nothing else). The dense form is a network's solution below
+//! [`crate::solution::AUTO_BLOCKED_FROM`] parameters, and the junction
+//! solution inside the blocked form ([`crate::blocked`]), which absorbs
+//! each traverse with the update below in the junction space. It imports
+//! [`crate::factors`] and nothing of the other engines.
+//!
 //!
 //! A new block of observation rows touches old parameters `x_o` and new ones
 //! `x_n` (stations seen for the first time). After whitening, a Householder QR
@@ -32,12 +42,13 @@
 //! Every fallible step (rank of `R_n`, Cholesky of `M`, finiteness) runs before
 //! anything is written, and a failed update rolls back what it appended.
 
+mod codec;
+
 use crate::error::{AdjustmentError, Result};
 use crate::factors::root_weight;
 use crate::model::{ControlPoint, ModelConfig, Traverse};
 use crate::observation::{ObservationRow, constraint_rows, system_prior_sigma, traverse_rows};
-use crate::params::SystemParameter;
-use crate::solution::Solution;
+use crate::params::{ParameterSet, SystemParameter};
 use faer::linalg::matmul::matmul;
 use faer::linalg::matmul::triangular::{BlockStructure, matmul as tri_matmul};
 use faer::linalg::solvers::Solve;
@@ -115,38 +126,189 @@ fn innovation_cofactor(g: faer::MatRef<'_, f64>, c: faer::MatRef<'_, f64>) -> Ma
     m
 }
 
-impl Solution {
-    /// Adds a traverse (DESIGN.md section 5, steps 1 to 6). On error the
-    /// solution is unchanged.
-    ///
-    /// ```
-    /// use isnet::model::{ModelConfig, Traverse, TraverseInput};
-    /// use isnet::solution::Solution;
-    /// let input: TraverseInput = serde_json::from_str(r#"{"id": "T1", "points": [
-    ///   {"station": "A", "time": "1980-06-10T14:00:00Z", "lat": 49.0, "lon": -98.0},
-    ///   {"station": "B", "time": "1980-06-10T14:30:00Z", "lat": 49.2, "lon": -98.0}]}"#).unwrap();
-    /// let t = Traverse::from_input(&input, |_| false).unwrap();
-    /// let mut s = Solution::default();
-    /// let up = s.add_traverse(&ModelConfig::default(), &t).unwrap();
-    /// assert_eq!(up.new_stations, ["A", "B"]);
-    /// // 4 observations + 5 priors - (4 coordinates + 5 system parameters) = 0.
-    /// assert_eq!(s.dof(), 0);
-    /// assert_eq!(up.innovation.dof, 0);
-    /// ```
-    pub fn add_traverse(
-        &mut self,
-        model: &ModelConfig,
-        traverse: &Traverse,
-    ) -> Result<TraverseUpdate> {
-        if self.blocks.is_some() {
-            self.add_traverse_blocked(model, traverse)
+/// Estimate, the whole cofactor matrix and the v'Pv bookkeeping: the dense
+/// form of a [`crate::solution::Solution`].
+#[derive(Debug)]
+pub struct DenseSolution {
+    /// The unknowns, their names and fixed approximate values X0.
+    pub(crate) params: ParameterSet,
+    /// Corrections x to X0 (internal units), so the estimate is X0 + x.
+    pub(crate) x: Vec<f64>,
+    /// Cofactor matrix (A'PA + P2)^-1 of the estimate; lower triangle valid.
+    pub(crate) q: Mat<f64>,
+    /// Rows reserved in `q`, so that growth is amortized instead of a copy of
+    /// the whole matrix per traverse.
+    pub(crate) capacity: usize,
+    /// Running weighted sum of squared residuals v'Pv.
+    pub(crate) vtpv: f64,
+    /// Number of traverse observations (2 per point).
+    pub(crate) n1: usize,
+    /// Number of prior observations (5 per traverse, 2 per constraint).
+    pub(crate) n2: usize,
+}
+
+impl Default for DenseSolution {
+    fn default() -> Self {
+        Self {
+            params: ParameterSet::default(),
+            x: Vec::new(),
+            q: Mat::zeros(0, 0),
+            capacity: 0,
+            vtpv: 0.0,
+            n1: 0,
+            n2: 0,
+        }
+    }
+}
+
+impl Clone for DenseSolution {
+    /// Copies the lower triangle of `Q` column by column into a matrix with
+    /// the same reserved capacity. (faer's own clone copies element by
+    /// element into an exact fit, so the next growth would reallocate and
+    /// copy the whole matrix again: that cost a service, which clones the
+    /// solution on every write, a full copy of `Q` per promoted station.)
+    fn clone(&self) -> Self {
+        let n = self.q.nrows();
+        let cap = self.capacity.max(n);
+        let mut q = Mat::<f64>::zeros(0, 0);
+        q.reserve(cap, cap);
+        q.resize_with(n, n, |_, _| 0.0);
+        for j in 0..n {
+            q.col_mut(j)
+                .subrows_mut(j, n - j)
+                .copy_from(self.q.col(j).subrows(j, n - j));
+        }
+        Self {
+            params: self.params.clone(),
+            x: self.x.clone(),
+            q,
+            capacity: cap,
+            vtpv: self.vtpv,
+            n1: self.n1,
+            n2: self.n2,
+        }
+    }
+}
+
+impl DenseSolution {
+    /// Current estimate X0 + x of parameter `i`, internal units.
+    pub(crate) fn value(&self, i: usize) -> f64 {
+        self.params.x0(i) + self.x[i]
+    }
+
+    /// Element (i, j) of the cofactor matrix, from its lower triangle.
+    pub(crate) fn cofactor(&self, i: usize, j: usize) -> f64 {
+        if i >= j {
+            self.q[(i, j)]
         } else {
-            self.add_traverse_dense(model, traverse).map(|(up, _)| up)
+            self.q[(j, i)]
         }
     }
 
-    /// The dense update of [`Solution::add_traverse`], which also returns the
-    /// observation rows it absorbed (at their final linearization point).
+    /// The block of the cofactor matrix over `indices` (ascending), read
+    /// column by column from the lower triangle, so that each column of `Q`
+    /// is walked once downwards.
+    pub(crate) fn cofactor_block(&self, indices: &[usize]) -> Mat<f64> {
+        let k = indices.len();
+        let mut q = Mat::<f64>::zeros(k, k);
+        for b in 0..k {
+            for a in b..k {
+                let v = self.cofactor(indices[a], indices[b]);
+                q[(a, b)] = v;
+                q[(b, a)] = v;
+            }
+        }
+        q
+    }
+
+    /// The 2 x 2 cofactor block of the station whose latitude is index `i`.
+    pub(crate) fn station_cofactor(&self, i: usize) -> [[f64; 2]; 2] {
+        let off = self.cofactor(i, i + 1);
+        [
+            [self.cofactor(i, i), off],
+            [off, self.cofactor(i + 1, i + 1)],
+        ]
+    }
+
+    /// Quadratic form a Q a' of a sparse row.
+    pub(crate) fn quadratic_form(&self, row: &[(usize, f64)]) -> f64 {
+        let mut s = 0.0;
+        for &(i, ai) in row {
+            for &(j, aj) in row {
+                s += ai * aj * self.cofactor(i, j);
+            }
+        }
+        s
+    }
+
+    /// The product `Q g` of the full cofactor matrix with a vector, O(u^2)
+    /// from the lower triangle.
+    pub(crate) fn cofactor_product(&self, g: &[f64]) -> Vec<f64> {
+        let n = self.q.nrows();
+        let mut y = vec![0.0; n];
+        for j in 0..n {
+            let col = &self.q.col_as_slice(j)[j..];
+            let gj = g[j];
+            let mut s = col[0] * gj;
+            for (k, &q) in col.iter().enumerate().skip(1) {
+                y[j + k] += q * gj;
+                s += q * g[j + k];
+            }
+            y[j] += s;
+        }
+        y
+    }
+
+    /// Grows `q` and `x` to `n` parameters, new entries zero. Reserves ahead so
+    /// that a sequence of small growths costs amortized O(u^2) in all.
+    pub(crate) fn grow(&mut self, n: usize) {
+        if n > self.capacity {
+            let cap = (n + n / 4).max(64);
+            self.q.reserve(cap, cap);
+            self.capacity = cap;
+        }
+        self.q.resize_with(n, n, |_, _| 0.0);
+        self.x.resize(n, 0.0);
+    }
+
+    /// Keeps, of the parameters from index `start` on, those with `keep` set,
+    /// in order: `Q`, `x` and the parameter set shrink together. Only the
+    /// rows from `start` on move, so the cost is O(start) per kept index.
+    pub(crate) fn retain_tail(&mut self, start: usize, keep: &[bool]) {
+        let kept: Vec<usize> = (0..keep.len())
+            .filter(|&k| keep[k])
+            .map(|k| start + k)
+            .collect();
+        for (r, &old) in kept.iter().enumerate() {
+            let new = start + r;
+            if new != old {
+                for c in 0..start {
+                    self.q[(new, c)] = self.q[(old, c)];
+                }
+            }
+            for (rc, &oldc) in kept[..=r].iter().enumerate() {
+                self.q[(new, start + rc)] = self.q[(old, oldc)];
+            }
+            self.x[new] = self.x[old];
+        }
+        let n = start + kept.len();
+        self.q.truncate(n, n);
+        self.x.truncate(n);
+        self.params.retain_tail(start, keep);
+    }
+
+    /// Drops every parameter from index `n` on (rollback of a failed update).
+    pub(crate) fn truncate(&mut self, n: usize) {
+        self.q.truncate(n, n);
+        self.x.truncate(n);
+        self.params.truncate(n);
+    }
+}
+
+impl DenseSolution {
+    /// Adds a traverse (DESIGN.md section 5, steps 1 to 6) and returns the
+    /// observation rows it absorbed (at their final linearization point). On
+    /// error the solution is unchanged.
     pub(crate) fn add_traverse_dense(
         &mut self,
         model: &ModelConfig,
@@ -270,10 +432,7 @@ impl Solution {
     /// already in the solution gets the identity-row update; one that no
     /// traverse has reached yet enters as a parameter carrying the constraint
     /// as its prior. On error the solution is unchanged.
-    pub fn add_constraint(&mut self, control: &ControlPoint) -> Result<Absorbed> {
-        if self.blocks.is_some() {
-            return self.add_constraint_blocked(control);
-        }
+    pub(crate) fn add_constraint(&mut self, control: &ControlPoint) -> Result<Absorbed> {
         match self.params.station(&control.station) {
             Some(i) => {
                 let rows = constraint_rows(control, i, |k| self.value(k));
