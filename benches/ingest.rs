@@ -630,7 +630,8 @@ fn main() {
             ms(start)
         });
         let start = Instant::now();
-        let (converged, _) = isnet::blocked::adjust(net.model(), &items, Some(&blocked)).unwrap();
+        let (converged, _) =
+            isnet::batch::adjust_blocked(net.model(), &items, Some(&blocked)).unwrap();
         let blocked_batch = ms(start);
         let sparse: Vec<f64> = (0..3)
             .map(|_| {

@@ -4,14 +4,26 @@
 //! with `Q = (A1' P1 A1 + P2)^-1` and v'Pv summed over every residual at the
 //! converged estimate. It is the reference the sequential engine must equal
 //! and the re-solve that re-linearizes a network.
+//!
+//! One driver runs the iteration for both forms of a solution (the loop,
+//! the convergence rule [`converged`], [`MAX_ITERATIONS`] and the
+//! [`BatchReport`]); each form gives its solve of the normal equations
+//! ([`crate::factors::NormalEquations`]): the dense one a Cholesky of the
+//! whole normal matrix ([`crate::dense`]), the blocked one the groups
+//! eliminated onto the junctions ([`crate::blocked`]). [`adjust`] and
+//! [`adjust_blocked`] choose the form. The batch sits above the forms and
+//! [`crate::solution`]; none of them imports it.
 
-use crate::dense::DenseSolution;
+use crate::blocked::BlockedNormal;
+use crate::dense::DenseNormal;
 use crate::error::{AdjustmentError, Result};
-use crate::factors::{Observed, all_rows, initial_parameters, vtpv_at, weight};
+use crate::factors::{
+    Estimate, NormalEquations, Observed, all_rows, initial_parameters, normal_entries, vtpv_at,
+};
 use crate::model::ModelConfig;
-use crate::observation::ObservationRow;
+use crate::params::ParameterSet;
 use crate::solution::Solution;
-use faer::linalg::solvers::{DenseSolveCore, Solve};
+use faer::linalg::solvers::Solve;
 use faer::{Mat, Side};
 
 /// Largest correction (internal units: arcseconds or ppm) at which the
@@ -52,8 +64,9 @@ pub struct BatchReport {
     pub last_step: f64,
 }
 
-/// Adjusts `items` from `start` (its parameters and estimate; the initial
-/// parameters of `items` when `None`), iterating to convergence.
+/// Adjusts `items` in the dense form from `start` (its parameters and
+/// estimate; the initial parameters of `items` when `None`), iterating to
+/// convergence.
 ///
 /// ```
 /// use isnet::batch::adjust;
@@ -73,53 +86,78 @@ pub fn adjust(
     items: &[Observed<'_>],
     start: Option<&Solution>,
 ) -> Result<(Solution, BatchReport)> {
-    let (params, mut x) = match start {
+    let (params, x) = start_point(items, start);
+    let (solution, report) = gauss_newton(model, items, params, x, DenseNormal)?;
+    Ok((Solution::Dense(solution), report))
+}
+
+/// [`adjust`] in blocked form (Helmert blocking, [`crate::blocked`]): the
+/// normal equations by group and junction, the groups eliminated (the
+/// Schur complement `N_JJ - N_Jg N_gg^-1 N_gJ`), a dense Cholesky of the
+/// junction system and back substitution in each step; `Q_JJ` is the
+/// inverse of the last Schur complement. The junctions are the system
+/// parameters and the traverses' origins, and with correlated rows the
+/// stations the partition splits off (in an area survey, the crossings).
+pub fn adjust_blocked(
+    model: &ModelConfig,
+    items: &[Observed<'_>],
+    start: Option<&Solution>,
+) -> Result<(Solution, BatchReport)> {
+    let (params, x) = start_point(items, start);
+    let normal = BlockedNormal::new(model, items, &params);
+    let (solution, report) = gauss_newton(model, items, params, x, normal)?;
+    Ok((Solution::Blocked(solution), report))
+}
+
+/// The parameters and estimate of `start`, or the initial parameters of
+/// `items` at their X0.
+fn start_point(items: &[Observed<'_>], start: Option<&Solution>) -> (ParameterSet, Vec<f64>) {
+    match start {
         Some(s) => (s.params().clone(), s.x().to_vec()),
         None => {
             let p = initial_parameters(items);
             let n = p.len();
             (p, vec![0.0; n])
         }
-    };
-    let u = params.len();
+    }
+}
+
+/// The Gauss-Newton iteration over either form: every row at the estimate,
+/// the form's solve of their normal equations, the correction applied,
+/// until [`converged`]; then v'Pv of every observation at the converged
+/// estimate and the form's solution from the last solve.
+fn gauss_newton<N: NormalEquations>(
+    model: &ModelConfig,
+    items: &[Observed<'_>],
+    params: ParameterSet,
+    mut x: Vec<f64>,
+    normal: N,
+) -> Result<(N::Solution, BatchReport)> {
     let mut last_step = f64::INFINITY;
     for iteration in 1..=MAX_ITERATIONS {
         let previous_step = last_step;
         let value = |i: usize| params.x0(i) + x[i];
         let (rows, n1, n2) = all_rows(model, items, &params, value)?;
-        let (n, rhs) = normal_equations(&rows, u)?;
-        let llt = n
-            .llt(Side::Lower)
-            .map_err(|_| AdjustmentError::NotPositiveDefinite {
-                context: "batch normal matrix".into(),
-            })?;
-        let dx = llt.solve(&rhs);
+        let (correction, factor) = normal.solve(&rows, &params)?;
         last_step = 0.0;
-        for i in 0..u {
-            let d = -dx[(i, 0)];
+        for (xi, &d) in x.iter_mut().zip(&correction) {
             if !d.is_finite() {
                 return Err(AdjustmentError::NotFinite("batch correction".into()));
             }
-            x[i] += d;
+            *xi -= d;
             last_step = last_step.max(d.abs());
         }
         if converged(last_step, previous_step) {
-            // Residuals and v'Pv at the converged estimate; Q from the last
-            // normal matrix, whose linearization point differs by less than
-            // the last correction.
             let vtpv = vtpv_at(model, items, &params, &x)?;
-            let q = llt.inverse();
-            let solution = Solution::Dense(DenseSolution {
+            let estimate = Estimate {
                 params,
                 x,
-                capacity: q.nrows(),
-                q,
                 vtpv,
                 n1,
                 n2,
-            });
+            };
             return Ok((
-                solution,
+                normal.solution(factor, estimate),
                 BatchReport {
                     iterations: iteration,
                     last_step,
@@ -131,34 +169,6 @@ pub fn adjust(
         iterations: MAX_ITERATIONS,
         last_step,
     })
-}
-
-/// The normal equations of `rows`, entry by entry: every product of A'PA as
-/// `entry(i, j, value)` (both triangles, duplicates not summed), A'P L summed
-/// into the u x 1 `rhs`.
-fn normal_entries(
-    rows: &[ObservationRow],
-    rhs: &mut Mat<f64>,
-    mut entry: impl FnMut(usize, usize, f64),
-) -> Result<()> {
-    for row in rows {
-        let w = weight(row)?;
-        for &(i, a) in &row.coefficients {
-            rhs[(i, 0)] += a * w * row.misclosure;
-            for &(j, b) in &row.coefficients {
-                entry(i, j, a * b * w);
-            }
-        }
-    }
-    Ok(())
-}
-
-/// Normal matrix A'PA + P2 and right-hand side A'P L of whitened rows.
-fn normal_equations(rows: &[ObservationRow], u: usize) -> Result<(Mat<f64>, Mat<f64>)> {
-    let mut n = Mat::<f64>::zeros(u, u);
-    let mut rhs = Mat::<f64>::zeros(u, 1);
-    normal_entries(rows, &mut rhs, |i, j, v| n[(i, j)] += v)?;
-    Ok((n, rhs))
 }
 
 /// One Gauss-Newton step of the batch adjustment at `start`, solved with a

@@ -45,13 +45,13 @@
 mod codec;
 
 use crate::error::{AdjustmentError, Result};
-use crate::factors::root_weight;
+use crate::factors::{Estimate, NormalEquations, normal_entries, root_weight};
 use crate::model::{ControlPoint, ModelConfig, Traverse};
 use crate::observation::{ObservationRow, constraint_rows, system_prior_sigma, traverse_rows};
 use crate::params::{ParameterSet, SystemParameter};
 use faer::linalg::matmul::matmul;
 use faer::linalg::matmul::triangular::{BlockStructure, matmul as tri_matmul};
-use faer::linalg::solvers::Solve;
+use faer::linalg::solvers::{DenseSolveCore, Llt, Solve};
 use faer::linalg::triangular_solve::{
     solve_lower_triangular_in_place, solve_upper_triangular_in_place,
 };
@@ -790,6 +790,60 @@ impl DenseSolution {
         let u = self.q.nrows();
         Mat::from_fn(idx.len(), u, |k, c| self.cofactor(idx[k], c))
     }
+}
+
+/// The dense form's side of the batch adjustment ([`crate::batch`]): the
+/// whole normal matrix and its Cholesky factor; `Q` is the inverse of the
+/// last one.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct DenseNormal;
+
+impl NormalEquations for DenseNormal {
+    type Factor = Llt<f64>;
+    type Solution = DenseSolution;
+
+    fn solve(
+        &self,
+        rows: &[ObservationRow],
+        params: &ParameterSet,
+    ) -> Result<(Vec<f64>, Llt<f64>)> {
+        let (n, rhs) = normal_equations(rows, params.len())?;
+        let llt = n
+            .llt(Side::Lower)
+            .map_err(|_| AdjustmentError::NotPositiveDefinite {
+                context: "batch normal matrix".into(),
+            })?;
+        let dx = llt.solve(&rhs);
+        Ok((dx.col(0).iter().copied().collect(), llt))
+    }
+
+    fn solution(self, llt: Llt<f64>, estimate: Estimate) -> DenseSolution {
+        let Estimate {
+            params,
+            x,
+            vtpv,
+            n1,
+            n2,
+        } = estimate;
+        let q = llt.inverse();
+        DenseSolution {
+            params,
+            x,
+            capacity: q.nrows(),
+            q,
+            vtpv,
+            n1,
+            n2,
+        }
+    }
+}
+
+/// Normal matrix A'PA + P2 and right-hand side A'P L of whitened rows.
+fn normal_equations(rows: &[ObservationRow], u: usize) -> Result<(Mat<f64>, Mat<f64>)> {
+    let mut n = Mat::<f64>::zeros(u, u);
+    let mut rhs = Mat::<f64>::zeros(u, 1);
+    normal_entries(rows, &mut rhs, |i, j, v| n[(i, j)] += v)?;
+    Ok((n, rhs))
 }
 
 /// A block of whitened rows after the elimination of its new parameters.

@@ -6,16 +6,21 @@
 //! [`crate::observation`] (whitened when the model is correlated, DESIGN.md
 //! section 8), names the parameters they bring, sums v'Pv over them and
 //! holds the one check of a row's sigma ([`weight`], [`root_weight`]).
+//! [`NormalEquations`] is what each form of a solution gives the one batch
+//! Gauss-Newton driver ([`crate::batch`]): the solve of the normal
+//! equations of rows at an estimate, and the solution the last solve
+//! leaves.
 //!
-//! It sits at the bottom of the engines: [`crate::sequential`],
-//! [`crate::blocked`], [`crate::batch`] and [`crate::relinearization`]
-//! import it, and it imports none of them.
+//! It sits at the bottom of the engines: [`crate::dense`],
+//! [`crate::blocked`], [`crate::solution`], [`crate::batch`] and
+//! [`crate::relinearization`] import it, and it imports none of them.
 
 use crate::correlation::weighted_traverse_rows;
 use crate::error::{AdjustmentError, Result};
 use crate::model::{ControlPoint, ModelConfig, Traverse};
 use crate::observation::{ObservationRow, constraint_rows, system_prior_rows, traverse_rows};
 use crate::params::ParameterSet;
+use faer::Mat;
 
 /// Something an adjustment observes, in order of entry.
 #[derive(Debug, Clone, Copy)]
@@ -150,4 +155,65 @@ pub(crate) fn weight(row: &ObservationRow) -> Result<f64> {
 /// that is not a positive number is refused.
 pub(crate) fn root_weight(row: &ObservationRow) -> Result<f64> {
     Ok(1.0 / checked_sigma(row)?)
+}
+
+/// The normal equations of `rows`, entry by entry: every product of A'PA as
+/// `entry(i, j, value)` (both triangles, duplicates not summed), A'P L summed
+/// into the u x 1 `rhs`.
+pub(crate) fn normal_entries(
+    rows: &[ObservationRow],
+    rhs: &mut Mat<f64>,
+    mut entry: impl FnMut(usize, usize, f64),
+) -> Result<()> {
+    for row in rows {
+        let w = weight(row)?;
+        for &(i, a) in &row.coefficients {
+            rhs[(i, 0)] += a * w * row.misclosure;
+            for &(j, b) in &row.coefficients {
+                entry(i, j, a * b * w);
+            }
+        }
+    }
+    Ok(())
+}
+
+/// What a converged batch iteration ends with, whatever the form: the
+/// parameters, the estimate and the v'Pv bookkeeping.
+#[derive(Debug)]
+pub(crate) struct Estimate {
+    /// The parameters and their X0.
+    pub(crate) params: ParameterSet,
+    /// Corrections x to X0 at the converged estimate.
+    pub(crate) x: Vec<f64>,
+    /// v'Pv of every observation there.
+    pub(crate) vtpv: f64,
+    /// Number of traverse observations n1.
+    pub(crate) n1: usize,
+    /// Number of prior observations n2.
+    pub(crate) n2: usize,
+}
+
+/// One form's side of the batch Gauss-Newton iteration
+/// ([`crate::batch`]): the normal equations of the rows at an estimate,
+/// solved for the correction, and the solution the last solve leaves. The
+/// driver owns the loop, the convergence rule and the report.
+pub(crate) trait NormalEquations {
+    /// What a solve leaves for the cofactors (the factored normal matrix).
+    type Factor;
+    /// The solution of this form.
+    type Solution;
+
+    /// Assembles and solves the normal equations of `rows` (whitened, at
+    /// the current estimate of `params`): the correction of every
+    /// parameter, by global index, to subtract from x, and the factor.
+    fn solve(
+        &self,
+        rows: &[ObservationRow],
+        params: &ParameterSet,
+    ) -> Result<(Vec<f64>, Self::Factor)>;
+
+    /// The solution at the converged `estimate`, with the cofactors of the
+    /// last solve's `factor` (whose linearization point differs from the
+    /// estimate by less than the last correction).
+    fn solution(self, factor: Self::Factor, estimate: Estimate) -> Self::Solution;
 }

@@ -30,9 +30,13 @@
 //!   sequential update and its batch normal equations.
 //! - [`solution`]: [`solution::Solution`], the dense or the blocked form,
 //!   and what the views read of it (estimate, cofactors, v'Pv).
-//! - [`batch`]: the batch Gauss-Newton adjustment.
+//! - [`batch`]: the batch Gauss-Newton adjustment, one driver over both
+//!   forms, each giving its solve of the normal equations.
 //! - [`relinearization`]: after each update, Gauss-Newton steps with the
 //!   solution's cofactors that keep the estimate on the batch solution.
+//!
+//!   From [`factors`] to [`relinearization`] each engine module imports
+//!   only those listed before it.
 //! - [`network`]: one network's control, traverses and solution, with
 //!   re-solves and rebuilds; the interface the service and the CLI use.
 //! - [`views`]: stations, traverses, residuals, quality and check points as

@@ -11,7 +11,6 @@
 mod codec;
 
 use crate::batch;
-use crate::blocked;
 use crate::dense::{LocalLinearization, TraverseUpdate};
 use crate::error::{AdjustmentError, Result};
 use crate::factors::Observed;
@@ -383,7 +382,7 @@ impl Network {
     /// too large for a dense normal matrix.
     pub fn blocked_reference(&self) -> Result<Solution> {
         let items = self.observed_items();
-        blocked::adjust(&self.model, &items, None).map(|(s, _)| s)
+        batch::adjust_blocked(&self.model, &items, None).map(|(s, _)| s)
     }
 
     /// Relinearizes the solution over everything the network holds.
@@ -499,7 +498,7 @@ fn resolve(
     start: &Solution,
 ) -> Result<(Solution, batch::BatchReport)> {
     if start.is_blocked() {
-        blocked::adjust(model, items, Some(start))
+        batch::adjust_blocked(model, items, Some(start))
     } else {
         batch::adjust(model, items, Some(start))
     }

@@ -545,7 +545,7 @@ fn measure_per_post_cost() {
                     ));
                     let start = Instant::now();
                     let (converged, _) =
-                        isnet::blocked::adjust(net.model(), &items, Some(s)).unwrap();
+                        isnet::batch::adjust_blocked(net.model(), &items, Some(s)).unwrap();
                     batch_ms = format!("{:.0}", start.elapsed().as_secs_f64() * 1e3);
                     if let Ok(py) = std::env::var("ISNET_BENCH_PYTHON") {
                         let dir = tempfile::tempdir().unwrap();
