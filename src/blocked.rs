@@ -66,6 +66,7 @@ pub(crate) use normal::BlockedNormal;
 
 use crate::dense::{Absorbed, DenseSolution, TraverseUpdate};
 use crate::error::{AdjustmentError, Result};
+use crate::factors::{root_weight, weight};
 use crate::model::{ControlPoint, ModelConfig, Traverse};
 use crate::observation::{ObservationRow, constraint_rows};
 use crate::params::{Component, ParamKey, ParameterSet};
@@ -305,7 +306,11 @@ impl Accumulator {
     /// Adds the information and coupling of `rows` as dense products:
     /// `local(j)` is the local index of parameter `j` in this group, `None`
     /// for a junction.
-    fn add_rows(&mut self, rows: &[&ObservationRow], local: impl Fn(usize) -> Option<usize>) {
+    fn add_rows(
+        &mut self,
+        rows: &[&ObservationRow],
+        local: impl Fn(usize) -> Option<usize>,
+    ) -> Result<()> {
         let k = self.k;
         let mut cols: Vec<usize> = Vec::new();
         let mut col_at: HashMap<usize, usize> = HashMap::new();
@@ -322,7 +327,7 @@ impl Accumulator {
         let mut a = Mat::<f64>::zeros(m, k);
         let mut aj = Mat::<f64>::zeros(m, nc);
         for (r, row) in rows.iter().enumerate() {
-            let s = 1.0 / row.sigma;
+            let s = root_weight(row)?;
             for &(j, v) in &row.coefficients {
                 match local(j) {
                     Some(l) => a[(r, l)] += v * s,
@@ -364,6 +369,7 @@ impl Accumulator {
             }
             self.add_column(j, &column);
         }
+        Ok(())
     }
 }
 
@@ -1066,7 +1072,7 @@ impl Blocks {
                     a[l] += v;
                 }
             }
-            let w = 1.0 / (row.sigma * row.sigma);
+            let w = weight(row)?;
             nonzero.clear();
             if km == 2 {
                 nonzero.extend([0, 1]);
@@ -1088,7 +1094,7 @@ impl Blocks {
         }
         for (a_m, block) in acc.iter_mut().zip(&dense_rows) {
             if !block.is_empty() {
-                a_m.add_rows(block, |j| at.get(&j).map(|l| l.1));
+                a_m.add_rows(block, |j| at.get(&j).map(|l| l.1))?;
             }
         }
         let mut conditionals = Vec::with_capacity(acc.len());
