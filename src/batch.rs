@@ -8,7 +8,7 @@
 //! One driver runs the iteration for both forms of a solution (the loop,
 //! the convergence rule [`converged`], [`MAX_ITERATIONS`] and the
 //! [`BatchReport`]); each form gives its solve of the normal equations
-//! ([`crate::factors::NormalEquations`]): the dense one a Cholesky of the
+//! (`factors::NormalEquations`): the dense one a Cholesky of the
 //! whole normal matrix ([`crate::dense`]), the blocked one the groups
 //! eliminated onto the junctions ([`crate::blocked`]). [`adjust`] and
 //! [`adjust_blocked`] choose the form. The batch sits above the forms and

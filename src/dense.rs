@@ -9,7 +9,6 @@
 //! each traverse with the update below in the junction space. It imports
 //! [`crate::factors`] and nothing of the other engines.
 //!
-//!
 //! A new block of observation rows touches old parameters `x_o` and new ones
 //! `x_n` (stations seen for the first time). After whitening, a Householder QR
 //! of the new columns splits the block into a top part `R_n d_n + B d_o + l_t`,

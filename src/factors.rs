@@ -5,15 +5,15 @@
 //! traverse) in order of entry. This module turns items into the rows of
 //! [`crate::observation`] (whitened when the model is correlated, DESIGN.md
 //! section 8), names the parameters they bring, sums v'Pv over them and
-//! holds the one check of a row's sigma ([`weight`], [`root_weight`]).
-//! [`NormalEquations`] is what each form of a solution gives the one batch
+//! holds the one check of a row's sigma (`weight`, `root_weight`).
+//! `NormalEquations` is what each form of a solution gives the one batch
 //! Gauss-Newton driver ([`crate::batch`]): the solve of the normal
 //! equations of rows at an estimate, and the solution the last solve
 //! leaves.
 //!
 //! It sits at the bottom of the engines: [`crate::dense`],
-//! [`crate::blocked`], [`crate::solution`], [`crate::batch`] and
-//! [`crate::relinearization`] import it, and it imports none of them.
+//! [`crate::blocked`], [`crate::batch`], [`crate::relinearization`] and
+//! [`crate::network`] import it, and it imports none of them.
 
 use crate::correlation::weighted_traverse_rows;
 use crate::error::{AdjustmentError, Result};

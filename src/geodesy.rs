@@ -3,7 +3,7 @@
 //! Converts angular quantities of the adjustment (arcseconds of latitude and
 //! longitude) into north and east metres at a station, and turns a station's
 //! 2x2 covariance into its error ellipse. nalgebra's fixed-size types are the
-//! right tool here; the big matrices live in [`crate::sequential`].
+//! right tool here; the big matrices live in [`crate::dense`] and [`crate::blocked`].
 
 use nalgebra::{Matrix2, SymmetricEigen};
 use serde::{Deserialize, Serialize};
