@@ -524,40 +524,49 @@ fn plot(series: &[Series], machine: &str) -> String {
     svg + "</svg>\n"
 }
 
-fn main() {
-    // As the server does first thing: the engine and the write path are
-    // measured with the server's allocator settings.
-    // SAFETY: the first thing main does, before any thread exists.
-    unsafe { isnet::heap::release_large_blocks() };
-    let sizes = std::env::var("ISNET_BENCH_SIZES").unwrap_or_else(|_| "500,2k,5k,20k,50k".into());
-    let with_http = std::env::var("ISNET_BENCH_HTTP").map_or(true, |v| v != "0");
-    let with_breakdown = std::env::var("ISNET_BENCH_BREAKDOWN").map_or(true, |v| v != "0");
-    // The model's correlation time for the simulated surveys (their noise
-    // and the adjustment both); unset, the diagonal model.
-    let tau_minutes = std::env::var("ISNET_BENCH_TAU_MINUTES").ok().map(|v| {
-        let tau: f64 = v
-            .parse()
-            .unwrap_or_else(|_| panic!("ISNET_BENCH_TAU_MINUTES={v}: not a number"));
-        assert!(
-            tau.is_finite() && tau > 0.0,
-            "ISNET_BENCH_TAU_MINUTES={v}: must be a positive number of minutes"
-        );
-        tau
-    });
-    println!(
-        "model: {}",
-        tau_minutes.map_or("diagonal (no correlation time)".into(), |t| format!(
-            "correlated, correlation.tau_minutes = {t}"
-        ))
-    );
-    let python = if std::env::var("ISNET_BENCH_PEERS").is_ok_and(|v| v == "0") {
+/// What the environment asks of a run (the variables of the module doc).
+struct Options {
+    sizes: String,
+    with_http: bool,
+    with_breakdown: bool,
+    /// The model's correlation time for the simulated surveys (their noise
+    /// and the adjustment both); unset, the diagonal model.
+    tau_minutes: Option<f64>,
+}
+
+impl Options {
+    fn from_env() -> Self {
+        let tau_minutes = std::env::var("ISNET_BENCH_TAU_MINUTES").ok().map(|v| {
+            let tau: f64 = v
+                .parse()
+                .unwrap_or_else(|_| panic!("ISNET_BENCH_TAU_MINUTES={v}: not a number"));
+            assert!(
+                tau.is_finite() && tau > 0.0,
+                "ISNET_BENCH_TAU_MINUTES={v}: must be a positive number of minutes"
+            );
+            tau
+        });
+        Self {
+            sizes: std::env::var("ISNET_BENCH_SIZES")
+                .unwrap_or_else(|_| "500,2k,5k,20k,50k".into()),
+            with_http: std::env::var("ISNET_BENCH_HTTP").map_or(true, |v| v != "0"),
+            with_breakdown: std::env::var("ISNET_BENCH_BREAKDOWN").map_or(true, |v| v != "0"),
+            tau_minutes,
+        }
+    }
+}
+
+/// The Python that runs the peers, or why there is none.
+fn peer_python() -> Result<std::path::PathBuf, String> {
+    if std::env::var("ISNET_BENCH_PEERS").is_ok_and(|v| v == "0") {
         Err("ISNET_BENCH_PEERS=0".to_string())
     } else {
         peers::python()
-    };
-    if let Err(e) = &python {
-        println!("peers: not run ({e})");
     }
+}
+
+/// The CPU's model name and the number of threads.
+fn machine() -> String {
     let cpu = std::fs::read_to_string("/proc/cpuinfo")
         .unwrap_or_default()
         .lines()
@@ -566,232 +575,378 @@ fn main() {
                 .map(|m| m.trim_start_matches([' ', '\t', ':']).to_string())
         })
         .unwrap_or_default();
-    let machine = format!(
+    format!(
         "{cpu}, {} threads",
         std::thread::available_parallelism().map_or(1, std::num::NonZero::get)
-    );
-    println!("machine: {machine}");
-    let mut series: Vec<Series> = vec![
-        ("dense engine", "#d62728", Vec::new()),
-        ("blocked engine", "#1f77b4", Vec::new()),
-        ("POST over HTTP (auto)", "#2ca02c", Vec::new()),
-        ("sparse batch, solution only", "#ff7f0e", Vec::new()),
-        ("blocked batch, all cofactors", "#9467bd", Vec::new()),
-        ("dense batch, all cofactors", "#8c564b", Vec::new()),
-        ("SciPy SuperLU factor + solve", "#17becf", Vec::new()),
-        ("GTSAM iSAM2 update", "#e377c2", Vec::new()),
-    ];
-    // Said after the main table, so as not to break it.
-    let mut notes: Vec<String> = Vec::new();
-    let mut phases: Vec<String> = Vec::new();
+    )
+}
+
+/// What the run prints after the main table: the notes, the write path's
+/// rows, and the series of the plot and the growth exponents.
+struct Report {
+    series: Vec<Series>,
+    notes: Vec<String>,
+    phases: Vec<String>,
+}
+
+impl Report {
+    fn new() -> Self {
+        Self {
+            series: vec![
+                ("dense engine", "#d62728", Vec::new()),
+                ("blocked engine", "#1f77b4", Vec::new()),
+                ("POST over HTTP (auto)", "#2ca02c", Vec::new()),
+                ("sparse batch, solution only", "#ff7f0e", Vec::new()),
+                ("blocked batch, all cofactors", "#9467bd", Vec::new()),
+                ("dense batch, all cofactors", "#8c564b", Vec::new()),
+                ("SciPy SuperLU factor + solve", "#17becf", Vec::new()),
+                ("GTSAM iSAM2 update", "#e377c2", Vec::new()),
+            ],
+            notes: Vec::new(),
+            phases: Vec::new(),
+        }
+    }
+
+    /// Adds one survey's points to the series.
+    fn record(&mut self, run: &EngineRun, h: Option<&Http>, peer: &PeerTimes) {
+        let series = &mut self.series;
+        let uf = run.u as f64;
+        if let Some(s) = peer.superlu {
+            series[6].2.push((uf, s));
+        }
+        if let Some(i) = peer.isam2 {
+            series[7].2.push((uf, i));
+        }
+        if let Some(t) = &run.dense_times {
+            series[0].2.push((uf, last10_median(t)));
+        }
+        series[1].2.push((uf, last10_median(&run.blocked_times)));
+        if let Some(h) = h {
+            series[2].2.push((uf, h.post_last10));
+        }
+        series[3].2.push((uf, run.sparse));
+        series[4].2.push((uf, run.blocked_batch));
+        if let Some(d) = run.dense_batch {
+            series[5].2.push((uf, d));
+        }
+    }
+
+    /// The notes, the write path's table, the growth exponents and the plot.
+    fn print(&self, machine: &str) {
+        for note in &self.notes {
+            println!("{note}");
+        }
+        if !self.phases.is_empty() {
+            println!(
+                "\nWhere a write's time goes (in-process write path, median of the last 10 traverses, ms):\n"
+            );
+            println!(
+                "| u | clone + drop | add_traverse | of which engine | engine: update | engine: relinearization (mean steps) | of which quality summary | journal append | write path total |"
+            );
+            println!("|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
+            for row in &self.phases {
+                println!("{row}");
+            }
+        }
+        for (label, _, points) in &self.series {
+            if points.len() > 1 {
+                println!("growth exponent of {label}: {:.2}", exponent(points));
+            }
+        }
+        if let Ok(path) = std::env::var("ISNET_BENCH_PLOT") {
+            std::fs::write(&path, plot(&self.series, machine)).unwrap();
+            println!("plot written to {path}");
+        }
+    }
+}
+
+/// The main table's header.
+fn print_table_header() {
     println!(
         "| survey | u | u_J | runs | dense ingest p50 / p99 / last-10 (ms) | rank-k kernel (ms) | dense / kernel | blocked ingest p50 / p99 / last-10 (ms) | dense batch (ms) | blocked batch (ms) | sparse batch, solution only (ms) | HTTP POST p50 / p99 / last-10 (ms) | read p99 (ms, n) | peak RSS (MiB) | SuperLU factor + solve (ms) | iSAM2 update last-10, GTSAM defaults (ms) | POST / SuperLU | POST / iSAM2 |"
     );
     println!(
         "|---|---:|---:|---:|---|---:|---:|---|---:|---:|---:|---|---|---:|---:|---:|---:|---:|"
     );
-    for size in sizes.split(',') {
-        let (ns, ew, between) = match size {
-            "500" => (8, 6, 1),
-            "2k" => (14, 12, 2),
-            "5k" => (25, 20, 2),
-            "20k" => (50, 40, 2),
-            "50k" => (78, 62, 2),
-            "100k" => (110, 88, 2),
-            other => panic!("unknown size {other}"),
-        };
-        let plan = SurveyPlan {
-            ns_routes: ns,
-            ew_routes: ew,
-            between,
-            lat_range: (49.0, 50.0),
-            lon_range: (-100.0, -97.0),
-            ..SurveyPlan::default()
-        };
-        let mut plan = plan;
-        plan.model.correlation.tau_minutes = tau_minutes;
-        let (ds, _) = simulate(&plan);
-        let (blocked_times, blocked, traverses, net) = ingest(&ds, Engine::Blocked);
-        let u = blocked.parameter_count();
-        let u_j = blocked.junction_count();
-        let k = 2 * traverses.last().map_or(0, |t| t.points.len());
-        let dense = (u <= DENSE_UP_TO).then(|| ingest(&ds, Engine::Dense));
-        let kernel = dense.as_ref().map(|_| kernel_ms(u, k));
-        let items: Vec<Observed> = net
-            .controls()
-            .values()
-            .filter(|c| c.role == ControlRole::Constraint)
-            .map(Observed::Constraint)
-            .chain(traverses.iter().map(Observed::Traverse))
-            .collect();
-        let dense_batch = dense.as_ref().map(|(_, s, _, _)| {
-            let start = Instant::now();
-            isnet::batch::adjust(net.model(), &items, Some(s)).unwrap();
-            ms(start)
-        });
+}
+
+/// The simulated survey of a size (`500` to `100k`) and its table label.
+fn survey(size: &str, tau_minutes: Option<f64>) -> (String, Dataset) {
+    let (ns, ew, between) = match size {
+        "500" => (8, 6, 1),
+        "2k" => (14, 12, 2),
+        "5k" => (25, 20, 2),
+        "20k" => (50, 40, 2),
+        "50k" => (78, 62, 2),
+        "100k" => (110, 88, 2),
+        other => panic!("unknown size {other}"),
+    };
+    let mut plan = SurveyPlan {
+        ns_routes: ns,
+        ew_routes: ew,
+        between,
+        lat_range: (49.0, 50.0),
+        lon_range: (-100.0, -97.0),
+        ..SurveyPlan::default()
+    };
+    plan.model.correlation.tau_minutes = tau_minutes;
+    let (ds, _) = simulate(&plan);
+    (format!("{size}: {ns} x {ew} routes, {between} between"), ds)
+}
+
+/// The items of a batch adjustment of `net`: its constraints, then the
+/// traverses.
+fn batch_items<'a>(net: &'a Network, traverses: &'a [Traverse]) -> Vec<Observed<'a>> {
+    net.controls()
+        .values()
+        .filter(|c| c.role == ControlRole::Constraint)
+        .map(Observed::Constraint)
+        .chain(traverses.iter().map(Observed::Traverse))
+        .collect()
+}
+
+/// The in-process measurements of one survey (ms): each engine's ingest,
+/// the rank-k kernel, and the batch re-solves of the final network.
+struct EngineRun {
+    u: usize,
+    u_j: usize,
+    /// Rows of the last traverse, the kernel's k.
+    k: usize,
+    traverses: usize,
+    blocked_times: Vec<f64>,
+    /// Up to [`DENSE_UP_TO`] parameters.
+    dense_times: Option<Vec<f64>>,
+    kernel: Option<f64>,
+    dense_batch: Option<f64>,
+    blocked_batch: f64,
+    sparse: f64,
+}
+
+/// Runs the engines on `ds`; returns what they took, with the network, its
+/// traverses and the converged blocked batch solution (what the peers get).
+fn engines(ds: &Dataset) -> (EngineRun, Network, Vec<Traverse>, Solution) {
+    let (blocked_times, blocked, traverses, net) = ingest(ds, Engine::Blocked);
+    let u = blocked.parameter_count();
+    let u_j = blocked.junction_count();
+    let k = 2 * traverses.last().map_or(0, |t| t.points.len());
+    let dense = (u <= DENSE_UP_TO).then(|| ingest(ds, Engine::Dense));
+    let kernel = dense.as_ref().map(|_| kernel_ms(u, k));
+    let items = batch_items(&net, &traverses);
+    let dense_batch = dense.as_ref().map(|(_, s, _, _)| {
         let start = Instant::now();
-        let (converged, _) = isnet::blocked::adjust(net.model(), &items, Some(&blocked)).unwrap();
-        let blocked_batch = ms(start);
-        let sparse: Vec<f64> = (0..3)
-            .map(|_| {
-                let start = Instant::now();
-                isnet::batch::sparse_step(net.model(), &items, &blocked).unwrap();
-                ms(start)
-            })
-            .collect();
-        let sparse = percentile(&sparse, 0.5);
-        let h = with_http.then(|| http(&ds, false));
-        // The peers use one core; isnet's POST on one as well, for fairness.
-        let h1 = (with_http && python.is_ok()).then(|| http(&ds, true));
+        isnet::batch::adjust(net.model(), &items, Some(s)).unwrap();
+        ms(start)
+    });
+    let start = Instant::now();
+    let (converged, _) = isnet::blocked::adjust(net.model(), &items, Some(&blocked)).unwrap();
+    let blocked_batch = ms(start);
+    let sparse: Vec<f64> = (0..3)
+        .map(|_| {
+            let start = Instant::now();
+            isnet::batch::sparse_step(net.model(), &items, &blocked).unwrap();
+            ms(start)
+        })
+        .collect();
+    let run = EngineRun {
+        u,
+        u_j,
+        k,
+        traverses: traverses.len(),
+        blocked_times,
+        dense_times: dense.map(|(t, ..)| t),
+        kernel,
+        dense_batch,
+        blocked_batch,
+        sparse: percentile(&sparse, 0.5),
+    };
+    drop(items);
+    (run, net, traverses, converged)
+}
+
+/// One row of the write path's table, from its breakdown at `u`.
+fn phase_row(u: usize, b: &Breakdown) -> String {
+    // Every column is the median of the last 10 (the fsyncs of a
+    // shared disk make means noisy) with its share of the median
+    // total; the engine and the summary are parts of
+    // `add_traverse`, each measured on its own (on a copy, and
+    // again), not subtracted.
+    let n = b.clone.len();
+    let total: Vec<f64> = (0..n)
+        .map(|k| b.clone[k] + b.write[k] + b.journal[k])
+        .collect();
+    let t = last10_median(&total);
+    let cell = |v: &[f64]| {
+        let m = last10_median(v);
+        format!("{} ({:.0} %)", fmt(Some(m)), 100.0 * m / t)
+    };
+    let steps = &b.steps[n.saturating_sub(10)..];
+    format!(
+        "| {u} | {} | {} | {} | {} | {} ({:.1}) | {} | {} | {} |",
+        cell(&b.clone),
+        cell(&b.write),
+        cell(&b.engine),
+        cell(&b.update),
+        cell(&b.relinearization),
+        steps.iter().sum::<usize>() as f64 / steps.len().max(1) as f64,
+        cell(&b.quality),
+        cell(&b.journal),
+        fmt(Some(t)),
+    )
+}
+
+/// Runs the peers in `py` on the final network; why not, as a note.
+fn run_peers(
+    py: &std::path::Path,
+    u: usize,
+    net: &Network,
+    traverses: &[Traverse],
+    converged: &Solution,
+    notes: &mut Vec<String>,
+) -> Option<peers::PeerRun> {
+    // ISNET_BENCH_PEER_DIR keeps the exported problems, to rerun
+    // `benches/peers.py` on them by hand.
+    let temp = tempfile::tempdir().unwrap();
+    let dir = std::env::var("ISNET_BENCH_PEER_DIR").map_or_else(
+        |_| temp.path().to_path_buf(),
+        |d| std::path::Path::new(&d).join(format!("u{u}")),
+    );
+    std::fs::create_dir_all(&dir).unwrap();
+    peers::export(&dir, net.model(), &batch_items(net, traverses), converged).unwrap();
+    match peers::run(py, &dir, u) {
+        Ok(p) => Some(p),
+        Err(e) => {
+            notes.push(format!("peers at u = {u}: not run ({e})"));
+            None
+        }
+    }
+}
+
+/// The peers' times that enter the table (ms): SuperLU's best factor +
+/// solve and iSAM2's last-10 update with GTSAM's defaults.
+struct PeerTimes {
+    superlu: Option<f64>,
+    isam2: Option<f64>,
+}
+
+/// A survey's row of the main table.
+fn print_row(label: &str, run: &EngineRun, h: Option<&Http>, peer: &PeerTimes) {
+    let triple = |t: &[f64]| {
+        format!(
+            "{} / {} / {}",
+            fmt(Some(percentile(t, 0.5))),
+            fmt(Some(percentile(t, 0.99))),
+            fmt(Some(last10_median(t)))
+        )
+    };
+    let k = run.k;
+    println!(
+        "| {label} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+        run.u,
+        run.u_j,
+        run.traverses,
+        run.dense_times.as_deref().map_or("-".into(), triple),
+        run.kernel
+            .map_or("-".into(), |kern| format!("{} (k = {k})", fmt(Some(kern)))),
+        match (&run.dense_times, run.kernel) {
+            (Some(t), Some(kern)) => fmt(Some(last10_median(t) / kern)),
+            _ => "-".into(),
+        },
+        triple(&run.blocked_times),
+        fmt(run.dense_batch),
+        fmt(Some(run.blocked_batch)),
+        fmt(Some(run.sparse)),
+        h.map_or("-".into(), |h| format!(
+            "{} / {} / {}",
+            fmt(Some(h.post_p50)),
+            fmt(Some(h.post_p99)),
+            fmt(Some(h.post_last10))
+        )),
+        h.map_or("-".into(), |h| format!(
+            "{} ({})",
+            fmt(Some(h.read_p99)),
+            h.reads
+        )),
+        h.map_or("-".into(), |h| fmt(Some(h.peak_rss_mib))),
+        fmt(peer.superlu),
+        fmt(peer.isam2),
+        ratio(h, peer.superlu),
+        ratio(h, peer.isam2),
+    );
+}
+
+/// Measures one survey size: engines, HTTP (on all threads, and on one
+/// when the peers run in `python`), the write path, the peers; prints its
+/// row.
+fn measure(size: &str, options: &Options, python: Option<&std::path::Path>, report: &mut Report) {
+    let (label, ds) = survey(size, options.tau_minutes);
+    let (run, net, traverses, converged) = engines(&ds);
+    let u = run.u;
+    let h = options.with_http.then(|| http(&ds, false));
+    // The peers use one core; isnet's POST on one as well, for fairness.
+    let h1 = (options.with_http && python.is_some()).then(|| http(&ds, true));
+    if let Some(h1) = &h1 {
+        report.notes.push(format!(
+            "server on one thread at u = {u}: POST p50 / p99 / last-10 {} / {} / {} ms, read p99 {} ms",
+            fmt(Some(h1.post_p50)),
+            fmt(Some(h1.post_p99)),
+            fmt(Some(h1.post_last10)),
+            fmt(Some(h1.read_p99)),
+        ));
+    }
+    if options.with_breakdown {
+        report.phases.push(phase_row(u, &breakdown(&ds)));
+    }
+    let peer =
+        python.and_then(|py| run_peers(py, u, &net, &traverses, &converged, &mut report.notes));
+    let times = PeerTimes {
+        superlu: peer
+            .as_ref()
+            .and_then(|p| p.best_superlu())
+            .map(|s| s.total_ms),
+        isam2: peer
+            .as_ref()
+            .and_then(|p| p.isam2.first())
+            .map(|i| i.last10_ms),
+    };
+    if let Some(p) = &peer {
+        report.notes.push(peer_note(u, p));
         if let Some(h1) = &h1 {
-            notes.push(format!(
-                "server on one thread at u = {u}: POST p50 / p99 / last-10 {} / {} / {} ms, read p99 {} ms",
-                fmt(Some(h1.post_p50)),
-                fmt(Some(h1.post_p99)),
-                fmt(Some(h1.post_last10)),
-                fmt(Some(h1.read_p99)),
+            report.notes.push(format!(
+                "one-thread POST at u = {u}: / SuperLU {}, / iSAM2 {}",
+                ratio(Some(h1), times.superlu),
+                ratio(Some(h1), times.isam2),
             ));
         }
-        if with_breakdown {
-            let b = breakdown(&ds);
-            // Every column is the median of the last 10 (the fsyncs of a
-            // shared disk make means noisy) with its share of the median
-            // total; the engine and the summary are parts of
-            // `add_traverse`, each measured on its own (on a copy, and
-            // again), not subtracted.
-            let n = b.clone.len();
-            let total: Vec<f64> = (0..n)
-                .map(|k| b.clone[k] + b.write[k] + b.journal[k])
-                .collect();
-            let t = last10_median(&total);
-            let cell = |v: &[f64]| {
-                let m = last10_median(v);
-                format!("{} ({:.0} %)", fmt(Some(m)), 100.0 * m / t)
-            };
-            let steps = &b.steps[n.saturating_sub(10)..];
-            phases.push(format!(
-                "| {u} | {} | {} | {} | {} | {} ({:.1}) | {} | {} | {} |",
-                cell(&b.clone),
-                cell(&b.write),
-                cell(&b.engine),
-                cell(&b.update),
-                cell(&b.relinearization),
-                steps.iter().sum::<usize>() as f64 / steps.len().max(1) as f64,
-                cell(&b.quality),
-                cell(&b.journal),
-                fmt(Some(t)),
-            ));
-        }
-        let peer = python.as_ref().ok().and_then(|py| {
-            // ISNET_BENCH_PEER_DIR keeps the exported problems, to rerun
-            // `benches/peers.py` on them by hand.
-            let temp = tempfile::tempdir().unwrap();
-            let dir = std::env::var("ISNET_BENCH_PEER_DIR").map_or_else(
-                |_| temp.path().to_path_buf(),
-                |d| std::path::Path::new(&d).join(format!("u{u}")),
-            );
-            std::fs::create_dir_all(&dir).unwrap();
-            peers::export(&dir, net.model(), &items, &converged).unwrap();
-            match peers::run(py, &dir, u) {
-                Ok(p) => Some(p),
-                Err(e) => {
-                    notes.push(format!("peers at u = {u}: not run ({e})"));
-                    None
-                }
-            }
-        });
-        let superlu = peer.as_ref().and_then(|p| p.best_superlu());
-        let isam2 = peer.as_ref().and_then(|p| p.isam2.first());
-        if let Some(p) = &peer {
-            notes.push(peer_note(u, p));
-            if let Some(h1) = &h1 {
-                notes.push(format!(
-                    "one-thread POST at u = {u}: / SuperLU {}, / iSAM2 {}",
-                    ratio(Some(h1), superlu.map(|s| s.total_ms)),
-                    ratio(Some(h1), isam2.map(|i| i.last10_ms)),
-                ));
-            }
-        }
-        let uf = u as f64;
-        if let Some(s) = superlu {
-            series[6].2.push((uf, s.total_ms));
-        }
-        if let Some(i) = isam2 {
-            series[7].2.push((uf, i.last10_ms));
-        }
-        if let Some((t, ..)) = &dense {
-            series[0].2.push((uf, last10_median(t)));
-        }
-        series[1].2.push((uf, last10_median(&blocked_times)));
-        if let Some(h) = &h {
-            series[2].2.push((uf, h.post_last10));
-        }
-        series[3].2.push((uf, sparse));
-        series[4].2.push((uf, blocked_batch));
-        if let Some(d) = dense_batch {
-            series[5].2.push((uf, d));
-        }
-        let triple = |t: &[f64]| {
-            format!(
-                "{} / {} / {}",
-                fmt(Some(percentile(t, 0.5))),
-                fmt(Some(percentile(t, 0.99))),
-                fmt(Some(last10_median(t)))
-            )
-        };
-        println!(
-            "| {size}: {ns} x {ew} routes, {between} between | {u} | {u_j} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
-            traverses.len(),
-            dense.as_ref().map_or("-".into(), |(t, ..)| triple(t)),
-            kernel.map_or("-".into(), |kern| format!("{} (k = {k})", fmt(Some(kern)))),
-            match (&dense, kernel) {
-                (Some((t, ..)), Some(kern)) => fmt(Some(last10_median(t) / kern)),
-                _ => "-".into(),
-            },
-            triple(&blocked_times),
-            fmt(dense_batch),
-            fmt(Some(blocked_batch)),
-            fmt(Some(sparse)),
-            h.as_ref().map_or("-".into(), |h| format!(
-                "{} / {} / {}",
-                fmt(Some(h.post_p50)),
-                fmt(Some(h.post_p99)),
-                fmt(Some(h.post_last10))
-            )),
-            h.as_ref().map_or("-".into(), |h| format!(
-                "{} ({})",
-                fmt(Some(h.read_p99)),
-                h.reads
-            )),
-            h.as_ref().map_or("-".into(), |h| fmt(Some(h.peak_rss_mib))),
-            fmt(superlu.map(|s| s.total_ms)),
-            fmt(isam2.map(|i| i.last10_ms)),
-            ratio(h.as_ref(), superlu.map(|s| s.total_ms)),
-            ratio(h.as_ref(), isam2.map(|i| i.last10_ms)),
-        );
     }
-    for note in &notes {
-        println!("{note}");
+    report.record(&run, h.as_ref(), &times);
+    print_row(&label, &run, h.as_ref(), &times);
+}
+
+fn main() {
+    // As the server does first thing: the engine and the write path are
+    // measured with the server's allocator settings.
+    // SAFETY: the first thing main does, before any thread exists.
+    unsafe { isnet::heap::release_large_blocks() };
+    let options = Options::from_env();
+    println!(
+        "model: {}",
+        options
+            .tau_minutes
+            .map_or("diagonal (no correlation time)".into(), |t| format!(
+                "correlated, correlation.tau_minutes = {t}"
+            ))
+    );
+    let python = peer_python();
+    if let Err(e) = &python {
+        println!("peers: not run ({e})");
     }
-    if !phases.is_empty() {
-        println!(
-            "\nWhere a write's time goes (in-process write path, median of the last 10 traverses, ms):\n"
-        );
-        println!(
-            "| u | clone + drop | add_traverse | of which engine | engine: update | engine: relinearization (mean steps) | of which quality summary | journal append | write path total |"
-        );
-        println!("|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
-        for row in &phases {
-            println!("{row}");
-        }
+    let machine = machine();
+    println!("machine: {machine}");
+    // Said after the main table, so as not to break it.
+    let mut report = Report::new();
+    print_table_header();
+    for size in options.sizes.split(',') {
+        measure(size, &options, python.as_deref().ok(), &mut report);
     }
-    for (label, _, points) in &series {
-        if points.len() > 1 {
-            println!("growth exponent of {label}: {:.2}", exponent(points));
-        }
-    }
-    if let Ok(path) = std::env::var("ISNET_BENCH_PLOT") {
-        std::fs::write(&path, plot(&series, &machine)).unwrap();
-        println!("plot written to {path}");
-    }
+    report.print(&machine);
 }

@@ -460,7 +460,10 @@ impl<T: Decode> Decode for Box<T> {
 }
 
 /// Writes a map's entries sorted by key, so that equal maps give equal bytes.
-pub fn encode_map<K: Encode + Ord, V: Encode>(w: &mut Writer, map: &HashMap<K, V>) {
+pub fn encode_map<K: Encode + Ord, V: Encode, S: std::hash::BuildHasher>(
+    w: &mut Writer,
+    map: &HashMap<K, V, S>,
+) {
     let mut entries: Vec<(&K, &V)> = map.iter().collect();
     entries.sort_unstable_by(|a, b| a.0.cmp(b.0));
     w.usize(entries.len());

@@ -904,7 +904,7 @@ impl Snapshotter {
             .name("isnet-snapshots".into())
             .spawn(move || {
                 set_priority(false);
-                run(store, policy, covered, rx);
+                Backlog::new(store, policy, covered).run(&rx);
             })?;
         Ok(Self { tx })
     }
@@ -947,14 +947,14 @@ fn set_priority(urgent: bool) {
     // SAFETY: gettid, setpriority and ioprio_set take plain integers and
     // change only this thread's scheduling; a failure is a return value.
     unsafe {
+        // ioprio_set(IOPRIO_WHO_PROCESS, tid, IOPRIO_PRIO_VALUE(BE, level)).
+        const IOPRIO_WHO_PROCESS: libc::c_long = 1;
         let tid = libc::gettid();
         libc::setpriority(
             libc::PRIO_PROCESS,
             tid as libc::id_t,
             if urgent { 0 } else { 10 },
         );
-        // ioprio_set(IOPRIO_WHO_PROCESS, tid, IOPRIO_PRIO_VALUE(BE, level)).
-        const IOPRIO_WHO_PROCESS: libc::c_long = 1;
         let best_effort: libc::c_long = (2 << 13) | if urgent { 4 } else { 7 };
         libc::syscall(
             libc::SYS_ioprio_set,
@@ -967,20 +967,70 @@ fn set_priority(urgent: bool) {
     let _ = urgent;
 }
 
-fn run(
+/// The writer thread's state: what each network's newest stored snapshot
+/// covers, what it owes since, and how large its last snapshot was (the
+/// next one's buffer hint).
+struct Backlog {
     store: SnapshotStore,
     policy: SnapshotPolicy,
-    mut covered: HashMap<String, i64>,
-    rx: mpsc::Receiver<Notice>,
-) {
-    let mut owed: HashMap<String, Debt> = HashMap::new();
-    let mut last_size: HashMap<String, usize> = HashMap::new();
-    let take = |n: Notice, owed: &mut HashMap<String, Debt>, covered: &HashMap<String, i64>| {
-        if covered.get(&n.network).is_some_and(|&c| c >= n.seq) {
+    covered: HashMap<String, i64>,
+    owed: HashMap<String, Debt>,
+    last_size: HashMap<String, usize>,
+}
+
+impl Backlog {
+    fn new(store: SnapshotStore, policy: SnapshotPolicy, covered: HashMap<String, i64>) -> Self {
+        Self {
+            store,
+            policy,
+            covered,
+            owed: HashMap::new(),
+            last_size: HashMap::new(),
+        }
+    }
+
+    /// Takes notices and writes the snapshots that fall due, until the app
+    /// (the only sender) is gone.
+    fn run(mut self, rx: &mpsc::Receiver<Notice>) {
+        while self.receive(rx) {
+            for network in self.due() {
+                self.settle(network);
+            }
+        }
+    }
+
+    /// Waits for a notice, or none when a quiet network's time is up, and
+    /// takes every notice waiting; false when the sender is gone.
+    fn receive(&mut self, rx: &mpsc::Receiver<Notice>) -> bool {
+        let deadline = self.owed.values().map(|d| d.since + self.policy.idle).min();
+        let first = match deadline {
+            None => match rx.recv() {
+                Ok(n) => Some(n),
+                Err(mpsc::RecvError) => return false,
+            },
+            Some(t) => match rx.recv_timeout(t.saturating_duration_since(Instant::now())) {
+                Ok(n) => Some(n),
+                Err(mpsc::RecvTimeoutError::Timeout) => None,
+                Err(mpsc::RecvTimeoutError::Disconnected) => return false,
+            },
+        };
+        if let Some(n) = first {
+            self.take(n);
+        }
+        while let Ok(n) = rx.try_recv() {
+            self.take(n);
+        }
+        true
+    }
+
+    /// Adds a notice to its network's debt, unless a stored snapshot
+    /// already covers it.
+    fn take(&mut self, n: Notice) {
+        if self.covered.get(&n.network).is_some_and(|&c| c >= n.seq) {
             return;
         }
         let now = Instant::now();
-        match owed.get_mut(&n.network) {
+        match self.owed.get_mut(&n.network) {
             Some(d) => {
                 d.entries += 1;
                 d.cost += n.cost;
@@ -988,7 +1038,7 @@ fn run(
                 d.latest = n;
             }
             None => {
-                owed.insert(
+                self.owed.insert(
                     n.network.clone(),
                     Debt {
                         entries: 1,
@@ -999,83 +1049,78 @@ fn run(
                 );
             }
         }
-    };
-    loop {
-        let deadline = owed.values().map(|d| d.since + policy.idle).min();
-        // A notice, or none when a quiet network's time is up; the loop
-        // ends when the app (the only sender) is gone.
-        let got = match deadline {
-            None => rx.recv().map(Some).map_err(|_| ()),
-            Some(t) => match rx.recv_timeout(t.saturating_duration_since(Instant::now())) {
-                Ok(n) => Ok(Some(n)),
-                Err(mpsc::RecvTimeoutError::Timeout) => Ok(None),
-                Err(mpsc::RecvTimeoutError::Disconnected) => Err(()),
-            },
-        };
-        let Ok(first) = got else { return };
-        if let Some(n) = first {
-            take(n, &mut owed, &covered);
-        }
-        while let Ok(n) = rx.try_recv() {
-            take(n, &mut owed, &covered);
-        }
+    }
+
+    /// The networks whose debt is due: enough entries, enough replay time,
+    /// or quiet for long enough.
+    fn due(&self) -> Vec<String> {
         let now = Instant::now();
-        let due: Vec<String> = owed
+        let policy = &self.policy;
+        self.owed
             .iter()
             .filter(|(_, d)| {
                 d.entries >= policy.every || d.cost >= policy.after || now >= d.since + policy.idle
             })
             .map(|(k, _)| k.clone())
-            .collect();
-        for network in due {
-            let Some(debt) = owed.remove(&network) else {
-                continue;
-            };
-            let Some(state) = debt.latest.state.upgrade() else {
-                // A newer state was published since: its notice is on its
-                // way and takes over this debt.
-                owed.insert(network, debt);
-                continue;
-            };
-            let urgent = debt.cost >= policy.after * URGENT_AFTER;
-            if urgent {
-                set_priority(true);
+            .collect()
+    }
+
+    /// Writes the snapshot `network` owes, at normal priority when it is
+    /// urgent.
+    fn settle(&mut self, network: String) {
+        let Some(debt) = self.owed.remove(&network) else {
+            return;
+        };
+        let Some(state) = debt.latest.state.upgrade() else {
+            // A newer state was published since: its notice is on its
+            // way and takes over this debt.
+            self.owed.insert(network, debt);
+            return;
+        };
+        let urgent = debt.cost >= self.policy.after * URGENT_AFTER;
+        if urgent {
+            set_priority(true);
+        }
+        self.write(network, &debt, state, urgent);
+        if urgent {
+            set_priority(false);
+        }
+    }
+
+    /// Encodes `state` (dropped as soon as it is encoded) and stores it as
+    /// the snapshot covering `debt`, logging the outcome.
+    fn write(&mut self, network: String, debt: &Debt, state: Arc<ServedNetwork>, urgent: bool) {
+        let started = Instant::now();
+        let covers = Covers {
+            network: network.clone(),
+            seq: debt.latest.seq,
+            at: debt.latest.at.clone(),
+        };
+        let hint = self.last_size.get(&network).map_or(1 << 16, |&n| n + n / 8);
+        let bytes = encode_sized(&covers, &state, hint);
+        self.last_size.insert(network.clone(), bytes.len());
+        drop(state);
+        let encoded = started.elapsed();
+        match self.store.put(&network, covers.seq, &bytes) {
+            Ok(()) => {
+                tracing::info!(
+                    network = %network,
+                    seq = covers.seq,
+                    entries = debt.entries,
+                    owed_ms = debt.cost.as_millis() as u64,
+                    urgent,
+                    bytes = bytes.len(),
+                    encode_ms = encoded.as_millis() as u64,
+                    ms = started.elapsed().as_millis() as u64,
+                    "snapshot written"
+                );
+                self.covered.insert(network, covers.seq);
             }
-            let started = Instant::now();
-            let covers = Covers {
-                network: network.clone(),
-                seq: debt.latest.seq,
-                at: debt.latest.at.clone(),
-            };
-            let hint = last_size.get(&network).map_or(1 << 16, |&n| n + n / 8);
-            let bytes = encode_sized(&covers, &state, hint);
-            last_size.insert(network.clone(), bytes.len());
-            drop(state);
-            let encoded = started.elapsed();
-            match store.put(&network, covers.seq, &bytes) {
-                Ok(()) => {
-                    tracing::info!(
-                        network = %network,
-                        seq = covers.seq,
-                        entries = debt.entries,
-                        owed_ms = debt.cost.as_millis() as u64,
-                        urgent,
-                        bytes = bytes.len(),
-                        encode_ms = encoded.as_millis() as u64,
-                        ms = started.elapsed().as_millis() as u64,
-                        "snapshot written"
-                    );
-                    covered.insert(network, covers.seq);
-                }
-                Err(e) => {
-                    // The debt is dropped all the same: the next attempt
-                    // waits for as many entries again instead of retrying
-                    // a failing write after every entry.
-                    tracing::warn!(network = %network, seq = covers.seq, error = %e, "snapshot not written");
-                }
-            }
-            if urgent {
-                set_priority(false);
+            Err(e) => {
+                // The debt is dropped all the same: the next attempt
+                // waits for as many entries again instead of retrying
+                // a failing write after every entry.
+                tracing::warn!(network = %network, seq = covers.seq, error = %e, "snapshot not written");
             }
         }
     }

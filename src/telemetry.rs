@@ -4,6 +4,8 @@
 //! line per request at `info`. Request spans carry the method and the matched
 //! route (`/v1/networks/{network}/traverses`), never the raw URI's ids alone.
 
+use std::io::IsTerminal;
+
 use axum::extract::MatchedPath;
 use axum::http::Request;
 use tower_http::classify::{ServerErrorsAsFailures, SharedClassifier};
@@ -18,7 +20,6 @@ pub const DEFAULT_FILTER: &str = "isnet=info,tower_http=info";
 pub fn init() {
     let filter =
         EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new(DEFAULT_FILTER));
-    use std::io::IsTerminal;
     let _ = tracing_subscriber::fmt()
         .with_env_filter(filter)
         .with_ansi(std::io::stderr().is_terminal())

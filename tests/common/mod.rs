@@ -23,13 +23,13 @@ use std::path::Path;
 #[derive(Debug, Default)]
 pub struct Agreement {
     /// Largest horizontal coordinate difference, metres.
-    pub max_coord_m: f64,
+    pub coord_m: f64,
     /// Largest coordinate difference over its sigma.
-    pub max_coord_sigma: f64,
+    pub coord_sigma: f64,
     /// Largest relative difference of a station sigma.
-    pub max_sigma_rel: f64,
+    pub sigma_rel: f64,
     /// Largest difference of a system parameter over its sigma.
-    pub max_system_sigma: f64,
+    pub system_sigma: f64,
 }
 
 /// Compares `a` against the reference `b`, matching parameters by name.
@@ -42,17 +42,17 @@ pub fn agreement(a: &Solution, b: &Solution) -> Agreement {
         let (north, east) = metres_per_arcsec(b.value(j) / 3600.0);
         for (k, scale) in [(0, north), (1, east)] {
             let d = (a.value(i + k) - b.value(j + k)).abs();
-            out.max_coord_m = out.max_coord_m.max(d * scale);
-            out.max_coord_sigma = out.max_coord_sigma.max(d / b.sigma(j + k));
+            out.coord_m = out.coord_m.max(d * scale);
+            out.coord_sigma = out.coord_sigma.max(d / b.sigma(j + k));
             let rel = (a.sigma(i + k) - b.sigma(j + k)).abs() / b.sigma(j + k);
-            out.max_sigma_rel = out.max_sigma_rel.max(rel);
+            out.sigma_rel = out.sigma_rel.max(rel);
         }
     }
     for k in 0..b.parameter_count() {
         if let ParamKey::System(..) = b.params().key(k) {
             let i = a.params().index(b.params().key(k)).unwrap();
             let d = (a.value(i) - b.value(k)).abs() / b.sigma(k);
-            out.max_system_sigma = out.max_system_sigma.max(d);
+            out.system_sigma = out.system_sigma.max(d);
         }
     }
     out
@@ -65,19 +65,19 @@ pub fn agreement(a: &Solution, b: &Solution) -> Agreement {
 pub fn assert_sequential_matches_batch(seq: &Solution, batch: &Solution, what: &str) {
     let g = agreement(seq, batch);
     assert!(
-        g.max_coord_m < 1e-3,
+        g.coord_m < 1e-3,
         "{what}: coordinates differ by {:.3e} m",
-        g.max_coord_m
+        g.coord_m
     );
     assert!(
-        g.max_coord_sigma < 1e-3,
+        g.coord_sigma < 1e-3,
         "{what}: coordinates differ by {:.3e} sigma",
-        g.max_coord_sigma
+        g.coord_sigma
     );
     assert!(
-        g.max_sigma_rel < 1e-3,
+        g.sigma_rel < 1e-3,
         "{what}: sigmas differ by {:.3e} relative",
-        g.max_sigma_rel
+        g.sigma_rel
     );
     assert_eq!(seq.dof(), batch.dof(), "{what}: dof");
     if let (Some(s), Some(b)) = (seq.sigma0_squared(), batch.sigma0_squared()) {
@@ -94,14 +94,14 @@ pub fn assert_sequential_matches_batch(seq: &Solution, batch: &Solution, what: &
 pub fn assert_resolved_matches_batch(solved: &Solution, batch: &Solution, what: &str) {
     let g = agreement(solved, batch);
     assert!(
-        g.max_coord_m < 1e-5,
+        g.coord_m < 1e-5,
         "{what}: coordinates differ by {:.3e} m",
-        g.max_coord_m
+        g.coord_m
     );
     assert!(
-        g.max_sigma_rel < 1e-9,
+        g.sigma_rel < 1e-9,
         "{what}: sigmas differ by {:.3e} relative",
-        g.max_sigma_rel
+        g.sigma_rel
     );
     assert_eq!(solved.dof(), batch.dof());
     assert!((solved.vtpv() - batch.vtpv()).abs() <= 1e-9 * batch.vtpv().max(1.0));

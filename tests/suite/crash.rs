@@ -112,6 +112,67 @@ fn sigkill_at_random_moments_loses_nothing_acknowledged() {
 
     // The network and its control, before any kill.
     let (mut child, mut url) = start(dir.path());
+    create_network(&url, &ds);
+    for round in 0..kills {
+        let poster = spawn_poster(&acked, &ds, &url, k_next, rng.random::<u64>());
+        if round % 2 == 1 {
+            // Kill inside a snapshot write: as soon as one begins.
+            let t0 = std::time::Instant::now();
+            while !hot.exists() && t0.elapsed() < std::time::Duration::from_secs(10) {
+                std::thread::sleep(std::time::Duration::from_micros(50));
+            }
+        } else {
+            std::thread::sleep(std::time::Duration::from_millis(rng.random_range(5..80)));
+        }
+        child.kill().unwrap(); // SIGKILL
+        child.wait().unwrap();
+        k_next = poster.join().unwrap();
+        if hot.exists() {
+            in_snapshot_write += 1;
+        }
+        let replay = journal_copy(dir.path());
+
+        // Restart and compare with what was acknowledged.
+        let (c2, url2) = start(dir.path());
+        child = c2;
+        let g = acked.lock().unwrap().clone();
+        check_traverses(round, &url2, &ds, &g, &acked);
+        let k_seen = check_moving_control(round, &url2, &ds, &g, &acked);
+        k_next = k_next.max(k_seen + 1);
+        assert_restart_equals_replay(round, &url2, replay.path());
+        // Carry on against the restarted server in the next round.
+        url = url2;
+    }
+    // Finish the stream and compare with the batch solution of exactly what
+    // the server acknowledged (all traverses, the moved check point does not
+    // enter the adjustment).
+    let (_last, url) = {
+        child.kill().unwrap();
+        child.wait().unwrap();
+        start(dir.path())
+    };
+    let done = acked.lock().unwrap().traverses.len();
+    post_rest(&url, &ds, done);
+    assert_matches_batch(&url, &ds);
+    if kills >= 2 {
+        assert!(
+            in_snapshot_write > 0,
+            "no kill landed inside a snapshot write in {} tries",
+            kills / 2
+        );
+    }
+    let snapshots = isnet::snapshot::SnapshotStore::open(dir.path(), false)
+        .unwrap()
+        .list("manitoba-like")
+        .unwrap();
+    assert!(!snapshots.is_empty(), "the server wrote snapshots");
+    eprintln!(
+        "crash test: {kills} kills survived ({in_snapshot_write} inside a snapshot write), {done} traverses acknowledged before the last restart"
+    );
+}
+
+/// Makes the network with the dataset's model and puts its control.
+fn create_network(url: &str, ds: &Dataset) {
     let a = agent();
     call(
         &a,
@@ -130,189 +191,192 @@ fn sigkill_at_random_moments_loses_nothing_acknowledged() {
         .unwrap();
         assert!(s == 201 || s == 200);
     }
-    for round in 0..kills {
-        // Post traverses (and move a check point now and then) until killed.
-        let poster = {
-            let (acked, ds, url) = (acked.clone(), ds.clone(), url.clone());
-            let start_k = k_next;
-            let seed = rng.random::<u64>();
-            std::thread::spawn(move || {
-                let a = agent();
-                let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
-                let mut k = start_k;
-                loop {
-                    let next = { acked.lock().unwrap().traverses.len() };
-                    if next < ds.traverses.len() && rng.random::<f64>() < 0.7 {
-                        let t = &ds.traverses[next];
-                        acked.lock().unwrap().in_flight_traverse = Some(t.id.clone());
-                        match call(
-                            &a,
-                            "POST",
-                            &format!("{url}/v1/networks/manitoba-like/traverses"),
-                            Some(&serde_json::to_value(t).unwrap()),
-                        ) {
-                            Some((201 | 200, _)) => {
-                                let mut g = acked.lock().unwrap();
-                                g.traverses.push(t.id.clone());
-                                g.in_flight_traverse = None;
-                            }
-                            _ => return k,
-                        }
-                    } else {
-                        acked.lock().unwrap().in_flight_k = Some(k);
-                        match call(
-                            &a,
-                            "PUT",
-                            &format!("{url}/v1/networks/manitoba-like/control/{MOVING}"),
-                            Some(&moving_control(&ds, k)),
-                        ) {
-                            Some((200 | 201, _)) => {
-                                let mut g = acked.lock().unwrap();
-                                g.control_k = Some(k);
-                                g.in_flight_k = None;
-                                k += 1;
-                            }
-                            _ => return k + 1,
-                        }
-                    }
-                }
-            })
-        };
-        if round % 2 == 1 {
-            // Kill inside a snapshot write: as soon as one begins.
-            let t0 = std::time::Instant::now();
-            while !hot.exists() && t0.elapsed() < std::time::Duration::from_secs(10) {
-                std::thread::sleep(std::time::Duration::from_micros(50));
-            }
-        } else {
-            std::thread::sleep(std::time::Duration::from_millis(rng.random_range(5..80)));
-        }
-        child.kill().unwrap(); // SIGKILL
-        child.wait().unwrap();
-        k_next = poster.join().unwrap();
-        if hot.exists() {
-            in_snapshot_write += 1;
-        }
-        // The journal alone, for a full replay to compare with.
-        let replay = tempfile::tempdir().unwrap();
-        for f in [
-            isnet::store::DB_FILE,
-            &format!("{}-wal", isnet::store::DB_FILE),
-        ] {
-            if dir.path().join(f).exists() {
-                std::fs::copy(dir.path().join(f), replay.path().join(f)).unwrap();
-            }
-        }
+}
 
-        // Restart and compare with what was acknowledged.
-        let (c2, url2) = start(dir.path());
-        child = c2;
+/// A thread that posts the next traverses (and moves the check point now
+/// and then, from step `start_k`) until the server stops answering; it
+/// records in `acked` what it was told and returns the next step to use.
+fn spawn_poster(
+    acked: &Arc<Mutex<Acked>>,
+    ds: &Dataset,
+    url: &str,
+    start_k: u64,
+    seed: u64,
+) -> std::thread::JoinHandle<u64> {
+    let (acked, ds, url) = (acked.clone(), ds.clone(), url.to_string());
+    std::thread::spawn(move || {
         let a = agent();
-        let g = acked.lock().unwrap().clone();
-        let (_, list) = call(
-            &a,
-            "GET",
-            &format!("{url2}/v1/networks/manitoba-like/traverses"),
-            None,
-        )
-        .unwrap();
-        let present: Vec<String> = list
-            .as_array()
-            .unwrap()
-            .iter()
-            .map(|t| t["id"].as_str().unwrap().to_string())
-            .collect();
-        let mut allowed = g.traverses.clone();
-        if let Some(f) = &g.in_flight_traverse {
-            allowed.push(f.clone());
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        let mut k = start_k;
+        loop {
+            let next = { acked.lock().unwrap().traverses.len() };
+            if next < ds.traverses.len() && rng.random::<f64>() < 0.7 {
+                let t = &ds.traverses[next];
+                acked.lock().unwrap().in_flight_traverse = Some(t.id.clone());
+                match call(
+                    &a,
+                    "POST",
+                    &format!("{url}/v1/networks/manitoba-like/traverses"),
+                    Some(&serde_json::to_value(t).unwrap()),
+                ) {
+                    Some((201 | 200, _)) => {
+                        let mut g = acked.lock().unwrap();
+                        g.traverses.push(t.id.clone());
+                        g.in_flight_traverse = None;
+                    }
+                    _ => return k,
+                }
+            } else {
+                acked.lock().unwrap().in_flight_k = Some(k);
+                match call(
+                    &a,
+                    "PUT",
+                    &format!("{url}/v1/networks/manitoba-like/control/{MOVING}"),
+                    Some(&moving_control(&ds, k)),
+                ) {
+                    Some((200 | 201, _)) => {
+                        let mut g = acked.lock().unwrap();
+                        g.control_k = Some(k);
+                        g.in_flight_k = None;
+                        k += 1;
+                    }
+                    _ => return k + 1,
+                }
+            }
         }
-        assert!(
-            present.starts_with(&g.traverses),
-            "round {round}: acknowledged {:?} but the server has {present:?}",
-            g.traverses
-        );
-        assert!(
-            allowed.starts_with(&present),
-            "round {round}: the server has {present:?}, more than acknowledged {allowed:?}"
-        );
-        // An in-flight traverse that made it is acknowledged from now on.
-        acked.lock().unwrap().traverses = present.clone();
-        acked.lock().unwrap().in_flight_traverse = None;
-        let (_, q) = call(
-            &a,
-            "GET",
-            &format!("{url2}/v1/networks/manitoba-like/quality"),
-            None,
-        )
-        .unwrap();
-        assert_eq!(
-            q["traverses"].as_u64().unwrap() as usize,
-            present.len(),
-            "round {round}: whole traverses only"
-        );
-        let expected_obs: usize = present
-            .iter()
-            .map(|id| {
-                2 * ds
-                    .traverses
-                    .iter()
-                    .find(|t| &t.id == id)
-                    .unwrap()
-                    .points
-                    .len()
-            })
-            .sum();
-        assert_eq!(
-            q["observations"].as_u64().unwrap() as usize,
-            expected_obs,
-            "round {round}"
-        );
-        let (_, c) = call(
-            &a,
-            "GET",
-            &format!("{url2}/v1/networks/manitoba-like/control/{MOVING}"),
-            None,
-        )
-        .unwrap();
-        let lat = c["lat"].as_f64().unwrap();
-        let base = ds.control.iter().find(|c| c.station == MOVING).unwrap().lat;
-        let k_seen = ((lat - base) / 1e-9).round() as i64;
-        let k_acked = g.control_k.map_or(0, |k| k as i64);
-        let k_flight = g.in_flight_k.map_or(k_acked, |k| k as i64);
-        assert!(
-            k_seen == k_acked || k_seen == k_flight,
-            "round {round}: check point at step {k_seen}, acknowledged {k_acked}"
-        );
-        acked.lock().unwrap().control_k = Some(k_seen as u64);
-        acked.lock().unwrap().in_flight_k = None;
-        k_next = k_next.max(k_seen as u64 + 1);
-        // The restart (from a snapshot and the journal after it) answers
-        // exactly as a full replay of the journal does.
-        let restarted = answers(&a, &url2);
-        let (mut full, url_full) =
-            common::start_binary_with(replay.path(), &["--snapshot-every", "0"]);
-        let replayed = answers(&agent(), &url_full);
-        full.kill().unwrap();
-        full.wait().unwrap();
-        for (r, f) in restarted.iter().zip(&replayed) {
-            assert!(
-                r == f,
-                "round {round}: restart and full replay differ:\n{r}\n{f}"
-            );
+    })
+}
+
+/// The journal alone (the database and its WAL, no snapshot), copied for a
+/// full replay to compare with.
+fn journal_copy(data: &std::path::Path) -> tempfile::TempDir {
+    let replay = tempfile::tempdir().unwrap();
+    for f in [
+        isnet::store::DB_FILE,
+        &format!("{}-wal", isnet::store::DB_FILE),
+    ] {
+        if data.join(f).exists() {
+            std::fs::copy(data.join(f), replay.path().join(f)).unwrap();
         }
-        // Carry on against the restarted server in the next round.
-        url = url2;
     }
-    // Finish the stream and compare with the batch solution of exactly what
-    // the server acknowledged (all traverses, the moved check point does not
-    // enter the adjustment).
-    let (_last, url) = {
-        child.kill().unwrap();
-        child.wait().unwrap();
-        start(dir.path())
-    };
+    replay
+}
+
+/// The restarted server holds every traverse acknowledged before the kill
+/// (`g`), at most the one in flight besides, and each one whole; what it
+/// holds is acknowledged from now on.
+fn check_traverses(round: usize, url: &str, ds: &Dataset, g: &Acked, acked: &Mutex<Acked>) {
     let a = agent();
-    let done = acked.lock().unwrap().traverses.len();
+    let (_, list) = call(
+        &a,
+        "GET",
+        &format!("{url}/v1/networks/manitoba-like/traverses"),
+        None,
+    )
+    .unwrap();
+    let present: Vec<String> = list
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|t| t["id"].as_str().unwrap().to_string())
+        .collect();
+    let mut allowed = g.traverses.clone();
+    if let Some(f) = &g.in_flight_traverse {
+        allowed.push(f.clone());
+    }
+    assert!(
+        present.starts_with(&g.traverses),
+        "round {round}: acknowledged {:?} but the server has {present:?}",
+        g.traverses
+    );
+    assert!(
+        allowed.starts_with(&present),
+        "round {round}: the server has {present:?}, more than acknowledged {allowed:?}"
+    );
+    // An in-flight traverse that made it is acknowledged from now on.
+    acked.lock().unwrap().traverses.clone_from(&present);
+    acked.lock().unwrap().in_flight_traverse = None;
+    let (_, q) = call(
+        &a,
+        "GET",
+        &format!("{url}/v1/networks/manitoba-like/quality"),
+        None,
+    )
+    .unwrap();
+    assert_eq!(
+        q["traverses"].as_u64().unwrap() as usize,
+        present.len(),
+        "round {round}: whole traverses only"
+    );
+    let expected_obs: usize = present
+        .iter()
+        .map(|id| {
+            2 * ds
+                .traverses
+                .iter()
+                .find(|t| &t.id == id)
+                .unwrap()
+                .points
+                .len()
+        })
+        .sum();
+    assert_eq!(
+        q["observations"].as_u64().unwrap() as usize,
+        expected_obs,
+        "round {round}"
+    );
+}
+
+/// The restarted server's moving check point is at the step acknowledged
+/// before the kill (`g`) or at the one in flight; that step is acknowledged
+/// from now on, and returned.
+fn check_moving_control(
+    round: usize,
+    url: &str,
+    ds: &Dataset,
+    g: &Acked,
+    acked: &Mutex<Acked>,
+) -> u64 {
+    let (_, c) = call(
+        &agent(),
+        "GET",
+        &format!("{url}/v1/networks/manitoba-like/control/{MOVING}"),
+        None,
+    )
+    .unwrap();
+    let lat = c["lat"].as_f64().unwrap();
+    let base = ds.control.iter().find(|c| c.station == MOVING).unwrap().lat;
+    let k_seen = ((lat - base) / 1e-9).round() as i64;
+    let k_acked = g.control_k.map_or(0, |k| k as i64);
+    let k_flight = g.in_flight_k.map_or(k_acked, |k| k as i64);
+    assert!(
+        k_seen == k_acked || k_seen == k_flight,
+        "round {round}: check point at step {k_seen}, acknowledged {k_acked}"
+    );
+    acked.lock().unwrap().control_k = Some(k_seen as u64);
+    acked.lock().unwrap().in_flight_k = None;
+    k_seen as u64
+}
+
+/// The restart (from a snapshot and the journal after it) answers exactly
+/// as a full replay of the journal copied in `replay` does.
+fn assert_restart_equals_replay(round: usize, url: &str, replay: &std::path::Path) {
+    let restarted = answers(&agent(), url);
+    let (mut full, url_full) = common::start_binary_with(replay, &["--snapshot-every", "0"]);
+    let replayed = answers(&agent(), &url_full);
+    full.kill().unwrap();
+    full.wait().unwrap();
+    for (r, f) in restarted.iter().zip(&replayed) {
+        assert!(
+            r == f,
+            "round {round}: restart and full replay differ:\n{r}\n{f}"
+        );
+    }
+}
+
+/// Posts the dataset's traverses from the `done`-th on, each a 201.
+fn post_rest(url: &str, ds: &Dataset, done: usize) {
+    let a = agent();
     for t in &ds.traverses[done..] {
         let (s, _) = call(
             &a,
@@ -323,9 +387,14 @@ fn sigkill_at_random_moments_loses_nothing_acknowledged() {
         .unwrap();
         assert_eq!(s, 201);
     }
+}
+
+/// The served latitudes are within DESIGN.md's 1 mm of the batch solution
+/// of the whole dataset.
+fn assert_matches_batch(url: &str, ds: &Dataset) {
     let batch = ds.to_network(|_, _| {}).unwrap().batch_reference().unwrap();
     let (_, stations) = call(
-        &a,
+        &agent(),
         "GET",
         &format!("{url}/v1/networks/manitoba-like/stations"),
         None,
@@ -343,20 +412,5 @@ fn sigkill_at_random_moments_loses_nothing_acknowledged() {
     assert!(
         worst < 1e-3,
         "final solution {worst} m from the batch solution (DESIGN.md: 1 mm)"
-    );
-    if kills >= 2 {
-        assert!(
-            in_snapshot_write > 0,
-            "no kill landed inside a snapshot write in {} tries",
-            kills / 2
-        );
-    }
-    let snapshots = isnet::snapshot::SnapshotStore::open(dir.path(), false)
-        .unwrap()
-        .list("manitoba-like")
-        .unwrap();
-    assert!(!snapshots.is_empty(), "the server wrote snapshots");
-    eprintln!(
-        "crash test: {kills} kills survived ({in_snapshot_write} inside a snapshot write), {done} traverses acknowledged before the last restart"
     );
 }

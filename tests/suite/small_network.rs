@@ -225,46 +225,89 @@ fn engine_matches_an_independent_correlated_adjustment_of_the_small_network() {
 
 fn check_small_network(tau_minutes: Option<f64>) {
     let p = build();
-    let u = p.x0.len();
     let sigma = covariance(&p, tau_minutes.map(|t| t / 60.0));
-    let chol = sigma.clone().cholesky().expect("a covariance");
-    // Whitened residuals L^-1 (f(x) - L_b).
-    let residuals = |p: &Problem, x: &DVector<f64>| {
-        chol.l()
-            .solve_lower_triangular(&raw_residuals(p, x))
-            .unwrap()
-    };
-    let mut x = p.x0.clone();
-    let mut jac = DMatrix::zeros(0, 0);
-    for _ in 0..20 {
-        let r = residuals(&p, &x);
-        // Central differences: exact for a function linear in each variable
-        // (the model is bilinear), up to rounding.
-        jac = DMatrix::zeros(r.len(), u);
-        for i in 0..u {
-            let h = 1e-3;
-            let (mut xp, mut xm) = (x.clone(), x.clone());
-            xp[i] += h;
-            xm[i] -= h;
-            jac.set_column(i, &((residuals(&p, &xp) - residuals(&p, &xm)) / (2.0 * h)));
-        }
-        let n = jac.transpose() * &jac;
-        let dx = -n.clone().cholesky().unwrap().solve(&(jac.transpose() * &r));
-        x += &dx;
-        if dx.amax() < 1e-10 {
-            break;
-        }
-    }
-    let r = residuals(&p, &x);
-    let vtpv = r.norm_squared();
-    let q = (jac.transpose() * &jac).try_inverse().unwrap();
-    let dof = r.len() as i64 - u as i64;
+    let reference = Reference::adjust(&p, sigma);
 
     let mut ds = Dataset::from_json(DATA).unwrap();
     ds.config.model.correlation.tau_minutes = tau_minutes;
     let (net, _) = adjust(&ds, |_, _| {}).unwrap();
-    let s = net.solution();
-    assert_eq!(s.dof(), dof);
+    assert_same_solution(net.solution(), &p, &reference);
+    assert_same_reliability(&net, &ds, &p, &reference);
+    assert_same_system_parameters(&net, &ds, &p, &reference.x);
+}
+
+/// The independent adjustment of a [`Problem`] with the covariance `sigma`
+/// of its observations and priors.
+struct Reference {
+    /// The covariance, and its Cholesky factor L that whitens the residuals.
+    sigma: DMatrix<f64>,
+    chol: nalgebra::Cholesky<f64, nalgebra::Dyn>,
+    /// The converged parameters and the whitened Jacobian there.
+    x: DVector<f64>,
+    jac: DMatrix<f64>,
+    /// The parameters' cofactor matrix (J_w' J_w)^-1.
+    q: DMatrix<f64>,
+    vtpv: f64,
+    dof: i64,
+}
+
+impl Reference {
+    /// Gauss-Newton on the whitened residuals L^-1 (f(x) - L_b), with a
+    /// Jacobian by central differences.
+    fn adjust(p: &Problem, sigma: DMatrix<f64>) -> Self {
+        let u = p.x0.len();
+        let chol = sigma.clone().cholesky().expect("a covariance");
+        // Whitened residuals L^-1 (f(x) - L_b).
+        let residuals = |p: &Problem, x: &DVector<f64>| {
+            chol.l()
+                .solve_lower_triangular(&raw_residuals(p, x))
+                .unwrap()
+        };
+        let mut x = p.x0.clone();
+        let mut jac = DMatrix::zeros(0, 0);
+        for _ in 0..20 {
+            let r = residuals(p, &x);
+            // Central differences: exact for a function linear in each variable
+            // (the model is bilinear), up to rounding.
+            jac = DMatrix::zeros(r.len(), u);
+            for i in 0..u {
+                let h = 1e-3;
+                let (mut xp, mut xm) = (x.clone(), x.clone());
+                xp[i] += h;
+                xm[i] -= h;
+                jac.set_column(i, &((residuals(p, &xp) - residuals(p, &xm)) / (2.0 * h)));
+            }
+            let n = jac.transpose() * &jac;
+            let dx = -n.clone().cholesky().unwrap().solve(&(jac.transpose() * &r));
+            x += &dx;
+            if dx.amax() < 1e-10 {
+                break;
+            }
+        }
+        let r = residuals(p, &x);
+        let vtpv = r.norm_squared();
+        let q = (jac.transpose() * &jac).try_inverse().unwrap();
+        let dof = r.len() as i64 - u as i64;
+        Self {
+            sigma,
+            chol,
+            x,
+            jac,
+            q,
+            vtpv,
+            dof,
+        }
+    }
+}
+
+/// The engine's solution `s` has the reference's dof, v'Pv, coordinates and
+/// sigmas.
+fn assert_same_solution(s: &isnet::solution::Solution, p: &Problem, reference: &Reference) {
+    let Reference {
+        x, q, vtpv, dof, ..
+    } = reference;
+    let vtpv = *vtpv;
+    assert_eq!(s.dof(), *dof);
     // Both are converged to < 1e-9 of the same least-squares problem.
     assert!(
         (s.vtpv() - vtpv).abs() < 1e-8 * vtpv.max(1.0),
@@ -286,32 +329,52 @@ fn check_small_network(tau_minutes: Option<f64>) {
             assert!((se - sr).abs() < 1e-6 * sr, "{id}[{c}] sigma {se} vs {sr}");
         }
     }
+}
+
+/// Metres per arcsecond north and east at a latitude in arcseconds, by
+/// GRS80's radii restated here.
+fn metres(lat_arcsec: f64) -> (f64, f64) {
+    let (a, f): (f64, f64) = (6_378_137.0, 1.0 / 298.257_222_101);
+    let e2 = f * (2.0 - f);
+    let phi = (lat_arcsec / 3600.0).to_radians();
+    let w = (1.0 - e2 * phi.sin().powi(2)).sqrt();
+    let arcsec = std::f64::consts::PI / 648_000.0;
+    (
+        a * (1.0 - e2) / w.powi(3) * arcsec,
+        a / w * phi.cos() * arcsec,
+    )
+}
+
+/// The served residuals' reliability equals the reference's, row by row.
+fn assert_same_reliability(
+    net: &isnet::network::Network,
+    ds: &Dataset,
+    p: &Problem,
+    reference: &Reference,
+) {
     // Reliability (DESIGN.md sections 6, 8 and 9) in the general forms, from
     // the raw Jacobian J = L J_w and the covariance: Q_vv = Sigma - J Q J',
     // P = Sigma^-1, w = (P v)_i / sqrt((P Q_vv P)_ii), r = (Q_vv P)_ii,
     // MDB = 4.13 / sqrt((P Q_vv P)_ii); metres by GRS80's radii restated here.
     // The engine's rows are analytic, these are central differences
     // (rounding ~1e-8 relative), so 1e-6 relative.
-    let raw_jac = chol.l() * &jac;
-    let qvv = &sigma - &raw_jac * &q * raw_jac.transpose();
+    let Reference {
+        sigma,
+        chol,
+        x,
+        jac,
+        q,
+        ..
+    } = reference;
+    let raw_jac = chol.l() * jac;
+    let qvv = sigma - &raw_jac * q * raw_jac.transpose();
     let weight = sigma.clone().try_inverse().unwrap();
     let pqvvp = &weight * &qvv * &weight;
     let qvvp = &qvv * &weight;
-    let pv = &weight * raw_residuals(&p, &x);
-    let metres = |lat_arcsec: f64| {
-        let (a, f): (f64, f64) = (6_378_137.0, 1.0 / 298.257_222_101);
-        let e2 = f * (2.0 - f);
-        let phi = (lat_arcsec / 3600.0).to_radians();
-        let w = (1.0 - e2 * phi.sin().powi(2)).sqrt();
-        let arcsec = std::f64::consts::PI / 648_000.0;
-        (
-            a * (1.0 - e2) / w.powi(3) * arcsec,
-            a / w * phi.cos() * arcsec,
-        )
-    };
+    let pv = &weight * raw_residuals(p, x);
     let (mut k, mut controlled) = (0, 0);
     for t in &ds.traverses {
-        let view = isnet::views::residuals(&net, &t.id).unwrap();
+        let view = isnet::views::residuals(net, &t.id).unwrap();
         for res in &view {
             let o = &p.obs[k / 2];
             let (north, east) = metres(x[2 * o.station]);
@@ -349,11 +412,19 @@ fn check_small_network(tau_minutes: Option<f64>) {
         controlled > p.obs.len(),
         "most rows are checked by others ({controlled})"
     );
+}
 
-    // System parameters, in the engine's model units (dimensionless).
+/// System parameters, in the engine's model units (dimensionless), equal
+/// the reference's `x`.
+fn assert_same_system_parameters(
+    net: &isnet::network::Network,
+    ds: &Dataset,
+    p: &Problem,
+    x: &DVector<f64>,
+) {
     let n = p.stations.len();
     for (j, t) in ds.traverses.iter().enumerate() {
-        let v = isnet::views::system_parameters(&net, &t.id).unwrap();
+        let v = isnet::views::system_parameters(net, &t.id).unwrap();
         let mine = |k: usize| x[2 * n + 5 * j + k] * SYS_UNIT;
         assert!((v.scale_lat.value - mine(0)).abs() < 1e-10);
         assert!((v.scale_lon.value - mine(1)).abs() < 1e-10);
