@@ -221,7 +221,7 @@ fn post_traverses(
                 bar.abandon();
                 format!("traverse {}: the server's answer does not read: {e}", t.id)
             })?;
-            let innovation = accepted.innovation;
+            let innovation = accepted.arrival.innovation;
             if !innovation.passed {
                 bar.println(format!(
                     "warning: traverse {} fails its innovation test (v'Pv {:.2}, dof {}, p {:.2e})",

@@ -1,7 +1,9 @@
 //! What changes a served network and what was answered: the kinds of
 //! journal entry, and [`TraverseAccepted`], the one shape of "what a posted
 //! traverse did" that the wire, the journal, the snapshots and the log all
-//! use.
+//! use. Its observations, new stations and innovation are the engine
+//! record's [`Arrival`], shared with the traverse list
+//! (`docs/architecture.md`, "Five shapes of a traverse").
 //!
 //! This is the domain's vocabulary, below both [`crate::service`] (which
 //! applies entries) and [`crate::store`] (which persists them): it imports
@@ -19,8 +21,7 @@ use crate::model::{ControlInput, Traverse, TraverseInput};
 use crate::network::TraverseRecord;
 use crate::relinearization::Relinearization;
 use crate::sequential::LocalLinearization;
-use crate::stats::Innovation;
-use crate::views::Quality;
+use crate::views::{Arrival, Quality};
 use serde::{Deserialize, Serialize, Serializer};
 
 /// One accepted change of a network, as journaled.
@@ -86,12 +87,10 @@ pub struct TraverseAccepted {
     pub revision: u64,
     /// Traverse id.
     pub traverse: String,
-    /// Stations that entered the solution with it.
-    pub new_stations: Vec<String>,
-    /// Its observation count.
-    pub observations: usize,
-    /// Its innovation test on arrival.
-    pub innovation: Innovation,
+    /// Its observations, the stations that entered the solution with it
+    /// and its innovation test: the record's [`Arrival`], flattened.
+    #[serde(flatten)]
+    pub arrival: Arrival,
     /// Quality after it.
     pub quality: Quality,
     /// How it was linearized (DESIGN.md 5a). `None` only in answers stored
@@ -124,9 +123,7 @@ impl TraverseAccepted {
             network: network.into(),
             revision,
             traverse: id.into(),
-            new_stations: record.new_stations.clone(),
-            observations: record.observations,
-            innovation: record.innovation,
+            arrival: record.into(),
             quality,
             linearization: Some(Linearization {
                 traverse: record.local,
@@ -143,9 +140,8 @@ struct AcceptedFields<'a> {
     network: &'a str,
     revision: u64,
     traverse: &'a str,
-    new_stations: &'a [String],
-    observations: usize,
-    innovation: &'a Innovation,
+    #[serde(flatten)]
+    arrival: &'a Arrival,
     quality: &'a Quality,
     #[serde(skip_serializing_if = "Option::is_none")]
     linearization: &'a Option<Linearization>,
@@ -159,9 +155,7 @@ impl Serialize for TraverseAccepted {
             network,
             revision,
             traverse,
-            new_stations,
-            observations,
-            innovation,
+            arrival,
             quality,
             linearization,
         } = self;
@@ -169,9 +163,7 @@ impl Serialize for TraverseAccepted {
             network,
             revision: *revision,
             traverse,
-            new_stations,
-            observations: *observations,
-            innovation,
+            arrival,
             quality,
             linearization,
         };
@@ -196,6 +188,7 @@ pub fn sorted_keys<T: Serialize, S: Serializer>(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::stats::Innovation;
 
     /// Whether every object in the JSON `text` has its keys in alphabetical
     /// order (read from the text: a parsed `Value` would sort them anyway).
@@ -252,9 +245,11 @@ mod tests {
             network: "n".into(),
             revision: 3,
             traverse: "R03-D".into(),
-            new_stations: vec!["A".into(), "B".into()],
-            observations: 12,
-            innovation: Innovation::new(1.5, 4),
+            arrival: Arrival {
+                observations: 12,
+                new_stations: vec!["A".into(), "B".into()],
+                innovation: Innovation::new(1.5, 4),
+            },
             quality: crate::views::quality(&net),
             linearization: Some(Linearization::default()),
         }

@@ -573,7 +573,7 @@ fn quality_section(md: &mut String, net: &Network, q: &views::Quality) {
     }
     let failed: Vec<String> = views::traverse_summaries(net)
         .into_iter()
-        .filter(|t| !t.innovation.passed)
+        .filter(|t| !t.arrival.innovation.passed)
         .map(|t| t.id)
         .collect();
     let _ = writeln!(

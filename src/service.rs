@@ -21,7 +21,10 @@ use serde::{Deserialize, Serialize};
 use std::collections::HashMap;
 use std::sync::Arc;
 
-/// One revision of a network, as the history lists it.
+/// One revision of a network, as the history lists it (API.md,
+/// `GET .../history`): every change, not only traverses; of a traverse's
+/// arrival only its innovation test, from the engine's record
+/// (`docs/architecture.md`, "Five shapes of a traverse").
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct HistoryEntry {
     /// Revision.

@@ -9,7 +9,7 @@
 use crate::correlation;
 use crate::geodesy::{ErrorEllipse, metres_per_arcsec};
 use crate::model::{ControlRole, Direction, ModelConfig, Origin, Traverse};
-use crate::network::Network;
+use crate::network::{Network, TraverseRecord};
 use crate::observation::{ObservationRow, traverse_rows};
 use crate::params::{Component, PPM, ParamKey, SystemParameter};
 use crate::solution::Solution;
@@ -129,7 +129,35 @@ pub struct Residual {
     pub flagged_lon: bool,
 }
 
-/// A traverse as listed.
+/// What a traverse brought when it arrived: the part of "what a traverse
+/// did" that the engine's [`TraverseRecord`], the 201 answer
+/// ([`crate::journal::TraverseAccepted`]) and the list item
+/// ([`TraverseSummary`]) say alike, made from the record by one conversion
+/// (`docs/architecture.md`, "Five shapes of a traverse"). Flattened into
+/// both wire shapes: its keys are theirs, in this order in the list item
+/// (the answer sorts its keys).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Arrival {
+    /// Number of observations (2 per point).
+    pub observations: usize,
+    /// Stations it brought into the solution.
+    pub new_stations: Vec<String>,
+    /// Its innovation test on arrival.
+    pub innovation: Innovation,
+}
+
+impl From<&TraverseRecord> for Arrival {
+    fn from(record: &TraverseRecord) -> Self {
+        Self {
+            observations: record.observations,
+            new_stations: record.new_stations.clone(),
+            innovation: record.innovation,
+        }
+    }
+}
+
+/// A traverse as listed (API.md, `GET .../traverses`): what it is and what
+/// its arrival brought, without the solution's estimates.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct TraverseSummary {
     /// Traverse id.
@@ -144,15 +172,14 @@ pub struct TraverseSummary {
     pub points: usize,
     /// The stations of its points, in order (the line to draw).
     pub stations: Vec<String>,
-    /// Number of observations (2 per point).
-    pub observations: usize,
-    /// Stations it brought into the solution.
-    pub new_stations: Vec<String>,
-    /// Its innovation test on arrival.
-    pub innovation: Innovation,
+    /// Its observations, new stations and innovation test on arrival.
+    #[serde(flatten)]
+    pub arrival: Arrival,
 }
 
-/// A traverse with its estimated system parameters and residuals.
+/// A traverse with its estimated system parameters and residuals (API.md,
+/// `GET .../traverses/{id}`): of its arrival only the revision and the
+/// innovation test, beside the current revision's estimates.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct TraverseView {
     /// Traverse id.
@@ -680,9 +707,7 @@ pub fn traverse_summaries(net: &Network) -> Vec<TraverseSummary> {
                 added_revision: r.revision,
                 points: t.points.len(),
                 stations: t.points.iter().map(|p| p.station.clone()).collect(),
-                observations: r.observations,
-                new_stations: r.new_stations.clone(),
-                innovation: r.innovation,
+                arrival: r.into(),
             })
         })
         .collect()

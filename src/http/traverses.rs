@@ -218,11 +218,11 @@ async fn post_traverse(
     if status == StatusCode::CREATED {
         tracing::info!(
             ms = started.elapsed().as_secs_f64() * 1e3,
-            rows = result.observations,
-            new_stations = result.new_stations.len(),
-            innovation_vtpv = result.innovation.vtpv,
-            innovation_dof = result.innovation.dof,
-            passed = result.innovation.passed,
+            rows = result.arrival.observations,
+            new_stations = result.arrival.new_stations.len(),
+            innovation_vtpv = result.arrival.innovation.vtpv,
+            innovation_dof = result.arrival.innovation.dof,
+            passed = result.arrival.innovation.passed,
             revision = result.revision,
             "traverse ingested"
         );
