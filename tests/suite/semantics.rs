@@ -1,5 +1,6 @@
 //! Idempotent re-posts and conflicts, ETag and 304, deletion against a
-//! network that never had the traverse, control before and after.
+//! network that never had the traverse, control before and after, and what
+//! the answer, the list, the detail and the history say of one arrival.
 
 use crate::common::TestApp;
 use isnet::dataset::Dataset;
@@ -210,4 +211,52 @@ fn control_after_the_traverses_equals_control_before() {
             .status,
         404
     );
+}
+
+/// The five shapes of a traverse (docs/architecture.md) agree on what they
+/// share: the 201 answer's observations, new stations and innovation are
+/// the list item's, its revision and innovation the detail's and the
+/// history's, as long as nothing rebuilt the network (no deletion, no
+/// control change after the traverses). Compared as JSON values, exactly:
+/// both come from the one record of the arrival.
+#[test]
+fn the_answer_the_list_the_detail_and_the_history_agree_on_an_arrival() {
+    let dir = tempfile::tempdir().unwrap();
+    let app = TestApp::start(dir.path());
+    let mut ds = Dataset::from_json(SMALL).unwrap();
+    let traverses = std::mem::take(&mut ds.traverses);
+    app.load(&ds);
+    let answers: Vec<Value> = traverses
+        .iter()
+        .map(|t| {
+            let a = app.post(
+                "/v1/networks/small/traverses",
+                &serde_json::to_value(t).unwrap(),
+            );
+            assert_eq!(a.status, 201, "{a:?}");
+            a.body
+        })
+        .collect();
+    let list = app.get("/v1/networks/small/traverses").body;
+    let history = app.get("/v1/networks/small/history").body;
+    assert_eq!(list.as_array().unwrap().len(), answers.len());
+    for (answer, item) in answers.iter().zip(list.as_array().unwrap()) {
+        let id = answer["traverse"].as_str().unwrap();
+        assert_eq!(item["id"], id);
+        for key in ["observations", "new_stations", "innovation"] {
+            assert_eq!(item[key], answer[key], "{id}: {key}");
+        }
+        assert_eq!(item["added_revision"], answer["revision"], "{id}");
+        let detail = app.get(&format!("/v1/networks/small/traverses/{id}")).body;
+        assert_eq!(detail["added_revision"], answer["revision"], "{id}");
+        assert_eq!(detail["innovation"], answer["innovation"], "{id}");
+        let revision = history
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|h| h["revision"] == answer["revision"])
+            .expect("a history entry per revision");
+        assert_eq!(revision["traverse"], id);
+        assert_eq!(revision["innovation"], answer["innovation"], "{id}");
+    }
 }
