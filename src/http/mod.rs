@@ -11,6 +11,7 @@
 //! waiting for it.
 
 pub mod auth;
+pub mod connection;
 pub mod contract;
 pub mod control;
 pub mod dashboard;
@@ -559,7 +560,8 @@ async fn time_limit(
 }
 
 /// The service's router: every resource module's routes, the error-shaped
-/// fallbacks, the body limit, the request timeout, request tracing and the
+/// fallbacks, the body limit, the request timeout, `Connection: close` on
+/// answers given before the body was read, request tracing and the
 /// request metrics (outermost, so that they count 401s and 408s too).
 pub fn app(state: AppState) -> Router {
     let settings = *state.settings();
@@ -584,6 +586,7 @@ pub fn app(state: AppState) -> Router {
             state.clone(),
             auth::require_token,
         ))
+        .layer(axum::middleware::from_fn(connection::close_if_body_unread))
         .layer(crate::telemetry::trace_layer())
         .layer(axum::middleware::from_fn_with_state(
             state.clone(),

@@ -82,3 +82,97 @@ fn a_damaged_store_refuses_to_start_with_a_clear_message() {
         "{err}"
     );
 }
+
+/// Sends `head` (a request line and headers, without the blank line), then
+/// after `delay` the `body`, on one connection; returns the answer's status
+/// line and headers (lower case) and the connection, positioned after the
+/// answer's body.
+fn raw_exchange(
+    stream: &mut std::net::TcpStream,
+    head: &str,
+    body: &[u8],
+    delay: std::time::Duration,
+) -> (String, Vec<(String, String)>) {
+    use std::io::{Read, Write};
+    stream
+        .write_all(format!("{head}\r\nContent-Length: {}\r\n\r\n", body.len()).as_bytes())
+        .unwrap();
+    std::thread::sleep(delay);
+    stream.write_all(body).unwrap();
+    let mut raw = Vec::new();
+    let mut byte = [0u8; 1];
+    while !raw.ends_with(b"\r\n\r\n") {
+        assert_eq!(stream.read(&mut byte).unwrap(), 1, "the answer ended early");
+        raw.push(byte[0]);
+    }
+    let text = String::from_utf8(raw).unwrap();
+    let mut lines = text.trim_end().split("\r\n");
+    let status = lines.next().unwrap().to_string();
+    let headers: Vec<(String, String)> = lines
+        .map(|l| {
+            let (k, v) = l.split_once(':').unwrap();
+            (k.trim().to_ascii_lowercase(), v.trim().to_ascii_lowercase())
+        })
+        .collect();
+    let length: usize = headers
+        .iter()
+        .find(|(k, _)| k == "content-length")
+        .map_or(0, |(_, v)| v.parse().unwrap());
+    let mut rest = vec![0u8; length];
+    stream.read_exact(&mut rest).unwrap();
+    (status, headers)
+}
+
+/// An answer given before the request's body arrived says `Connection:
+/// close`, so a keep-alive client does not send its next request into a
+/// connection the server closes (a 405 under load once lost the GET after
+/// it: "peer disconnected"). Answers that read the body keep the connection.
+#[test]
+fn an_answer_before_the_body_is_read_closes_the_connection() {
+    let dir = tempfile::tempdir().unwrap();
+    let app = TestApp::start(dir.path());
+    let closes = |headers: &[(String, String)]| {
+        headers
+            .iter()
+            .any(|(k, v)| k == "connection" && v.contains("close"))
+    };
+    let host = format!("Host: {}", app.addr);
+    // The body comes 200 ms after the headers: the 405 fallback answers
+    // before it is there.
+    let mut s = std::net::TcpStream::connect(app.addr).unwrap();
+    let (status, headers) = raw_exchange(
+        &mut s,
+        &format!(
+            "POST /v1/networks/t/quality HTTP/1.1\r\n{host}\r\nContent-Type: application/json"
+        ),
+        b"{}",
+        std::time::Duration::from_millis(200),
+    );
+    assert!(status.contains(" 405 "), "{status}");
+    assert!(
+        closes(&headers),
+        "405 before the body without close: {headers:?}"
+    );
+    // A 4xx that read the body, and a GET, keep the connection: two more
+    // requests on one socket are both answered.
+    let mut s = std::net::TcpStream::connect(app.addr).unwrap();
+    let (status, headers) = raw_exchange(
+        &mut s,
+        &format!("PUT /v1/networks/t HTTP/1.1\r\n{host}\r\nContent-Type: application/json"),
+        b"{\"model\": 7}",
+        std::time::Duration::from_millis(200),
+    );
+    assert!(status.contains(" 400 "), "{status}");
+    assert!(
+        !closes(&headers),
+        "a read body closed the connection: {headers:?}"
+    );
+    let (status, headers) = raw_exchange(
+        &mut s,
+        &format!("GET /v1/networks HTTP/1.1\r\n{host}"),
+        b"",
+        std::time::Duration::ZERO,
+    );
+    assert!(status.contains(" 200 "), "{status}");
+    assert!(!closes(&headers), "{headers:?}");
+}
