@@ -19,9 +19,9 @@
 
 use crate::dense::LocalLinearization;
 use crate::model::{ControlInput, Traverse, TraverseInput};
-use crate::network::TraverseRecord;
+use crate::network::{Arrival, TraverseRecord};
 use crate::relinearization::Relinearization;
-use crate::views::{Arrival, Quality};
+use crate::views::Quality;
 use serde::{Deserialize, Serialize, Serializer};
 
 /// One accepted change of a network, as journaled.
@@ -123,7 +123,7 @@ impl TraverseAccepted {
             network: network.into(),
             revision,
             traverse: id.into(),
-            arrival: record.into(),
+            arrival: record.arrival.clone(),
             quality,
             linearization: Some(Linearization {
                 traverse: record.local,

@@ -33,17 +33,30 @@ pub enum Entry {
     Solve,
 }
 
+/// What a traverse brought when it arrived: the part of "what a traverse
+/// did" that the engine's [`TraverseRecord`], the 201 answer
+/// (`journal::TraverseAccepted`) and the list item (`views::TraverseSummary`)
+/// say alike; the record holds it and the wire shapes copy it
+/// (`docs/architecture.md`, "Five shapes of a traverse"). Flattened into
+/// both wire shapes: its keys are theirs, in this order in the list item
+/// (the answer sorts its keys).
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Arrival {
+    /// Number of observations (2 per point).
+    pub observations: usize,
+    /// Stations it brought into the solution.
+    pub new_stations: Vec<String>,
+    /// Its innovation test on arrival (recomputed by a rebuild).
+    pub innovation: Innovation,
+}
+
 /// What the network remembers of a traverse's arrival.
 #[derive(Debug, Clone, PartialEq)]
 pub struct TraverseRecord {
     /// Network revision at which the traverse was accepted.
     pub revision: u64,
-    /// Stations that entered the solution with it.
-    pub new_stations: Vec<String>,
-    /// Its observation count (2 per point).
-    pub observations: usize,
-    /// Its innovation test on arrival (recomputed by a rebuild).
-    pub innovation: Innovation,
+    /// Its observations, new stations and innovation test.
+    pub arrival: Arrival,
     /// How its own re-linearization before the update went.
     pub local: LocalLinearization,
     /// How the network's relinearization after the update went.
@@ -56,9 +69,11 @@ impl TraverseRecord {
     fn new(revision: u64, update: TraverseUpdate, relinearization: Relinearization) -> Self {
         Self {
             revision,
-            new_stations: update.new_stations,
-            observations: update.observations,
-            innovation: Innovation::new(update.innovation.vtpv, update.innovation.dof),
+            arrival: Arrival {
+                observations: update.observations,
+                new_stations: update.new_stations,
+                innovation: Innovation::new(update.innovation.vtpv, update.innovation.dof),
+            },
             local: update.local,
             relinearization,
         }

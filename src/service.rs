@@ -168,7 +168,7 @@ impl ServedNetwork {
     ) -> Result<TraverseAccepted, AdjustmentError> {
         let id = traverse.id.clone();
         let record = self.network.add_validated_traverse(traverse)?.clone();
-        self.record(Some(id.clone()), Some(record.innovation));
+        self.record(Some(id.clone()), Some(record.arrival.innovation));
         let result = result.unwrap_or_else(|| {
             TraverseAccepted::new(
                 self.network.name(),

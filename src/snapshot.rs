@@ -1158,7 +1158,7 @@ mod tests {
                     network: ds.network.clone(),
                     revision: 0,
                     traverse: t.id.clone(),
-                    arrival: crate::views::Arrival {
+                    arrival: crate::network::Arrival {
                         observations: 0,
                         new_stations: Vec::new(),
                         innovation: crate::stats::Innovation::new(0.0, 0),

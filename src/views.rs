@@ -9,7 +9,7 @@
 use crate::correlation;
 use crate::geodesy::{ErrorEllipse, metres_per_arcsec};
 use crate::model::{ControlRole, Direction, ModelConfig, Origin, Traverse};
-use crate::network::{Network, TraverseRecord};
+use crate::network::{Arrival, Network};
 use crate::observation::{ObservationRow, traverse_rows};
 use crate::params::{Component, PPM, ParamKey, SystemParameter};
 use crate::solution::Solution;
@@ -127,33 +127,6 @@ pub struct Residual {
     pub flagged_lat: bool,
     /// |w_lon| exceeds the critical value 3.29.
     pub flagged_lon: bool,
-}
-
-/// What a traverse brought when it arrived: the part of "what a traverse
-/// did" that the engine's [`TraverseRecord`], the 201 answer
-/// ([`crate::journal::TraverseAccepted`]) and the list item
-/// ([`TraverseSummary`]) say alike, made from the record by one conversion
-/// (`docs/architecture.md`, "Five shapes of a traverse"). Flattened into
-/// both wire shapes: its keys are theirs, in this order in the list item
-/// (the answer sorts its keys).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Arrival {
-    /// Number of observations (2 per point).
-    pub observations: usize,
-    /// Stations it brought into the solution.
-    pub new_stations: Vec<String>,
-    /// Its innovation test on arrival.
-    pub innovation: Innovation,
-}
-
-impl From<&TraverseRecord> for Arrival {
-    fn from(record: &TraverseRecord) -> Self {
-        Self {
-            observations: record.observations,
-            new_stations: record.new_stations.clone(),
-            innovation: record.innovation,
-        }
-    }
 }
 
 /// A traverse as listed (API.md, `GET .../traverses`): what it is and what
@@ -689,7 +662,7 @@ pub fn traverse(net: &Network, id: &str) -> Option<TraverseView> {
         origin: t.origin,
         revision: net.revision(),
         added_revision: record.revision,
-        innovation: record.innovation,
+        innovation: record.arrival.innovation,
         parameters: system_parameters(net, id)?,
         residuals: residuals(net, id)?,
     })
@@ -707,7 +680,7 @@ pub fn traverse_summaries(net: &Network) -> Vec<TraverseSummary> {
                 added_revision: r.revision,
                 points: t.points.len(),
                 stations: t.points.iter().map(|p| p.station.clone()).collect(),
-                arrival: r.into(),
+                arrival: r.arrival.clone(),
             })
         })
         .collect()

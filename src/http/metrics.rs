@@ -166,7 +166,7 @@ fn network_gauges(networks: &[std::sync::Arc<ServedNetwork>]) -> prometheus::Res
         if let Some(r) = last {
             innovation
                 .with_label_values(&name)
-                .set(r.innovation.p_value);
+                .set(r.arrival.innovation.p_value);
         }
     }
     Ok(registry)

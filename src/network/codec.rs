@@ -4,7 +4,7 @@
 //! last change. Maps are written
 //! sorted by key; shared traverses and records come back shared.
 
-use super::{Entry, Network, TraverseRecord};
+use super::{Arrival, Entry, Network, TraverseRecord};
 use crate::codec::{Decode, DecodeResult, Encode, Reader, Writer, decode_map, encode_map};
 use crate::dense::LocalLinearization;
 use crate::relinearization::Relinearization;
@@ -42,9 +42,12 @@ impl Encode for TraverseRecord {
     fn encode(&self, w: &mut Writer) {
         let TraverseRecord {
             revision,
-            new_stations,
-            observations,
-            innovation,
+            arrival:
+                Arrival {
+                    observations,
+                    new_stations,
+                    innovation,
+                },
             local,
             relinearization,
         } = self;
@@ -84,9 +87,15 @@ impl Decode for TraverseRecord {
     fn decode(r: &mut Reader<'_>) -> DecodeResult<Self> {
         Ok(TraverseRecord {
             revision: r.get()?,
-            new_stations: r.get()?,
-            observations: r.get()?,
-            innovation: r.get()?,
+            // Written in this order (new stations first) since format 1.
+            arrival: {
+                let new_stations = r.get()?;
+                Arrival {
+                    observations: r.get()?,
+                    new_stations,
+                    innovation: r.get()?,
+                }
+            },
             local: LocalLinearization {
                 iterations: r.usize()?,
                 converged: flag(r)?,

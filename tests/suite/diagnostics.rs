@@ -36,9 +36,9 @@ fn a_blunder_at_a_control_origin_has_the_largest_w_and_fails_the_innovation_test
         let origin = t.points[0].station.clone();
         let mut net = ds.to_network(|_, _| {}).unwrap();
         assert!(
-            !net.record("NS01-D").unwrap().innovation.passed,
+            !net.record("NS01-D").unwrap().arrival.innovation.passed,
             "seed {seed}: innovation {:?}",
-            net.record("NS01-D").unwrap().innovation
+            net.record("NS01-D").unwrap().arrival.innovation
         );
         net.solve().unwrap();
         let q = views::quality(&net);
