@@ -61,6 +61,7 @@
 
 mod codec;
 mod normal;
+mod ties;
 
 pub(crate) use normal::BlockedNormal;
 

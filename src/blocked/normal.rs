@@ -6,11 +6,12 @@
 //! `Q_JJ` is the inverse of the last Schur complement and each group's
 //! conditional the one of the last step.
 
+use super::ties::Ties;
 use super::{Accumulator, BlockedSolution, Blocks, Group, Place, par_for, ties_stations};
 use crate::dense::DenseSolution;
 use crate::error::{AdjustmentError, Result};
 use crate::factors::{Estimate, NormalEquations, Observed, weight};
-use crate::model::ModelConfig;
+use crate::model::{ModelConfig, Traverse};
 use crate::observation::ObservationRow;
 use crate::params::{Component, ParamKey, ParameterSet};
 use faer::linalg::matmul::matmul;
@@ -159,97 +160,113 @@ fn partition(
     items: &[Observed<'_>],
     params: &ParameterSet,
 ) -> (Vec<Place>, Vec<usize>, HashMap<usize, Vec<usize>>) {
-    let origins: HashSet<usize> = items
+    let mut junction: HashSet<usize> = items
         .iter()
         .filter_map(|item| match item {
             Observed::Traverse(t) => params.station(&t.points[0].station),
             Observed::Constraint(_) => None,
         })
         .collect();
-    let mut junction = origins;
-    // Union-find over the stations that have been in a group; `size` counts
-    // the members of a root that are not junctions.
-    let mut parent: HashMap<usize, usize> = HashMap::new();
-    let mut size: HashMap<usize, usize> = HashMap::new();
-    fn root(parent: &mut HashMap<usize, usize>, mut s: usize) -> usize {
-        while parent[&s] != s {
-            let up = parent[&parent[&s]];
-            parent.insert(s, up);
-            s = up;
-        }
-        s
-    }
+    let mut ties = Ties::default();
     if ties_stations(model) {
         for item in items {
-            let Observed::Traverse(t) = item else {
-                continue;
-            };
-            let mut stations: Vec<usize> = Vec::new();
-            for p in &t.points {
-                if let Some(lat) = params.station(&p.station)
-                    && !junction.contains(&lat)
-                    && !stations.contains(&lat)
-                {
-                    stations.push(lat);
-                }
-            }
-            let mut visited: Vec<(usize, Vec<usize>)> = Vec::new();
-            let mut together: Vec<usize> = Vec::new();
-            for &s in &stations {
-                if let std::collections::hash_map::Entry::Vacant(e) = parent.entry(s) {
-                    e.insert(s);
-                    size.insert(s, 1);
-                    together.push(s);
-                } else {
-                    let r = root(&mut parent, s);
-                    match visited.iter_mut().find(|(g, _)| *g == r) {
-                        Some((_, v)) => v.push(s),
-                        None => visited.push((r, vec![s])),
-                    }
-                }
-            }
-            for (r, v) in visited {
-                if 2 * v.len() >= size[&r] {
-                    together.push(r);
-                } else {
-                    *size.get_mut(&r).expect("a root's size") -= v.len();
-                    junction.extend(v);
-                }
-            }
-            for pair in together.windows(2) {
-                let (a, b) = (root(&mut parent, pair[0]), root(&mut parent, pair[1]));
-                if a != b {
-                    let (lo, hi) = (a.min(b), a.max(b));
-                    parent.insert(hi, lo);
-                    let merged = size[&lo] + size[&hi];
-                    size.insert(lo, merged);
-                }
+            if let Observed::Traverse(t) = item {
+                join_or_split(t, params, &mut junction, &mut ties);
             }
         }
     }
-    let mut members: HashMap<usize, Vec<usize>> = HashMap::new();
-    let mut key_of: HashMap<usize, usize> = HashMap::new();
+    let members = groups(params, &junction, &mut ties);
+    let (place, global_of) = places(params, &junction, &members);
+    (place, global_of, members)
+}
+
+/// Takes traverse `t` into the groups as the sequential engine would: its
+/// stations that are in no group yet join one new group, with every group
+/// it visits at least half of; the stations it shares with the other
+/// groups become junctions (`ties` counts only the non-junction members).
+fn join_or_split(
+    t: &Traverse,
+    params: &ParameterSet,
+    junction: &mut HashSet<usize>,
+    ties: &mut Ties,
+) {
+    let mut stations: Vec<usize> = Vec::new();
+    for p in &t.points {
+        if let Some(lat) = params.station(&p.station)
+            && !junction.contains(&lat)
+            && !stations.contains(&lat)
+        {
+            stations.push(lat);
+        }
+    }
+    let mut visited: Vec<(usize, Vec<usize>)> = Vec::new();
+    let mut together: Vec<usize> = Vec::new();
+    for &s in &stations {
+        if ties.insert(s) {
+            together.push(s);
+        } else {
+            let r = ties.root(s);
+            match visited.iter_mut().find(|(g, _)| *g == r) {
+                Some((_, v)) => v.push(s),
+                None => visited.push((r, vec![s])),
+            }
+        }
+    }
+    for (r, v) in visited {
+        if 2 * v.len() >= ties.size(r) {
+            together.push(r);
+        } else {
+            ties.shrink(r, v.len());
+            junction.extend(v);
+        }
+    }
+    for pair in together.windows(2) {
+        ties.tie(pair[0], pair[1]);
+    }
+}
+
+/// Each group's stations (ascending) by key (its first station): the sets
+/// of `ties` less the junctions, and every other station of `params` that
+/// is not a junction on its own.
+fn groups(
+    params: &ParameterSet,
+    junction: &HashSet<usize>,
+    ties: &mut Ties,
+) -> HashMap<usize, Vec<usize>> {
     let mut roots: HashMap<usize, Vec<usize>> = HashMap::new();
     for id in params.stations() {
         let lat = params.station(id).expect("listed station");
         if junction.contains(&lat) {
             continue;
         }
-        if parent.contains_key(&lat) {
-            let r = root(&mut parent, lat);
+        if ties.contains(lat) {
+            let r = ties.root(lat);
             roots.entry(r).or_default().push(lat);
         } else {
             roots.insert(lat, vec![lat]);
         }
     }
-    for (_, mut stations) in roots {
-        stations.sort_unstable();
-        let key = stations[0];
-        for &s in &stations {
-            key_of.insert(s, key);
-        }
-        members.insert(key, stations);
-    }
+    roots
+        .into_values()
+        .map(|mut stations| {
+            stations.sort_unstable();
+            (stations[0], stations)
+        })
+        .collect()
+}
+
+/// The place of every parameter and the global index of every junction:
+/// junctions in parameter order, inner stations at their place in their
+/// group.
+fn places(
+    params: &ParameterSet,
+    junction: &HashSet<usize>,
+    members: &HashMap<usize, Vec<usize>>,
+) -> (Vec<Place>, Vec<usize>) {
+    let key_of: HashMap<usize, usize> = members
+        .iter()
+        .flat_map(|(&key, stations)| stations.iter().map(move |&s| (s, key)))
+        .collect();
     let u = params.len();
     let mut place = Vec::with_capacity(u);
     let mut global_of = Vec::new();
@@ -278,7 +295,14 @@ fn partition(
             }
         }
     }
-    (place, global_of, members)
+    (place, global_of)
+}
+
+/// `a' b`, in parallel as `par` says.
+fn transpose_times(a: MatRef<'_, f64>, b: MatRef<'_, f64>, par: Par) -> Mat<f64> {
+    let mut c = Mat::<f64>::zeros(a.ncols(), b.ncols());
+    matmul(c.as_mut(), Accum::Replace, a.transpose(), b, 1.0, par);
+    c
 }
 
 /// Normal equations split by group and junction.
@@ -409,52 +433,12 @@ impl Normal {
         let wa = Mat::from_fn(m, k, |r, c| w[r] * a[(r, c)]);
         let wl = Mat::from_fn(m, 1, |r, _| w[r] * rows[r].misclosure);
         let par = par_for(2.0 * (m * (k + nc) * (k + nc)) as f64);
-        let mut info = Mat::<f64>::zeros(k, k);
-        matmul(
-            info.as_mut(),
-            Accum::Replace,
-            a.transpose(),
-            wa.as_ref(),
-            1.0,
-            par,
-        );
-        let mut coupling = Mat::<f64>::zeros(k, nc);
-        matmul(
-            coupling.as_mut(),
-            Accum::Replace,
-            wa.transpose(),
-            aj.as_ref(),
-            1.0,
-            par,
-        );
-        let mut rg = Mat::<f64>::zeros(k, 1);
-        matmul(
-            rg.as_mut(),
-            Accum::Replace,
-            a.transpose(),
-            wl.as_ref(),
-            1.0,
-            Par::Seq,
-        );
+        let info = transpose_times(a.as_ref(), wa.as_ref(), par);
+        let coupling = transpose_times(wa.as_ref(), aj.as_ref(), par);
+        let rg = transpose_times(a.as_ref(), wl.as_ref(), Par::Seq);
         let waj = Mat::from_fn(m, nc, |r, c| w[r] * aj[(r, c)]);
-        let mut jj = Mat::<f64>::zeros(nc, nc);
-        matmul(
-            jj.as_mut(),
-            Accum::Replace,
-            aj.transpose(),
-            waj.as_ref(),
-            1.0,
-            par,
-        );
-        let mut rj = Mat::<f64>::zeros(nc, 1);
-        matmul(
-            rj.as_mut(),
-            Accum::Replace,
-            aj.transpose(),
-            wl.as_ref(),
-            1.0,
-            Par::Seq,
-        );
+        let jj = transpose_times(aj.as_ref(), waj.as_ref(), par);
+        let rj = transpose_times(aj.as_ref(), wl.as_ref(), Par::Seq);
         let (acc, r) = self
             .groups
             .entry(key)
