@@ -51,14 +51,14 @@ mod peers;
 
 use faer::linalg::matmul::triangular::{BlockStructure, matmul};
 use faer::{Accum, Mat};
-use isnet::dataset::Dataset;
-use isnet::factors::Observed;
-use isnet::model::{ControlRole, Traverse};
+use isnet::core::factors::Observed;
+use isnet::core::model::{ControlRole, Traverse};
+use isnet::core::solution::{Engine, Solution};
 use isnet::network::Network;
-use isnet::service::ServedNetwork;
-use isnet::simulate::{SurveyPlan, simulate};
-use isnet::solution::{Engine, Solution};
-use isnet::store::{JournalEntry, Store};
+use isnet::offline::dataset::Dataset;
+use isnet::offline::simulate::{SurveyPlan, simulate};
+use isnet::service::served::ServedNetwork;
+use isnet::service::store::{JournalEntry, Store};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
@@ -311,7 +311,7 @@ fn breakdown(ds: &Dataset) -> Breakdown {
             .unwrap();
         b.write.push(ms(start));
         let start = Instant::now();
-        std::hint::black_box(isnet::views::quality(&next.network));
+        std::hint::black_box(isnet::analysis::views::quality(&next.network));
         b.quality.push(ms(start));
         let entry = JournalEntry::AddTraverse {
             input: input.clone(),
@@ -734,16 +734,17 @@ fn engines(ds: &Dataset) -> (EngineRun, Network, Vec<Traverse>, Solution) {
     let items = batch_items(&net, &traverses);
     let dense_batch = dense.as_ref().map(|(_, s, _, _)| {
         let start = Instant::now();
-        isnet::batch::adjust(net.model(), &items, Some(s)).unwrap();
+        isnet::core::batch::adjust(net.model(), &items, Some(s)).unwrap();
         ms(start)
     });
     let start = Instant::now();
-    let (converged, _) = isnet::batch::adjust_blocked(net.model(), &items, Some(&blocked)).unwrap();
+    let (converged, _) =
+        isnet::core::batch::adjust_blocked(net.model(), &items, Some(&blocked)).unwrap();
     let blocked_batch = ms(start);
     let sparse: Vec<f64> = (0..3)
         .map(|_| {
             let start = Instant::now();
-            isnet::batch::sparse_step(net.model(), &items, &blocked).unwrap();
+            isnet::core::batch::sparse_step(net.model(), &items, &blocked).unwrap();
             ms(start)
         })
         .collect();

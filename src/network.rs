@@ -10,14 +10,16 @@
 
 mod codec;
 
-use crate::batch;
-use crate::dense::{LocalLinearization, TraverseUpdate};
-use crate::error::{AdjustmentError, Result};
-use crate::factors::Observed;
-use crate::model::{ControlInput, ControlPoint, ControlRole, ModelConfig, Traverse, TraverseInput};
-use crate::relinearization::{DEFAULT_TOLERANCE_M, Relinearization};
-use crate::solution::{AUTO_BLOCKED_FROM, Engine, Solution};
-use crate::stats::Innovation;
+use crate::core::batch;
+use crate::core::dense::{LocalLinearization, TraverseUpdate};
+use crate::core::error::{AdjustmentError, Result};
+use crate::core::factors::Observed;
+use crate::core::model::{
+    ControlInput, ControlPoint, ControlRole, ModelConfig, Traverse, TraverseInput,
+};
+use crate::core::relinearization::{DEFAULT_TOLERANCE_M, Relinearization};
+use crate::core::solution::{AUTO_BLOCKED_FROM, Engine, Solution};
+use crate::core::stats::Innovation;
 use chrono::{DateTime, Utc};
 use std::collections::{BTreeMap, HashMap};
 use std::sync::Arc;
@@ -105,7 +107,7 @@ pub struct Solver {
     /// The form of the cofactors, or when to switch.
     pub engine: Engine,
     /// Step size, metres, at which the relinearization after each change
-    /// stops ([`crate::relinearization`]); positive and finite.
+    /// stops ([`crate::core::relinearization`]); positive and finite.
     pub tolerance_m: f64,
 }
 
@@ -134,7 +136,7 @@ pub struct Network {
     /// Which form the solution keeps its cofactors in, or when to switch.
     engine: Engine,
     /// Step size, metres, at which the relinearization after each change
-    /// stops ([`crate::relinearization`]).
+    /// stops ([`crate::core::relinearization`]).
     tolerance_m: f64,
     revision: u64,
     updated_at: DateTime<Utc>,
@@ -541,7 +543,7 @@ pub fn max_station_change_m(a: &Solution, b: &Solution) -> f64 {
         let (Some(i), Some(j)) = (a.params().station(id), b.params().station(id)) else {
             continue;
         };
-        let (north, east) = crate::geodesy::metres_per_arcsec(b.value(j) / 3600.0);
+        let (north, east) = crate::core::geodesy::metres_per_arcsec(b.value(j) / 3600.0);
         let dn = (a.value(i) - b.value(j)) * north;
         let de = (a.value(i + 1) - b.value(j + 1)) * east;
         max = max.max(dn.hypot(de));

@@ -3,8 +3,8 @@
 //!
 //! [`export`] writes the survey's least-squares problem, linearized at the
 //! converged batch solution, into a directory of raw little-endian arrays
-//! built with the crate's own row builder ([`isnet::factors::all_rows`]), as
-//! [`isnet::batch::sparse_step`] assembles it:
+//! built with the crate's own row builder ([`isnet::core::factors::all_rows`]), as
+//! [`isnet::core::batch::sparse_step`] assembles it:
 //!
 //! - `meta.json`: `u`, the number of updates (update 0 holds the constraints,
 //!   update k the k-th traverse) and the keys (`[first parameter index,
@@ -24,9 +24,9 @@
 //! `A x - b` with `b = A x_batch - L`. Its solution is x_batch to within the
 //! batch's convergence, so a peer's answer can be checked.
 
-use isnet::factors::{Observed, all_rows};
-use isnet::model::ModelConfig;
-use isnet::solution::Solution;
+use isnet::core::factors::{Observed, all_rows};
+use isnet::core::model::ModelConfig;
+use isnet::core::solution::Solution;
 use serde::Deserialize;
 use std::collections::BTreeMap;
 use std::io::Write;

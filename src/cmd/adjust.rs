@@ -2,10 +2,10 @@
 //! GeoJSON or CSV.
 
 use super::{Failure, in_file, progress_bar, read_dataset};
-use crate::dataset::{self, Dataset, DatasetError};
-use crate::export::EllipseLevel;
+use crate::analysis::export::EllipseLevel;
+use crate::core::solution::Engine;
 use crate::network::Network;
-use crate::solution::Engine;
+use crate::offline::dataset::{self, Dataset, DatasetError};
 use clap::ValueEnum;
 use std::path::PathBuf;
 
@@ -81,11 +81,11 @@ fn render(
         AdjustFormat::Json => {
             serde_json::to_string_pretty(&dataset::adjusted(net)).map_err(|e| e.to_string())?
         }
-        AdjustFormat::Geojson => crate::export::geojson(net, ellipses)
+        AdjustFormat::Geojson => crate::analysis::export::geojson(net, ellipses)
             .map_err(|e| e.to_string())?
             .to_string(),
         AdjustFormat::Csv => {
-            return crate::export::stations_csv(net).map_err(|e| e.to_string());
+            return crate::analysis::export::stations_csv(net).map_err(|e| e.to_string());
         }
     };
     Ok(text + "\n")

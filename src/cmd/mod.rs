@@ -10,13 +10,14 @@
 //! Long work shows a progress bar on standard error.
 
 pub mod adjust;
+pub mod client;
 pub mod plan;
 pub mod post;
 pub mod report;
 pub mod serve;
 pub mod simulate;
 
-use crate::dataset::Dataset;
+use crate::offline::dataset::Dataset;
 use clap::{Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::Path;

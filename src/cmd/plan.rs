@@ -3,11 +3,11 @@
 //! and drawn.
 
 use super::{Failure, in_file, read_dataset, read_json};
-use crate::dataset::Dataset;
-use crate::model::Traverse;
+use crate::analysis::planning::{Plan, PlanInput, plan};
+use crate::core::model::Traverse;
+use crate::core::solution::Engine;
 use crate::network::Network;
-use crate::planning::{Plan, PlanInput, plan};
-use crate::solution::Engine;
+use crate::offline::dataset::Dataset;
 use std::path::PathBuf;
 
 /// Options of `isnet plan`.
@@ -80,7 +80,7 @@ fn ranking(
     net: &Network,
     input: &PlanInput,
     whole: &Plan,
-) -> Result<String, crate::planning::PlanError> {
+) -> Result<String, crate::analysis::planning::PlanError> {
     let mut each = Vec::new();
     for t in &input.traverses {
         let p = plan(net, std::slice::from_ref(t))?;
@@ -121,8 +121,11 @@ fn draw(
         .map(|t| Traverse::from_input(t, |s| net.controls().contains_key(s)))
         .collect::<Result<Vec<_>, _>>()
         .map_err(|e| in_file(&args.planned, e))?;
-    std::fs::write(path, crate::report::plan_map(net, &traverses, whole))
-        .map_err(|e| Failure::input(format!("cannot write {}: {e}", path.display())))
+    std::fs::write(
+        path,
+        crate::offline::report::plan_map(net, &traverses, whole),
+    )
+    .map_err(|e| Failure::input(format!("cannot write {}: {e}", path.display())))
 }
 
 /// The plan as a table: every station's sigmas before and after, metres.

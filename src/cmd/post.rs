@@ -1,5 +1,5 @@
 //! `isnet post`: a data set, or a survey CSV, to a running service through
-//! the field client ([`crate::client`]).
+//! the field client ([`crate::cmd::client`]).
 
 use super::{Failure, in_file, read_dataset, read_token};
 use std::path::{Path, PathBuf};
@@ -43,7 +43,7 @@ pub fn run(args: &PostArgs) -> Result<(), Failure> {
         ));
     }
     let ds = read_dataset(&args.dataset)?;
-    let s = crate::client::post(&ds, &args.url, args.quiet, token.as_deref())
+    let s = crate::cmd::client::post(&ds, &args.url, args.quiet, token.as_deref())
         .map_err(Failure::failed)?;
     eprintln!(
         "isnet: {} traverses posted, {} already there, {} control records",
@@ -58,13 +58,13 @@ fn post_survey_csv(args: &PostArgs, token: Option<&str>) -> Result<(), Failure> 
     let path = &args.dataset;
     let bytes = std::fs::read(path)
         .map_err(|e| Failure::input(format!("cannot read {}: {e}", path.display())))?;
-    let survey = crate::csv_in::parse_survey(&bytes).map_err(|e| in_file(path, e))?;
+    let survey = crate::offline::csv_in::parse_survey(&bytes).map_err(|e| in_file(path, e))?;
     let network = args
         .network
         .clone()
         .or_else(|| stem(path))
         .ok_or_else(|| Failure::input("give the survey's network with --network"))?;
-    let s = crate::client::post_survey(&survey, &network, &args.url, args.quiet, token)
+    let s = crate::cmd::client::post_survey(&survey, &network, &args.url, args.quiet, token)
         .map_err(Failure::failed)?;
     eprintln!(
         "isnet: {} traverses posted, {} already there",

@@ -2,9 +2,9 @@
 //! figures.
 
 use super::{Failure, read_dataset, read_json};
-use crate::report::{ReportSummary, write_report};
-use crate::simulate::{SurveyPlan, Truth};
-use crate::study::{correlation_study, figure, point_spacing_minutes, section};
+use crate::offline::report::{ReportSummary, write_report};
+use crate::offline::simulate::{SurveyPlan, Truth};
+use crate::offline::study::{correlation_study, figure, point_spacing_minutes, section};
 use std::path::PathBuf;
 
 /// Options of `isnet report`.

@@ -1,11 +1,11 @@
-//! `isnet serve`: the REST service ([`crate::serve`]) with the settings of
+//! `isnet serve`: the REST service ([`crate::http::server`]) with the settings of
 //! the command line.
 
 use super::{Failure, read_token};
+use crate::core::solution::Engine;
 use crate::http::Settings;
 use crate::http::auth::Access;
-use crate::snapshot::SnapshotPolicy;
-use crate::solution::Engine;
+use crate::service::snapshot::SnapshotPolicy;
 use std::path::PathBuf;
 use std::time::Duration;
 
@@ -51,7 +51,7 @@ pub struct ServeArgs {
     /// observation by more than this; what remains is this times the
     /// step's contraction (1e-4 or less), so the default keeps the
     /// solution within micrometres of the batch one.
-    #[arg(long, default_value_t = crate::relinearization::DEFAULT_TOLERANCE_M * 1e3, value_parser = positive_mm)]
+    #[arg(long, default_value_t = crate::core::relinearization::DEFAULT_TOLERANCE_M * 1e3, value_parser = positive_mm)]
     pub relinearization_tolerance_mm: f64,
     /// Snapshot a network after this many journal entries at most
     /// (0: no snapshots, every restart replays whole journals).
@@ -67,7 +67,7 @@ pub struct ServeArgs {
 pub fn run(args: &ServeArgs) -> Result<(), Failure> {
     crate::telemetry::init();
     let access = access(args)?;
-    crate::serve::run(
+    crate::http::server::run(
         args.listen,
         &args.data,
         settings(args),

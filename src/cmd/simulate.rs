@@ -2,8 +2,8 @@
 //! set and its truth.
 
 use super::Failure;
-use crate::params::Component;
-use crate::simulate::{Blunder, ControlError, ControlErrorRule, SurveyPlan, simulate};
+use crate::core::params::Component;
+use crate::offline::simulate::{Blunder, ControlError, ControlErrorRule, SurveyPlan, simulate};
 use clap::ValueEnum;
 use std::path::PathBuf;
 

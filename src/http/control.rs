@@ -1,9 +1,9 @@
 //! `PUT/GET/DELETE /v1/networks/{network}/control/{station}` and the list.
 
 use super::{ApiError, AppJson, AppPath, AppState, check_path_id, tagged};
-use crate::journal::JournalEntry;
-use crate::model::{ControlInput, ControlPoint};
+use crate::core::model::{ControlInput, ControlPoint};
 use crate::network::Change;
+use crate::service::journal::JournalEntry;
 use axum::extract::State;
 use axum::http::{HeaderMap, StatusCode};
 use axum::response::{IntoResponse, Response};
@@ -99,7 +99,9 @@ async fn show(
         .controls()
         .get(&station)
         .cloned()
-        .ok_or_else(|| ApiError::from(crate::error::AdjustmentError::UnknownControl(station)))?;
+        .ok_or_else(|| {
+            ApiError::from(crate::core::error::AdjustmentError::UnknownControl(station))
+        })?;
     Ok(tagged(&headers, &snap, || control))
 }
 

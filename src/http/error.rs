@@ -5,8 +5,8 @@
 //! Client errors carry what went wrong; server faults are logged in full and
 //! answered with a generic message.
 
-use crate::error::AdjustmentError;
-use crate::store::StoreError;
+use crate::core::error::AdjustmentError;
+use crate::service::store::StoreError;
 use axum::extract::rejection::BytesRejection;
 use axum::extract::{FromRequest, FromRequestParts, Request};
 use axum::http::StatusCode;

@@ -3,7 +3,7 @@
 //! solution read.
 
 use super::{ApiError, AppPath, AppState, tagged_body};
-use crate::export::{self, EllipseLevel};
+use crate::analysis::export::{self, EllipseLevel};
 use axum::Router;
 use axum::extract::{Query, State};
 use axum::http::{HeaderMap, StatusCode};

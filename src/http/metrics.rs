@@ -13,7 +13,7 @@
 //! staying at its last number).
 
 use super::{ApiError, AppState};
-use crate::service::ServedNetwork;
+use crate::service::served::ServedNetwork;
 use axum::Router;
 use axum::extract::{MatchedPath, Request, State};
 use axum::http::{Method, header};

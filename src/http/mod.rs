@@ -7,7 +7,7 @@
 //! entry to SQLite and only then publishes the new state, so readers never
 //! wait for an update and never see a half-applied one, and nothing
 //! acknowledged is lost. After publishing, the writer hands the published
-//! state to the background [`crate::snapshot::Snapshotter`] without
+//! state to the background [`crate::service::snapshot::Snapshotter`] without
 //! waiting for it.
 
 pub mod auth;
@@ -20,13 +20,14 @@ pub mod export;
 pub mod metrics;
 pub mod networks;
 pub mod plan;
+pub mod server;
 pub mod solution;
 pub mod traverses;
 
-use crate::journal::JournalEntry;
-use crate::model::validate_id;
-use crate::service::ServedNetwork;
-use crate::store::{Store, StoreError};
+use crate::core::model::validate_id;
+use crate::service::journal::JournalEntry;
+use crate::service::served::ServedNetwork;
+use crate::service::store::{Store, StoreError};
 use axum::Router;
 use axum::extract::DefaultBodyLimit;
 use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
@@ -85,12 +86,12 @@ pub struct Settings {
     /// is answered 503 with `Retry-After` instead of piling up.
     pub max_pending_writes: usize,
     /// The engine of every network the server creates or replays.
-    pub engine: crate::solution::Engine,
+    pub engine: crate::core::solution::Engine,
     /// Step size, metres, at which each network's relinearization after a
-    /// change stops (DESIGN.md 5a; [`crate::relinearization`]).
+    /// change stops (DESIGN.md 5a; [`crate::core::relinearization`]).
     pub relinearization_tolerance_m: f64,
     /// When each network's served state is snapshotted (in the background).
-    pub snapshots: crate::snapshot::SnapshotPolicy,
+    pub snapshots: crate::service::snapshot::SnapshotPolicy,
 }
 
 impl Settings {
@@ -111,9 +112,9 @@ impl Default for Settings {
             max_networks: 1_000,
             request_timeout: Duration::from_secs(120),
             max_pending_writes: 64,
-            engine: crate::solution::Engine::Auto,
-            relinearization_tolerance_m: crate::relinearization::DEFAULT_TOLERANCE_M,
-            snapshots: crate::snapshot::SnapshotPolicy::default(),
+            engine: crate::core::solution::Engine::Auto,
+            relinearization_tolerance_m: crate::core::relinearization::DEFAULT_TOLERANCE_M,
+            snapshots: crate::service::snapshot::SnapshotPolicy::default(),
         }
     }
 }
@@ -166,7 +167,7 @@ struct Shared {
     access: auth::Access,
     /// The background writer of snapshots; `None` when they are off or the
     /// store is read-only.
-    snapshotter: Option<crate::snapshot::Snapshotter>,
+    snapshotter: Option<crate::service::snapshot::Snapshotter>,
     /// The request counter and latency histogram of `GET /metrics`.
     metrics: metrics::Metrics,
 }
@@ -192,7 +193,7 @@ pub enum StartError {
         /// The entry that failed.
         seq: i64,
         /// Why.
-        error: crate::error::AdjustmentError,
+        error: crate::core::error::AdjustmentError,
     },
 }
 
@@ -215,18 +216,22 @@ impl AppState {
         let mut covered = std::collections::HashMap::new();
         let mut owed = Vec::new();
         for stored in store.networks()? {
-            let (state, restored) =
-                crate::snapshot::restore(snapshots.as_ref(), &store, &stored, settings.solver())
-                    .map_err(|e| match e {
-                        crate::snapshot::RestoreError::Store(e) => StartError::Store(e),
-                        crate::snapshot::RestoreError::Replay { seq, error } => {
-                            StartError::Replay {
-                                network: stored.name.clone(),
-                                seq,
-                                error,
-                            }
-                        }
-                    })?;
+            let (state, restored) = crate::service::snapshot::restore(
+                snapshots.as_ref(),
+                &store,
+                &stored,
+                settings.solver(),
+            )
+            .map_err(|e| match e {
+                crate::service::snapshot::RestoreError::Store(e) => StartError::Store(e),
+                crate::service::snapshot::RestoreError::Replay { seq, error } => {
+                    StartError::Replay {
+                        network: stored.name.clone(),
+                        seq,
+                        error,
+                    }
+                }
+            })?;
             tracing::info!(
                 network = %stored.name,
                 snapshot = restored.from_snapshot,
@@ -246,7 +251,7 @@ impl AppState {
         }
         let snapshotter = match snapshots {
             Some(snapshots) if writable && settings.snapshots.every > 0 => {
-                crate::snapshot::Snapshotter::start(snapshots, settings.snapshots, covered)
+                crate::service::snapshot::Snapshotter::start(snapshots, settings.snapshots, covered)
                     .map_err(|e| tracing::warn!(error = %e, "snapshots off: no writer thread"))
                     .ok()
             }
@@ -369,7 +374,7 @@ impl AppState {
     pub async fn create(
         &self,
         name: &str,
-        model: crate::model::ModelConfig,
+        model: crate::core::model::ModelConfig,
     ) -> Result<bool, ApiError> {
         let creating = self.shared.create.clone().lock_owned().await;
         if let Ok(h) = self.network(name) {
@@ -422,12 +427,15 @@ impl AppState {
 
 /// The snapshot database beside `store`, or `None` (with a warning) when it
 /// cannot be opened: the server then replays journals and writes none.
-fn open_snapshots(store: &Store, writable: bool) -> Option<crate::snapshot::SnapshotStore> {
+fn open_snapshots(
+    store: &Store,
+    writable: bool,
+) -> Option<crate::service::snapshot::SnapshotStore> {
     let dir = store.path().parent()?;
-    if !writable && !dir.join(crate::snapshot::SNAPSHOT_FILE).exists() {
+    if !writable && !dir.join(crate::service::snapshot::SNAPSHOT_FILE).exists() {
         return None;
     }
-    crate::snapshot::SnapshotStore::open(dir, writable)
+    crate::service::snapshot::SnapshotStore::open(dir, writable)
         .map_err(|e| tracing::warn!(error = %e, "snapshots unavailable; replaying journals"))
         .ok()
 }

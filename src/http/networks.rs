@@ -1,8 +1,8 @@
 //! `PUT/GET /v1/networks/{network}` and `GET /v1/networks`.
 
 use super::{ApiError, AppJson, AppPath, AppState, check_path_id, tagged};
-use crate::model::ModelConfig;
-use crate::views::Quality;
+use crate::analysis::views::Quality;
+use crate::core::model::ModelConfig;
 use axum::extract::State;
 use axum::http::{HeaderMap, StatusCode};
 use axum::response::{IntoResponse, Response};

@@ -6,7 +6,7 @@
 //! journal and ETag stay), never waits behind writes and never holds up one.
 
 use super::{ApiError, AppJson, AppPath, AppState, etag};
-use crate::planning::{self, PlanError, PlanInput};
+use crate::analysis::planning::{self, PlanError, PlanInput};
 use axum::extract::State;
 use axum::http::{StatusCode, header};
 use axum::response::{IntoResponse, Response};

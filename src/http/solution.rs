@@ -2,8 +2,8 @@
 //! quality, check points, history) and `POST .../solve`.
 
 use super::{ApiError, AppPath, AppState, tagged};
-use crate::journal::JournalEntry;
-use crate::views::{self, ViewError};
+use crate::analysis::views::{self, ViewError};
+use crate::service::journal::JournalEntry;
 use axum::extract::{Query, State};
 use axum::http::{HeaderMap, StatusCode};
 use axum::response::{IntoResponse, Response};
@@ -158,11 +158,11 @@ async fn history(
 /// The answer to `POST .../solve`: the quality after the re-solve, the
 /// largest coordinate change and the Gauss-Newton iterations. Its JSON has
 /// its keys in alphabetical order at every level, as the `json!` value it
-/// replaces had ([`crate::journal::sorted_keys`]).
+/// replaces had ([`crate::service::journal::sorted_keys`]).
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 pub struct Solved {
     /// Quality after the re-solve.
-    pub quality: crate::views::Quality,
+    pub quality: crate::analysis::views::Quality,
     /// Largest change of a station position, metres.
     pub max_change_m: f64,
     /// Gauss-Newton iterations.
@@ -173,7 +173,7 @@ impl serde::Serialize for Solved {
     fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
         #[derive(serde::Serialize)]
         struct Fields<'a> {
-            quality: &'a crate::views::Quality,
+            quality: &'a crate::analysis::views::Quality,
             max_change_m: f64,
             iterations: usize,
         }
@@ -188,7 +188,7 @@ impl serde::Serialize for Solved {
             max_change_m: *max_change_m,
             iterations: *iterations,
         };
-        crate::journal::sorted_keys(&fields, serializer)
+        crate::service::journal::sorted_keys(&fields, serializer)
     }
 }
 

@@ -1,14 +1,14 @@
-//! The snapshot form of a [`Network`] ([`crate::codec`]): name, model,
+//! The snapshot form of a [`Network`] ([`crate::core::codec`]): name, model,
 //! control, traverses, arrival records, the replay list, the solution, the
 //! engine setting, relinearization tolerance, revision and time of the
 //! last change. Maps are written
 //! sorted by key; shared traverses and records come back shared.
 
 use super::{Arrival, Entry, Network, TraverseRecord};
-use crate::codec::{Decode, DecodeResult, Encode, Reader, Writer, decode_map, encode_map};
-use crate::dense::LocalLinearization;
-use crate::relinearization::Relinearization;
-use crate::solution::Engine;
+use crate::core::codec::{Decode, DecodeResult, Encode, Reader, Writer, decode_map, encode_map};
+use crate::core::dense::LocalLinearization;
+use crate::core::relinearization::Relinearization;
+use crate::core::solution::Engine;
 use chrono::{DateTime, Utc};
 
 impl Encode for Entry {

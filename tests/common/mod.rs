@@ -8,13 +8,13 @@
 
 #![allow(dead_code)]
 
-use isnet::dataset::Dataset;
-use isnet::geodesy::metres_per_arcsec;
+use isnet::core::geodesy::metres_per_arcsec;
+use isnet::core::model::ControlRole;
+use isnet::core::params::ParamKey;
+use isnet::core::solution::{Engine, Solution};
 use isnet::http::Settings;
-use isnet::model::ControlRole;
 use isnet::network::Network;
-use isnet::params::ParamKey;
-use isnet::solution::{Engine, Solution};
+use isnet::offline::dataset::Dataset;
 use serde_json::Value;
 use std::net::SocketAddr;
 use std::path::Path;
@@ -327,11 +327,12 @@ impl TestApp {
                 .build()
                 .unwrap();
             rt.block_on(async move {
-                let state = isnet::serve::open_state_with(&dir, settings, access, max_store_bytes)
-                    .expect("store opens");
+                let state =
+                    isnet::http::server::open_state_with(&dir, settings, access, max_store_bytes)
+                        .expect("store opens");
                 let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
                 tx_addr.send(listener.local_addr().unwrap()).unwrap();
-                isnet::serve::serve_until(listener, state, async move {
+                isnet::http::server::serve_until(listener, state, async move {
                     let _ = rx_stop.await;
                 })
                 .await
@@ -487,7 +488,7 @@ impl TestApp {
 
     /// Puts a network, its control and its traverses, one request each,
     /// asserting success.
-    pub fn load(&self, ds: &isnet::dataset::Dataset) {
+    pub fn load(&self, ds: &isnet::offline::dataset::Dataset) {
         let net = &ds.network;
         let a = self.put(
             &format!("/v1/networks/{net}"),

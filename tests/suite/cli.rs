@@ -215,7 +215,7 @@ fn adjust_writes_geojson_and_csv_of_the_same_solution() {
 /// A data set's traverses as a survey CSV, written with `format!` (shortest
 /// round-trip doubles), with the direction and origin on the first row of
 /// each traverse only, as a crew would fill them in.
-fn survey_csv(ds: &isnet::dataset::Dataset) -> String {
+fn survey_csv(ds: &isnet::offline::dataset::Dataset) -> String {
     let word = |v: serde_json::Value| v.as_str().unwrap_or_default().to_string();
     let mut out = String::from("traverse,direction,origin,station,time,lat,lon\n");
     for t in &ds.traverses {
@@ -246,7 +246,7 @@ fn survey_csv(ds: &isnet::dataset::Dataset) -> String {
 #[test]
 fn post_takes_a_whole_survey_as_csv() {
     let text = std::fs::read_to_string("fixtures/small.json").unwrap();
-    let ds = isnet::dataset::Dataset::from_json(&text).unwrap();
+    let ds = isnet::offline::dataset::Dataset::from_json(&text).unwrap();
     let (dir_json, dir_csv) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
     let (json_server, json_url) = common::start_binary(dir_json.path());
     let (csv_server, csv_url) = common::start_binary(dir_csv.path());

@@ -2,8 +2,8 @@
 //! several; all succeed and the final solutions equal the batch solutions.
 
 use crate::common::TestApp;
-use isnet::dataset::Dataset;
-use isnet::solution::Solution;
+use isnet::core::solution::Solution;
+use isnet::offline::dataset::Dataset;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::thread::JoinHandle;
@@ -154,7 +154,7 @@ fn worst_from_batch(app: &TestApp, ds: &Dataset, batch: &Solution) -> f64 {
             .params()
             .station(s["station"].as_str().unwrap())
             .unwrap();
-        let (north, east) = isnet::geodesy::metres_per_arcsec(batch.value(i) / 3600.0);
+        let (north, east) = isnet::core::geodesy::metres_per_arcsec(batch.value(i) / 3600.0);
         worst = worst.max((s["lat"].as_f64().unwrap() * 3600.0 - batch.value(i)).abs() * north);
         worst = worst.max((s["lon"].as_f64().unwrap() * 3600.0 - batch.value(i + 1)).abs() * east);
     }

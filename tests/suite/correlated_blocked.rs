@@ -10,13 +10,13 @@
 
 use crate::common;
 use crate::common::{assert_resolved_matches_batch, assert_sequential_matches_batch};
-use isnet::codec::{Reader, Writer};
-use isnet::correlation::weighted_traverse_rows;
-use isnet::dataset::Dataset;
-use isnet::model::Correlation;
+use isnet::core::codec::{Reader, Writer};
+use isnet::core::correlation::weighted_traverse_rows;
+use isnet::core::model::Correlation;
+use isnet::core::solution::{Engine, Solution};
 use isnet::network::Network;
-use isnet::simulate::{SurveyPlan, simulate};
-use isnet::solution::{Engine, Solution};
+use isnet::offline::dataset::Dataset;
+use isnet::offline::simulate::{SurveyPlan, simulate};
 use proptest::prelude::*;
 
 /// A simulated area survey with the correlated model of time constant
@@ -80,7 +80,8 @@ fn assert_reads_consistent(net: &Network) {
     // The cofactor block of every traverse's parameters (what the
     // correlated residual tests read), against the entries one by one.
     for t in net.traverses() {
-        let rows = isnet::observation::traverse_rows(net.model(), t, s.params(), |i| s.value(i));
+        let rows =
+            isnet::core::observation::traverse_rows(net.model(), t, s.params(), |i| s.value(i));
         let mut idx: Vec<usize> = rows
             .iter()
             .flat_map(|r| r.coefficients.iter().map(|c| c.0))
@@ -291,7 +292,7 @@ fn auto_turns_blocked_with_correlation_and_keeps_the_solution() {
     let ds = survey(plan, 45.0);
     let auto = ds.to_network_with(Engine::Auto, |_, _| {}).unwrap();
     let dense = ds.to_network_with(Engine::Dense, |_, _| {}).unwrap();
-    assert!(dense.solution().parameter_count() >= isnet::solution::AUTO_BLOCKED_FROM);
+    assert!(dense.solution().parameter_count() >= isnet::core::solution::AUTO_BLOCKED_FROM);
     assert!(auto.solution().is_blocked() && !dense.solution().is_blocked());
     let (value, cofactor, vtpv) = difference(auto.solution(), dense.solution());
     assert!(
@@ -339,8 +340,8 @@ mod peers;
 /// 20,000 parameters. No factors: iSAM2 is not run on it.
 fn export_normal(
     dir: &std::path::Path,
-    model: &isnet::model::ModelConfig,
-    items: &[isnet::factors::Observed<'_>],
+    model: &isnet::core::model::ModelConfig,
+    items: &[isnet::core::factors::Observed<'_>],
     at: &Solution,
 ) {
     use std::io::Write;
@@ -352,8 +353,10 @@ fn export_normal(
         Default::default();
     for item in items {
         let (rows, _, _) =
-            isnet::factors::all_rows(model, std::slice::from_ref(item), params, |i| at.value(i))
-                .unwrap();
+            isnet::core::factors::all_rows(model, std::slice::from_ref(item), params, |i| {
+                at.value(i)
+            })
+            .unwrap();
         let mut index: Vec<usize> = rows
             .iter()
             .flat_map(|r| r.coefficients.iter().map(|c| c.0))
@@ -477,7 +480,8 @@ fn measure_per_post_cost() {
                 for (k, t) in ds.traverses.iter().enumerate() {
                     if k + 10 >= n {
                         // The engine's update alone, on a copy.
-                        let traverse = isnet::model::Traverse::from_input(t, |_| false).unwrap();
+                        let traverse =
+                            isnet::core::model::Traverse::from_input(t, |_| false).unwrap();
                         let mut copy = net.solution().clone();
                         let start = Instant::now();
                         copy.add_traverse(net.model(), &traverse).unwrap();
@@ -510,8 +514,10 @@ fn measure_per_post_cost() {
                         t[1]
                     };
                     let rows_ms = time3(&|| {
-                        isnet::factors::all_rows(net.model(), &items, s.params(), |i| s.value(i))
-                            .unwrap();
+                        isnet::core::factors::all_rows(net.model(), &items, s.params(), |i| {
+                            s.value(i)
+                        })
+                        .unwrap();
                     });
                     let g: Vec<f64> = (0..u).map(|i| (i as f64).cos()).collect();
                     let qg_ms = time3(&|| {
@@ -521,10 +527,12 @@ fn measure_per_post_cost() {
                     // What a traverse's correlated residual tests read: the
                     // cofactors of its parameters, one by one or as a block.
                     let last = net.traverses().last().unwrap();
-                    let raw =
-                        isnet::observation::traverse_rows(net.model(), last, s.params(), |i| {
-                            s.value(i)
-                        });
+                    let raw = isnet::core::observation::traverse_rows(
+                        net.model(),
+                        last,
+                        s.params(),
+                        |i| s.value(i),
+                    );
                     let mut idx: Vec<usize> = raw
                         .iter()
                         .flat_map(|r| r.coefficients.iter().map(|c| c.0))
@@ -545,7 +553,7 @@ fn measure_per_post_cost() {
                     ));
                     let start = Instant::now();
                     let (converged, _) =
-                        isnet::batch::adjust_blocked(net.model(), &items, Some(s)).unwrap();
+                        isnet::core::batch::adjust_blocked(net.model(), &items, Some(s)).unwrap();
                     batch_ms = format!("{:.0}", start.elapsed().as_secs_f64() * 1e3);
                     if let Ok(py) = std::env::var("ISNET_BENCH_PYTHON") {
                         let dir = tempfile::tempdir().unwrap();

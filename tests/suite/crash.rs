@@ -11,7 +11,7 @@
 
 use crate::common;
 
-use isnet::dataset::Dataset;
+use isnet::offline::dataset::Dataset;
 use rand::{Rng, SeedableRng};
 use serde_json::{Value, json};
 use std::sync::{Arc, Mutex};
@@ -106,9 +106,10 @@ fn sigkill_at_random_moments_loses_nothing_acknowledged() {
     let mut k_next = 1u64;
     // Rounds whose kill left a snapshot write unfinished (its hot journal).
     let mut in_snapshot_write = 0;
-    let hot = dir
-        .path()
-        .join(format!("{}-journal", isnet::snapshot::SNAPSHOT_FILE));
+    let hot = dir.path().join(format!(
+        "{}-journal",
+        isnet::service::snapshot::SNAPSHOT_FILE
+    ));
 
     // The network and its control, before any kill.
     let (mut child, mut url) = start(dir.path());
@@ -161,7 +162,7 @@ fn sigkill_at_random_moments_loses_nothing_acknowledged() {
             kills / 2
         );
     }
-    let snapshots = isnet::snapshot::SnapshotStore::open(dir.path(), false)
+    let snapshots = isnet::service::snapshot::SnapshotStore::open(dir.path(), false)
         .unwrap()
         .list("manitoba-like")
         .unwrap();
@@ -252,8 +253,8 @@ fn spawn_poster(
 fn journal_copy(data: &std::path::Path) -> tempfile::TempDir {
     let replay = tempfile::tempdir().unwrap();
     for f in [
-        isnet::store::DB_FILE,
-        &format!("{}-wal", isnet::store::DB_FILE),
+        isnet::service::store::DB_FILE,
+        &format!("{}-wal", isnet::service::store::DB_FILE),
     ] {
         if data.join(f).exists() {
             std::fs::copy(data.join(f), replay.path().join(f)).unwrap();
@@ -406,7 +407,7 @@ fn assert_matches_batch(url: &str, ds: &Dataset) {
             .params()
             .station(st["station"].as_str().unwrap())
             .unwrap();
-        let (north, _) = isnet::geodesy::metres_per_arcsec(st["lat"].as_f64().unwrap());
+        let (north, _) = isnet::core::geodesy::metres_per_arcsec(st["lat"].as_f64().unwrap());
         worst = worst.max((st["lat"].as_f64().unwrap() * 3600.0 - batch.value(i)).abs() * north);
     }
     assert!(

@@ -4,7 +4,7 @@
 //! they are missing.
 
 use crate::common::TestApp;
-use isnet::dataset::Dataset;
+use isnet::offline::dataset::Dataset;
 use std::path::Path;
 use std::process::Command;
 
@@ -92,14 +92,14 @@ fn the_dashboard_stays_usable_at_national_scale() {
     }
     // About the survey: 45 + 45 routes run both ways, two stations
     // between crossings: 180 traverses, about 10,500 stations, u about 21,900.
-    let plan = isnet::simulate::SurveyPlan {
+    let plan = isnet::offline::simulate::SurveyPlan {
         network: "national".into(),
         ns_routes: 45,
         ew_routes: 45,
         between: 2,
-        ..isnet::simulate::SurveyPlan::default()
+        ..isnet::offline::simulate::SurveyPlan::default()
     };
-    let (ds, _) = isnet::simulate::simulate(&plan);
+    let (ds, _) = isnet::offline::simulate::simulate(&plan);
     let dir = tempfile::tempdir().unwrap();
     let app = TestApp::start(dir.path());
     let loading = std::time::Instant::now();

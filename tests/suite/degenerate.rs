@@ -1,11 +1,11 @@
 //! Degenerate input is a typed error with a message, never a panic or a NaN,
 //! and a failed change leaves the network as it was.
 
-use isnet::dataset::{Dataset, DatasetError};
-use isnet::error::AdjustmentError;
-use isnet::model::{ControlInput, ControlRole, ModelConfig, TraverseInput};
+use isnet::analysis::views;
+use isnet::core::error::AdjustmentError;
+use isnet::core::model::{ControlInput, ControlRole, ModelConfig, TraverseInput};
 use isnet::network::Network;
-use isnet::views;
+use isnet::offline::dataset::{Dataset, DatasetError};
 
 fn traverse(json: &str) -> TraverseInput {
     serde_json::from_str(json).unwrap()
@@ -141,7 +141,7 @@ fn duplicates_in_a_data_set_are_typed_errors() {
     let t = traverse(GOOD);
     let ds = Dataset {
         network: "d".into(),
-        config: isnet::dataset::DatasetConfig::default(),
+        config: isnet::offline::dataset::DatasetConfig::default(),
         control: vec![],
         traverses: vec![t.clone(), t],
     };
@@ -180,6 +180,6 @@ fn a_network_without_redundancy_reports_no_sigma0_and_no_nan() {
         assert!(r.w_lat.is_none() && r.w_lon.is_none(), "{r:?}");
         assert!(r.v_lat_arcsec.is_finite() && r.v_lon_arcsec.is_finite());
     }
-    let text = serde_json::to_string(&isnet::dataset::adjusted(&net)).unwrap();
+    let text = serde_json::to_string(&isnet::offline::dataset::adjusted(&net)).unwrap();
     assert!(!text.contains("NaN") && !text.contains("inf"));
 }

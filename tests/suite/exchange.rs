@@ -3,7 +3,7 @@
 //! by the `csv` crate, and the served contract byte for byte.
 
 use crate::common::{TestApp, tool_available};
-use isnet::dataset::Dataset;
+use isnet::offline::dataset::Dataset;
 use serde_json::Value;
 use std::collections::BTreeMap;
 use std::path::Path;

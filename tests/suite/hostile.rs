@@ -5,7 +5,7 @@
 use axum::body::Body;
 use axum::http::{Method, Request};
 use isnet::http::{AppState, ROUTES, Settings, app};
-use isnet::store::Store;
+use isnet::service::store::Store;
 use proptest::prelude::*;
 use serde_json::{Value, json};
 use std::sync::OnceLock;
@@ -39,7 +39,7 @@ fn world() -> &'static World {
         };
         let state = AppState::load(Store::open(dir.path()).unwrap(), settings).unwrap();
         let router = app(state);
-        let ds = isnet::dataset::Dataset::from_json(SMALL).unwrap();
+        let ds = isnet::offline::dataset::Dataset::from_json(SMALL).unwrap();
         rt.block_on(async {
             send(
                 &router,

@@ -4,7 +4,7 @@
 //! API, and `promtool` on the shipped alerting rules.
 
 use crate::common::{TestApp, tool_available};
-use isnet::dataset::Dataset;
+use isnet::offline::dataset::Dataset;
 use serde_json::Value;
 use std::io::{BufRead, BufReader, Write};
 use std::process::{Child, Command, Stdio};

@@ -3,7 +3,7 @@
 use axum::body::Body;
 use axum::http::{Method, Request, StatusCode};
 use isnet::http::{AppState, ROUTES, Settings, app};
-use isnet::store::Store;
+use isnet::service::store::Store;
 use std::collections::BTreeSet;
 use tower::ServiceExt;
 

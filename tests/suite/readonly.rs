@@ -5,7 +5,7 @@
 
 use crate::common;
 
-use isnet::dataset::Dataset;
+use isnet::offline::dataset::Dataset;
 use std::os::unix::fs::PermissionsExt;
 use std::process::Command;
 
@@ -79,7 +79,7 @@ fn a_read_only_data_directory_serves_reads_and_refuses_writes_with_503() {
     let last = first.traverses.pop().unwrap();
     // Written as root, then left to a user who may read but not write.
     let (child, url) = common::start_binary(&dir);
-    isnet::client::post(&first, &url, true, None).unwrap();
+    isnet::cmd::client::post(&first, &url, true, None).unwrap();
     let (_, before) = get(&format!("{url}/v1/networks/small/stations"));
     stop(child);
     std::fs::set_permissions(&dir, std::fs::Permissions::from_mode(0o755)).unwrap();

@@ -3,7 +3,7 @@
 //! station here.
 
 use crate::common::TestApp;
-use isnet::dataset::Dataset;
+use isnet::offline::dataset::Dataset;
 use serde_json::{Value, json};
 use std::collections::HashMap;
 

@@ -1,7 +1,7 @@
 //! Readers during ingestion, and a store that cannot be read.
 
 use crate::common::TestApp;
-use isnet::dataset::Dataset;
+use isnet::offline::dataset::Dataset;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
@@ -24,7 +24,7 @@ fn readers_never_see_a_half_applied_traverse() {
     let constraints = ds
         .control
         .iter()
-        .filter(|c| c.role == isnet::model::ControlRole::Constraint)
+        .filter(|c| c.role == isnet::core::model::ControlRole::Constraint)
         .count() as u64;
     let done = Arc::new(AtomicBool::new(false));
     let readers: Vec<_> = (0..3)
@@ -72,11 +72,15 @@ fn readers_never_see_a_half_applied_traverse() {
 #[test]
 fn a_damaged_store_refuses_to_start_with_a_clear_message() {
     let dir = tempfile::tempdir().unwrap();
-    std::fs::write(dir.path().join(isnet::store::DB_FILE), vec![0x5a; 8192]).unwrap();
-    let err = isnet::serve::open_state(dir.path(), isnet::http::Settings::default())
+    std::fs::write(
+        dir.path().join(isnet::service::store::DB_FILE),
+        vec![0x5a; 8192],
+    )
+    .unwrap();
+    let err = isnet::http::server::open_state(dir.path(), isnet::http::Settings::default())
         .unwrap_err()
         .to_string();
-    assert!(err.contains(isnet::store::DB_FILE), "{err}");
+    assert!(err.contains(isnet::service::store::DB_FILE), "{err}");
     assert!(
         err.contains("damaged") || err.contains("not a database"),
         "{err}"

@@ -8,7 +8,7 @@
 //! covariance of every observation and whitens with its own Cholesky factor.
 
 use chrono::DateTime;
-use isnet::dataset::{Dataset, adjust};
+use isnet::offline::dataset::{Dataset, adjust};
 use nalgebra::{DMatrix, DVector};
 use serde_json::Value;
 use std::collections::HashMap;
@@ -302,7 +302,7 @@ impl Reference {
 
 /// The engine's solution `s` has the reference's dof, v'Pv, coordinates and
 /// sigmas.
-fn assert_same_solution(s: &isnet::solution::Solution, p: &Problem, reference: &Reference) {
+fn assert_same_solution(s: &isnet::core::solution::Solution, p: &Problem, reference: &Reference) {
     let Reference {
         x, q, vtpv, dof, ..
     } = reference;
@@ -374,7 +374,7 @@ fn assert_same_reliability(
     let pv = &weight * raw_residuals(p, x);
     let (mut k, mut controlled) = (0, 0);
     for t in &ds.traverses {
-        let view = isnet::views::residuals(net, &t.id).unwrap();
+        let view = isnet::analysis::views::residuals(net, &t.id).unwrap();
         for res in &view {
             let o = &p.obs[k / 2];
             let (north, east) = metres(x[2 * o.station]);
@@ -424,7 +424,7 @@ fn assert_same_system_parameters(
 ) {
     let n = p.stations.len();
     for (j, t) in ds.traverses.iter().enumerate() {
-        let v = isnet::views::system_parameters(net, &t.id).unwrap();
+        let v = isnet::analysis::views::system_parameters(net, &t.id).unwrap();
         let mine = |k: usize| x[2 * n + 5 * j + k] * SYS_UNIT;
         assert!((v.scale_lat.value - mine(0)).abs() < 1e-10);
         assert!((v.scale_lon.value - mine(1)).abs() < 1e-10);

@@ -5,11 +5,11 @@
 //! replay, with the same answers.
 
 use crate::common::TestApp;
-use isnet::dataset::Dataset;
+use isnet::core::solution::Engine;
 use isnet::http::Settings;
-use isnet::snapshot::{self, Restored, SnapshotPolicy, SnapshotStore};
-use isnet::solution::Engine;
-use isnet::store::Store;
+use isnet::offline::dataset::Dataset;
+use isnet::service::snapshot::{self, Restored, SnapshotPolicy, SnapshotStore};
+use isnet::service::store::Store;
 use serde_json::json;
 use std::path::Path;
 use std::time::{Duration, Instant};

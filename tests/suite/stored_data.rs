@@ -47,13 +47,15 @@ fn copy_data(snapshots: bool) -> tempfile::TempDir {
     for entry in std::fs::read_dir(fixture().join("data")).unwrap() {
         let entry = entry.unwrap();
         let name = entry.file_name();
-        if !snapshots && name == isnet::snapshot::SNAPSHOT_FILE {
+        if !snapshots && name == isnet::service::snapshot::SNAPSHOT_FILE {
             continue;
         }
         std::fs::copy(entry.path(), dir.path().join(&name)).unwrap();
     }
     assert_eq!(
-        dir.path().join(isnet::snapshot::SNAPSHOT_FILE).exists(),
+        dir.path()
+            .join(isnet::service::snapshot::SNAPSHOT_FILE)
+            .exists(),
         snapshots
     );
     dir

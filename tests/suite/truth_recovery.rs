@@ -4,10 +4,10 @@
 //! stochastic model the adjustment assumes).
 
 use faer::{Mat, Side};
+use isnet::core::solution::Solution;
+use isnet::core::stats::chi_square_quantile;
 use isnet::network::Network;
-use isnet::simulate::{SurveyPlan, Truth, simulate};
-use isnet::solution::Solution;
-use isnet::stats::chi_square_quantile;
+use isnet::offline::simulate::{SurveyPlan, Truth, simulate};
 
 /// Whitened station errors z = L^-1 (x_hat - x_true), with Q_stations = L L':
 /// independent standard normals if the adjustment is right, whatever the

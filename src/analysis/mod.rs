@@ -1,0 +1,17 @@
+//! What a network's solution says, read without changing it.
+//!
+//! It imports [`crate::core`] and [`crate::network`], never the service,
+//! the HTTP layer or the offline tools.
+//!
+//! - [`views`]: stations, traverses, residuals, quality and check points as
+//!   the wire contract shows them.
+//! - [`diagnostics`]: the Helmert fit of check points and the
+//!   single-traverse smoothing baseline.
+//! - [`planning`]: predicted precision and reliability of planned
+//!   traverses.
+//! - [`export`]: the solution as GeoJSON (for GIS) and as a station CSV.
+
+pub mod diagnostics;
+pub mod export;
+pub mod planning;
+pub mod views;

@@ -1,0 +1,1511 @@
+//! Helmert blocking: the sequential and batch engines for large networks.
+//!
+//! Every observation row of an area survey ties one station to its
+//! traverse's origin and five system parameters ([`crate::core::observation`]).
+//! Call the system parameters and the origins the *junction* parameters and
+//! every other station *inner*: no row ever ties two inner stations
+//! together. Ordered inner stations first, the normal matrix is block
+//! diagonal over them, and eliminating them leaves a dense system over the
+//! junctions alone. That is the ordering of Helmert's blocking method for
+//! continental networks, and the one a fill-reducing ordering finds for this
+//! structure.
+//!
+//! With correlated observations (DESIGN.md section 8) a traverse's whitened
+//! rows tie all of its stations together, so the inner parameters come in
+//! *groups*: sets of inner stations that rows tie together, no row touching
+//! inner stations of two groups. With the diagonal model every group is one
+//! station. A blocked solution keeps
+//!
+//! - the dense cofactor matrix `Q_JJ` of the junctions, and
+//! - for each group g its conditional given them: information `N_gg` (dense,
+//!   2 x 2 for one station), coupling `N_gJ` and gain `G_g = N_gg^-1 N_gJ`,
+//!   so that `x_g = x_g* - G_g (x_J - x_J*)`.
+//!
+//! Every cofactor follows exactly, by the Takahashi recurrence on this
+//! ordering:
+//!
+//! ```text
+//! Q_gJ = -G_g Q_JJ,    Q_gh = delta_gh N_gg^-1 + G_g Q_JJ G_h'.
+//! ```
+//!
+//! A traverse arrives: each group it visits is *promoted* into the junction
+//! set with its exact marginal and cross cofactors; the dense engine
+//! ([`crate::core::dense`]) absorbs the traverse in the junction space
+//! exactly as it would in the full one; then every station of the traverse
+//! but its origin, and the rest of the promoted groups, are *demoted* again,
+//! grouped as the rows and the old groups tie them, each group's
+//! information the old one plus the rows'. The update costs what the dense
+//! one costs at the size of the junction set (u_J^2 k instead of u^2 k),
+//! and the memory is u_J^2 instead of u^2; with the diagonal model u_J is
+//! the five parameters of each traverse plus two per origin, a few per cent
+//! of u in an area survey.
+//!
+//! With correlated rows a traverse that visits only a few stations of an
+//! old group (a crossing route visits one station of each route it
+//! crosses) would merge the groups into one ever larger group. Instead the
+//! stations it shares with such a group are *split* off it for good: they
+//! become junctions (their exact cofactors appended to `Q_JJ`), and the
+//! group keeps the rest, now conditioned on them too (its coupling gains
+//! the information entries between the two parts). A traverse that visits
+//! at least half of a group's stations (the reverse run of a route) joins
+//! it. In an area survey the crossings become junctions and each route's
+//! other stations one group.
+//!
+//! [`BlockedSolution`] is this form of a [`crate::core::solution::Solution`]: the
+//! global estimate and counts beside [`Blocks`], whose junction solution is
+//! a [`DenseSolution`] ([`crate::core::dense`], which knows nothing of blocks).
+//! The blocked normal equations of the batch adjustment are in the child
+//! module `normal`; the Gauss-Newton driver that iterates them is
+//! [`crate::core::batch`]'s. This module imports [`crate::core::factors`] and
+//! [`crate::core::dense`], and no module above it.
+
+mod codec;
+mod normal;
+mod ties;
+
+pub(crate) use normal::BlockedNormal;
+
+use crate::core::dense::{Absorbed, DenseSolution, TraverseUpdate};
+use crate::core::error::{AdjustmentError, Result};
+use crate::core::factors::{root_weight, weight};
+use crate::core::model::{ControlPoint, ModelConfig, Traverse};
+use crate::core::observation::{ObservationRow, constraint_rows};
+use crate::core::params::{Component, ParamKey, ParameterSet};
+use faer::linalg::matmul::matmul;
+use faer::linalg::solvers::{DenseSolveCore, Solve};
+use faer::{Accum, Mat, MatRef, Par, Side};
+use std::collections::{HashMap, HashSet};
+use std::sync::Arc;
+
+/// Where a parameter of a blocked solution lives.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Place {
+    /// In the junction set, at this index of its dense solution.
+    Junction(usize),
+    /// Local parameter `local` of the group keyed `group` (the global
+    /// latitude index of its first station): coordinate c (0 latitude, 1
+    /// longitude) of the group's p-th station is local 2p + c.
+    Inner { group: usize, local: usize },
+}
+
+/// The blocked form of a solution's cofactors (see the module docs).
+#[derive(Debug, Clone, Default)]
+pub struct Blocks {
+    /// Dense solution over the junction parameters only: their estimate and
+    /// `Q_JJ`. Its parameter set names them as the global one does.
+    pub(crate) junctions: DenseSolution,
+    /// Place of each global parameter.
+    place: Vec<Place>,
+    /// Global index of each junction parameter.
+    global_of: Vec<usize>,
+    /// Conditional of each group, by the global latitude index of its
+    /// smallest station; shared, so that cloning a solution (the service
+    /// does, per write) copies no group's coupling and gain.
+    groups: HashMap<usize, Arc<Group>>,
+}
+
+/// A group of inner stations and its conditional given the junctions.
+/// Matrices are column-major: entry (a, b) of a k-row matrix at `b * k + a`.
+#[derive(Debug, Clone)]
+struct Group {
+    /// Global latitude index of each station, ascending; the group's key is
+    /// the first.
+    stations: Vec<usize>,
+    /// Information `N_gg` (k x k, k = 2 per station): what the rows of these
+    /// stations say about them alone.
+    info: Vec<f64>,
+    /// `N_gg^-1`, their cofactor were the junctions known (k x k).
+    cof: Vec<f64>,
+    /// Junction index of each column of the coupling and the gain.
+    cols: Vec<usize>,
+    /// Coupling `N_gJ` (k x cols): kept so that the conditional can take
+    /// more rows when a later traverse visits the group.
+    coupling: Vec<f64>,
+    /// Gain `G_g = N_gg^-1 N_gJ` (k x cols).
+    gain: Vec<f64>,
+}
+
+/// The not-positive-definite error of a group's information.
+fn not_positive_definite(name: String) -> AdjustmentError {
+    AdjustmentError::NotPositiveDefinite {
+        context: format!("conditional information of `{name}`"),
+    }
+}
+
+impl Group {
+    /// The conditional of information `info` and coupling `coupling` (over
+    /// the junctions `cols`) of `stations` (ascending); `name` names the
+    /// first station's latitude, and is called only for the error.
+    fn new(
+        stations: Vec<usize>,
+        info: Vec<f64>,
+        cols: Vec<usize>,
+        coupling: Vec<f64>,
+        name: impl FnOnce() -> String,
+    ) -> Result<Self> {
+        let k = 2 * stations.len();
+        let nc = cols.len();
+        debug_assert!(info.len() == k * k && coupling.len() == k * nc);
+        debug_assert!(stations.windows(2).all(|w| w[0] < w[1]));
+        let (cof, gain) = if k == 2 {
+            // One station: the explicit 2 x 2 inverse.
+            let (i00, i10, i01, i11) = (info[0], info[1], info[2], info[3]);
+            let det = i00 * i11 - i01 * i10;
+            if !(det.is_finite() && det > 0.0 && i00 > 0.0) {
+                return Err(not_positive_definite(name()));
+            }
+            let c = [[i11 / det, -i01 / det], [-i10 / det, i00 / det]];
+            let gain = coupling
+                .chunks_exact(2)
+                .flat_map(|v| {
+                    [
+                        c[0][0] * v[0] + c[0][1] * v[1],
+                        c[1][0] * v[0] + c[1][1] * v[1],
+                    ]
+                })
+                .collect();
+            (vec![c[0][0], c[1][0], c[0][1], c[1][1]], gain)
+        } else {
+            let n = MatRef::from_column_major_slice(&info, k, k);
+            let llt = n
+                .llt(Side::Lower)
+                .map_err(|_| not_positive_definite(name()))?;
+            let inv = llt.inverse();
+            let mut cof = vec![0.0; k * k];
+            for b in 0..k {
+                for a in b..k {
+                    let v = inv[(a, b)];
+                    cof[b * k + a] = v;
+                    cof[a * k + b] = v;
+                }
+            }
+            let g = llt.solve(MatRef::from_column_major_slice(&coupling, k, nc));
+            let mut gain = Vec::with_capacity(k * nc);
+            for c in 0..nc {
+                gain.extend(g.col(c).iter().copied());
+            }
+            if !(cof.iter().chain(&gain).all(|v| v.is_finite())) {
+                return Err(AdjustmentError::NotFinite(
+                    "conditional of an inner group".into(),
+                ));
+            }
+            (cof, gain)
+        };
+        Ok(Self {
+            stations,
+            info,
+            cof,
+            cols,
+            coupling,
+            gain,
+        })
+    }
+
+    /// Number of parameters k (two per station).
+    fn k(&self) -> usize {
+        2 * self.stations.len()
+    }
+
+    /// The group's key: the latitude index of its first station.
+    fn key(&self) -> usize {
+        self.stations[0]
+    }
+
+    /// Global index of local parameter `local`.
+    fn global(&self, local: usize) -> usize {
+        self.stations[local / 2] + local % 2
+    }
+}
+
+/// Dot product in four independent sums, which the compiler can vectorize.
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    let mut acc = [0.0; 4];
+    let (ca, cb) = (a.chunks_exact(4), b.chunks_exact(4));
+    let tail: f64 = ca
+        .remainder()
+        .iter()
+        .zip(cb.remainder())
+        .map(|(x, y)| x * y)
+        .sum();
+    for (x, y) in ca.zip(cb) {
+        for k in 0..4 {
+            acc[k] += x[k] * y[k];
+        }
+    }
+    acc[0] + acc[1] + acc[2] + acc[3] + tail
+}
+
+/// Adds `value` to the entry `k` of a short sparse vector.
+fn add_entry<T: Copy + std::ops::AddAssign>(v: &mut Vec<(usize, T)>, k: usize, value: T) {
+    match v.iter_mut().find(|(i, _)| *i == k) {
+        Some((_, e)) => *e += value,
+        None => v.push((k, value)),
+    }
+}
+
+/// Parallelism for a kernel of about `flops` floating point operations.
+fn par_for(flops: f64) -> Par {
+    if flops > 2e7 {
+        faer::get_global_parallelism()
+    } else {
+        Par::Seq
+    }
+}
+
+/// Whether the rows of one traverse tie its stations together: with the
+/// correlated model of DESIGN.md section 8 (whitened rows).
+fn ties_stations(model: &ModelConfig) -> bool {
+    !model.correlation.is_off()
+}
+
+/// A group's information and coupling being accumulated: k x k, and k x 1
+/// per coupling column, by junction index (columns in order of first
+/// appearance).
+#[derive(Debug)]
+struct Accumulator {
+    k: usize,
+    info: Vec<f64>,
+    cols: Vec<usize>,
+    col_at: HashMap<usize, usize>,
+    coupling: Vec<f64>,
+}
+
+impl Accumulator {
+    fn new(k: usize) -> Self {
+        Self {
+            k,
+            info: vec![0.0; k * k],
+            cols: Vec::new(),
+            col_at: HashMap::new(),
+            coupling: Vec::new(),
+        }
+    }
+
+    /// Adds `values` (k of them) to the coupling column of junction `j`; a
+    /// new column takes them as they are.
+    fn add_column(&mut self, j: usize, values: &[f64]) {
+        debug_assert_eq!(values.len(), self.k);
+        match self.col_at.get(&j) {
+            Some(&c) => {
+                for (e, v) in self.coupling[c * self.k..(c + 1) * self.k]
+                    .iter_mut()
+                    .zip(values)
+                {
+                    *e += v;
+                }
+            }
+            None => {
+                self.col_at.insert(j, self.cols.len());
+                self.cols.push(j);
+                self.coupling.extend_from_slice(values);
+            }
+        }
+    }
+}
+
+impl Accumulator {
+    /// Adds the information and coupling of `rows` as dense products:
+    /// `local(j)` is the local index of parameter `j` in this group, `None`
+    /// for a junction.
+    fn add_rows(
+        &mut self,
+        rows: &[&ObservationRow],
+        local: impl Fn(usize) -> Option<usize>,
+    ) -> Result<()> {
+        let k = self.k;
+        let mut cols: Vec<usize> = Vec::new();
+        let mut col_at: HashMap<usize, usize> = HashMap::new();
+        for row in rows {
+            for &(j, _) in &row.coefficients {
+                if local(j).is_none() && !col_at.contains_key(&j) {
+                    col_at.insert(j, cols.len());
+                    cols.push(j);
+                }
+            }
+        }
+        let (m, nc) = (rows.len(), cols.len());
+        // The rows whitened by their sigmas.
+        let mut a = Mat::<f64>::zeros(m, k);
+        let mut aj = Mat::<f64>::zeros(m, nc);
+        for (r, row) in rows.iter().enumerate() {
+            let s = root_weight(row)?;
+            for &(j, v) in &row.coefficients {
+                match local(j) {
+                    Some(l) => a[(r, l)] += v * s,
+                    None => aj[(r, col_at[&j])] += v * s,
+                }
+            }
+        }
+        let par = par_for(2.0 * (m * k * (k + nc)) as f64);
+        let mut info = Mat::<f64>::zeros(k, k);
+        matmul(
+            info.as_mut(),
+            Accum::Replace,
+            a.transpose(),
+            a.as_ref(),
+            1.0,
+            par,
+        );
+        for b in 0..k {
+            for (e, v) in self.info[b * k..(b + 1) * k]
+                .iter_mut()
+                .zip(info.col(b).iter())
+            {
+                *e += v;
+            }
+        }
+        let mut coupling = Mat::<f64>::zeros(k, nc);
+        matmul(
+            coupling.as_mut(),
+            Accum::Replace,
+            a.transpose(),
+            aj.as_ref(),
+            1.0,
+            par,
+        );
+        let mut column = vec![0.0; k];
+        for (c, &j) in cols.iter().enumerate() {
+            for (e, v) in column.iter_mut().zip(coupling.col(c).iter()) {
+                *e = *v;
+            }
+            self.add_column(j, &column);
+        }
+        Ok(())
+    }
+}
+
+/// What a sequential update changed for good before the dense update
+/// (stations split off their groups), to restore if that update fails.
+#[derive(Debug)]
+struct Undo {
+    junctions: usize,
+    global_of: usize,
+    removed: Vec<(usize, Arc<Group>)>,
+    added: Vec<usize>,
+    places: Vec<(usize, Place)>,
+}
+
+impl Blocks {
+    /// Element (a, b) of `Q_JJ`, from its lower triangle.
+    #[inline]
+    fn q(&self, a: usize, b: usize) -> f64 {
+        let q = &self.junctions.q;
+        if a >= b { q[(a, b)] } else { q[(b, a)] }
+    }
+
+    fn group(&self, key: usize) -> &Group {
+        self.groups
+            .get(&key)
+            .expect("every inner group has a conditional")
+    }
+
+    /// Element (i, j) of the full cofactor matrix, global indices.
+    pub(crate) fn cofactor(&self, i: usize, j: usize) -> f64 {
+        match (self.place[i], self.place[j]) {
+            (Place::Junction(a), Place::Junction(b)) => self.q(a, b),
+            (Place::Inner { group, local }, Place::Junction(b))
+            | (Place::Junction(b), Place::Inner { group, local }) => {
+                let g = self.group(group);
+                let k = g.k();
+                -g.cols
+                    .iter()
+                    .enumerate()
+                    .map(|(c, &kc)| g.gain[c * k + local] * self.q(kc, b))
+                    .sum::<f64>()
+            }
+            (Place::Inner { group: s, local: a }, Place::Inner { group: t, local: b }) => {
+                let (cs, ct) = (self.group(s), self.group(t));
+                let (ks, kt) = (cs.k(), ct.k());
+                let mut v = if s == t { cs.cof[b * ks + a] } else { 0.0 };
+                for (c, &kc) in cs.cols.iter().enumerate() {
+                    let row: f64 = ct
+                        .cols
+                        .iter()
+                        .enumerate()
+                        .map(|(d, &l)| self.q(kc, l) * ct.gain[d * kt + b])
+                        .sum();
+                    v += cs.gain[c * ks + a] * row;
+                }
+                v
+            }
+        }
+    }
+
+    /// The 2 x 2 cofactor block of the station whose latitude is `i`.
+    pub(crate) fn station_cofactor(&self, i: usize) -> [[f64; 2]; 2] {
+        match self.place[i] {
+            Place::Junction(a) => {
+                let off = self.q(a + 1, a);
+                [[self.q(a, a), off], [off, self.q(a + 1, a + 1)]]
+            }
+            Place::Inner { group, local } => {
+                let c = self.group(group);
+                let k = c.k();
+                let l = local;
+                let mut m = [
+                    [c.cof[l * k + l], c.cof[(l + 1) * k + l]],
+                    [c.cof[l * k + l + 1], c.cof[(l + 1) * k + l + 1]],
+                ];
+                for (ci, &kc) in c.cols.iter().enumerate() {
+                    let gk = [c.gain[ci * k + l], c.gain[ci * k + l + 1]];
+                    for (di, &lc) in c.cols.iter().enumerate() {
+                        let gl = [c.gain[di * k + l], c.gain[di * k + l + 1]];
+                        let q = self.q(kc, lc);
+                        for (a, row) in m.iter_mut().enumerate() {
+                            for (b, e) in row.iter_mut().enumerate() {
+                                *e += gk[a] * q * gl[b];
+                            }
+                        }
+                    }
+                }
+                m
+            }
+        }
+    }
+
+    /// The cofactor block `Q_SS` of the parameters `idx` (global indices):
+    /// `Q_SS = D + Z Q_CC Z'`, with `Z` each parameter carried over to the
+    /// junctions `C` its place involves (a junction's unit row, an inner
+    /// parameter's `-G` row) and `D` the groups' own `N_gg^-1` between
+    /// parameters of one group. O(s c^2 + s^2 c) for s parameters over c
+    /// junctions, instead of c^2 for each of the s^2 entries one by one.
+    pub(crate) fn cofactor_block(&self, idx: &[usize]) -> Mat<f64> {
+        let mut cols: Vec<usize> = Vec::new();
+        let mut col_at: HashMap<usize, usize> = HashMap::new();
+        let mut add = |j: usize| {
+            col_at.entry(j).or_insert_with(|| {
+                cols.push(j);
+                cols.len() - 1
+            });
+        };
+        for &i in idx {
+            match self.place[i] {
+                Place::Junction(a) => add(a),
+                Place::Inner { group, .. } => self.group(group).cols.iter().for_each(|&c| add(c)),
+            }
+        }
+        let (s, nc) = (idx.len(), cols.len());
+        let mut z = Mat::<f64>::zeros(s, nc);
+        for (r, &i) in idx.iter().enumerate() {
+            match self.place[i] {
+                Place::Junction(a) => z[(r, col_at[&a])] = 1.0,
+                Place::Inner { group, local } => {
+                    let g = self.group(group);
+                    let k = g.k();
+                    for (c, kc) in g.cols.iter().enumerate() {
+                        z[(r, col_at[kc])] = -g.gain[c * k + local];
+                    }
+                }
+            }
+        }
+        let qc = Mat::from_fn(nc, nc, |a, b| self.q(cols[a], cols[b]));
+        let par = par_for(2.0 * (s * nc * (s + nc)) as f64);
+        let mut zq = Mat::<f64>::zeros(s, nc);
+        matmul(
+            zq.as_mut(),
+            Accum::Replace,
+            z.as_ref(),
+            qc.as_ref(),
+            1.0,
+            par,
+        );
+        let mut out = Mat::<f64>::zeros(s, s);
+        matmul(
+            out.as_mut(),
+            Accum::Replace,
+            zq.as_ref(),
+            z.transpose(),
+            1.0,
+            par,
+        );
+        for (r, &i) in idx.iter().enumerate() {
+            let Place::Inner {
+                group: gi,
+                local: li,
+            } = self.place[i]
+            else {
+                continue;
+            };
+            let g = self.group(gi);
+            let k = g.k();
+            for (c, &j) in idx.iter().enumerate() {
+                if let Place::Inner {
+                    group: gj,
+                    local: lj,
+                } = self.place[j]
+                    && gj == gi
+                {
+                    out[(r, c)] += g.cof[lj * k + li];
+                }
+            }
+        }
+        out
+    }
+
+    /// The groups in key order (a map's order differs per process; sums
+    /// over groups must come out the same bits on a replay).
+    fn sorted_groups(&self) -> Vec<&Arc<Group>> {
+        let mut groups: Vec<&Arc<Group>> = self.groups.values().collect();
+        groups.sort_unstable_by_key(|g| g.key());
+        groups
+    }
+
+    /// `Q g` of the full cofactor matrix, global indices: with
+    /// `h = g_J - sum_g G_g' g_g`, `(Q g)_J = Q_JJ h` and
+    /// `(Q g)_g = N_gg^-1 g_g - G_g (Q g)_J` (the recurrence of the module
+    /// docs applied to a vector), O(u_J^2 + sum of k (k + cols)).
+    pub(crate) fn cofactor_product(&self, g: &[f64]) -> Vec<f64> {
+        let mut h: Vec<f64> = self.global_of.iter().map(|&i| g[i]).collect();
+        let groups = self.sorted_groups();
+        let mut gi: Vec<f64> = Vec::new();
+        for c in &groups {
+            let k = c.k();
+            gi.clear();
+            gi.extend((0..k).map(|a| g[c.global(a)]));
+            for (ci, &kc) in c.cols.iter().enumerate() {
+                let col = &c.gain[ci * k..(ci + 1) * k];
+                let mut s = col[0] * gi[0];
+                for a in 1..k {
+                    s += col[a] * gi[a];
+                }
+                h[kc] -= s;
+            }
+        }
+        let qh = self.junctions.cofactor_product(&h);
+        let mut y = vec![0.0; g.len()];
+        for (&i, &v) in self.global_of.iter().zip(&qh) {
+            y[i] = v;
+        }
+        for c in &groups {
+            let k = c.k();
+            gi.clear();
+            gi.extend((0..k).map(|a| g[c.global(a)]));
+            for a in 0..k {
+                let mut own = c.cof[a] * gi[0];
+                for (b, gb) in gi.iter().enumerate().skip(1) {
+                    own += c.cof[b * k + a] * gb;
+                }
+                let carried: f64 = c
+                    .cols
+                    .iter()
+                    .enumerate()
+                    .map(|(ci, &kc)| c.gain[ci * k + a] * qh[kc])
+                    .sum();
+                y[c.global(a)] = own - carried;
+            }
+        }
+        y
+    }
+
+    /// Sets the junction solution's estimate from the global corrections.
+    pub(crate) fn set_estimate(&mut self, x: &[f64]) {
+        for (p, &g) in self.global_of.iter().enumerate() {
+            self.junctions.x[p] = x[g];
+        }
+    }
+
+    /// a Q a' of sparse rows: each row's groups' own part plus a quadratic
+    /// form in `Q_JJ` of the row carried over to the junctions
+    /// (`z = a_J - sum_g G_g' a_g`). Consecutive rows over the same
+    /// junctions (the two rows of a point, the points between two crossings,
+    /// the whitened rows of a traverse) share one gathered block of `Q_JJ`,
+    /// which is where the time goes.
+    pub(crate) fn quadratic_forms(&self, rows: &[&[(usize, f64)]]) -> Vec<f64> {
+        let mut index: Vec<usize> = Vec::new();
+        let mut block: Vec<f64> = Vec::new();
+        let mut z: Vec<(usize, f64)> = Vec::with_capacity(48);
+        let mut zv: Vec<f64> = Vec::with_capacity(48);
+        let mut scratch = Carry::default();
+        rows.iter()
+            .map(|row| {
+                let mut s = self.carry(row, &mut z, &mut scratch);
+                z.sort_unstable_by_key(|e| e.0);
+                let n = z.len();
+                if index.len() != n || index.iter().zip(&z).any(|(i, e)| *i != e.0) {
+                    index.clear();
+                    index.extend(z.iter().map(|e| e.0));
+                    block.clear();
+                    block.resize(n * n, 0.0);
+                    for a in 0..n {
+                        for b in 0..=a {
+                            let v = self.q(index[a], index[b]);
+                            block[a * n + b] = v;
+                            block[b * n + a] = v;
+                        }
+                    }
+                }
+                zv.clear();
+                zv.extend(z.iter().map(|e| e.1));
+                for (za, brow) in zv.iter().zip(block.chunks_exact(n.max(1))) {
+                    s += za * dot(brow, &zv);
+                }
+                s
+            })
+            .collect()
+    }
+
+    /// A row carried over to the junctions: the groups' own part of a Q a'
+    /// and the junction row `z`.
+    fn carry(&self, row: &[(usize, f64)], z: &mut Vec<(usize, f64)>, sc: &mut Carry) -> f64 {
+        z.clear();
+        sc.touched.clear();
+        sc.dense.clear();
+        for &(i, a) in row {
+            match self.place[i] {
+                Place::Junction(k) => add_entry(z, k, a),
+                Place::Inner { group, local } => {
+                    let off = match sc.touched.iter().find(|(g, _)| *g == group) {
+                        Some(&(_, off)) => off,
+                        None => {
+                            let off = sc.dense.len();
+                            sc.dense.resize(off + self.group(group).k(), 0.0);
+                            sc.touched.push((group, off));
+                            off
+                        }
+                    };
+                    sc.dense[off + local] += a;
+                }
+            }
+        }
+        let mut s = 0.0;
+        for &(key, off) in &sc.touched {
+            let c = self.group(key);
+            let k = c.k();
+            let a = &sc.dense[off..off + k];
+            sc.nonzero.clear();
+            if k == 2 {
+                sc.nonzero.extend([0, 1]);
+            } else {
+                sc.nonzero.extend((0..k).filter(|&l| a[l] != 0.0));
+            }
+            for &i in &sc.nonzero {
+                for &j in &sc.nonzero {
+                    s += a[i] * c.cof[j * k + i] * a[j];
+                }
+            }
+            // A gain's entries are distinct, so each needs merging only
+            // with the entries there before it.
+            let before = z.len();
+            for (ci, &kc) in c.cols.iter().enumerate() {
+                let col = &c.gain[ci * k..(ci + 1) * k];
+                let mut t = col[sc.nonzero[0]] * a[sc.nonzero[0]];
+                for &l in &sc.nonzero[1..] {
+                    t += col[l] * a[l];
+                }
+                let v = -t;
+                match z[..before].iter_mut().find(|(i, _)| *i == kc) {
+                    Some((_, e)) => *e += v,
+                    None => z.push((kc, v)),
+                }
+            }
+        }
+        s
+    }
+
+    /// The marginal cofactors of local parameters `locals` of the group
+    /// `key` (whole stations): `P = G_I Q_JC` (rows `locals` of the gain
+    /// times the rows of `Q_JJ` its columns name, so `Q_IJ = -P`) and
+    /// `Q_II = N^-1_II + G_I Q_CC G_I'`.
+    fn marginal(&self, key: usize, locals: &[usize]) -> (Mat<f64>, Mat<f64>) {
+        let g = self.group(key);
+        let (k, nc, m) = (g.k(), g.cols.len(), locals.len());
+        let jn = &self.junctions;
+        let n = jn.params.len();
+        let gi = Mat::from_fn(m, nc, |r, c| g.gain[c * k + locals[r]]);
+        let qct = Mat::from_fn(nc, n, |c, r| self.q(g.cols[c], r));
+        let mut p = Mat::<f64>::zeros(m, n);
+        matmul(
+            p.as_mut(),
+            Accum::Replace,
+            gi.as_ref(),
+            qct.as_ref(),
+            1.0,
+            par_for(2.0 * (m * nc * n) as f64),
+        );
+        let mut qii = Mat::from_fn(m, m, |a, b| g.cof[locals[b] * k + locals[a]]);
+        let pc = Mat::from_fn(m, nc, |a, c| p[(a, g.cols[c])]);
+        matmul(
+            qii.as_mut(),
+            Accum::Add,
+            pc.as_ref(),
+            gi.transpose(),
+            1.0,
+            Par::Seq,
+        );
+        (p, qii)
+    }
+
+    /// Appends to the junction set the stations at `positions` of group
+    /// `key`, with their exact cofactors (`Q_IJ = -G_I Q_JJ`, `Q_II =
+    /// N^-1_II + G_I Q_JJ G_I'`) and estimates. The group itself stays until
+    /// [`Blocks::settle`] or [`Blocks::split`] replaces it. Returns the
+    /// junction index of the first appended parameter.
+    fn promote(
+        &mut self,
+        key: usize,
+        positions: &[usize],
+        params: &ParameterSet,
+        x: &[f64],
+    ) -> usize {
+        let g = Arc::clone(self.groups.get(&key).expect("a promoted group"));
+        let n = self.junctions.params.len();
+        if g.k() == 2 {
+            // One station: the scalar recurrence.
+            let jn = &mut self.junctions;
+            let mut p = vec![[0.0f64; 2]; n]; // Q_JJ G_i'
+            for (ci, &k) in g.cols.iter().enumerate() {
+                let gk = [g.gain[2 * ci], g.gain[2 * ci + 1]];
+                for (r, pr) in p.iter_mut().enumerate() {
+                    let q = jn.cofactor(r, k);
+                    pr[0] += q * gk[0];
+                    pr[1] += q * gk[1];
+                }
+            }
+            let mut qii = [[g.cof[0], g.cof[2]], [g.cof[1], g.cof[3]]];
+            for (ci, &k) in g.cols.iter().enumerate() {
+                let gk = [g.gain[2 * ci], g.gain[2 * ci + 1]];
+                for (a, row) in qii.iter_mut().enumerate() {
+                    for (b, e) in row.iter_mut().enumerate() {
+                        *e += gk[a] * p[k][b];
+                    }
+                }
+            }
+            jn.grow(n + 2);
+            for (r, pr) in p.iter().enumerate() {
+                jn.q[(n, r)] = -pr[0];
+                jn.q[(n + 1, r)] = -pr[1];
+            }
+            jn.q[(n, n)] = qii[0][0];
+            jn.q[(n + 1, n)] = 0.5 * (qii[0][1] + qii[1][0]);
+            jn.q[(n + 1, n + 1)] = qii[1][1];
+        } else {
+            let locals: Vec<usize> = positions.iter().flat_map(|&p| [2 * p, 2 * p + 1]).collect();
+            let (p, qii) = self.marginal(key, &locals);
+            let m = locals.len();
+            let jn = &mut self.junctions;
+            jn.grow(n + m);
+            for r in 0..n {
+                for a in 0..m {
+                    jn.q[(n + a, r)] = -p[(a, r)];
+                }
+            }
+            for b in 0..m {
+                for a in b..m {
+                    jn.q[(n + a, n + b)] = 0.5 * (qii[(a, b)] + qii[(b, a)]);
+                }
+            }
+        }
+        let jn = &mut self.junctions;
+        for (t, &p) in positions.iter().enumerate() {
+            let lat = g.stations[p];
+            let ParamKey::Station(id, _) = params.key(lat) else {
+                unreachable!("a group holds stations")
+            };
+            jn.params
+                .push_station_at(id, params.x0(lat), params.x0(lat + 1));
+            jn.x[n + 2 * t] = x[lat];
+            jn.x[n + 2 * t + 1] = x[lat + 1];
+        }
+        n
+    }
+
+    /// Makes the stations at `positions` (ascending) of group `key`
+    /// junctions for good; the group keeps its other stations, conditioned
+    /// on these too: its information restricted to them, its coupling
+    /// extended by the information entries between the two parts.
+    fn split(
+        &mut self,
+        key: usize,
+        positions: &[usize],
+        params: &ParameterSet,
+        x: &[f64],
+        undo: &mut Undo,
+    ) -> Result<()> {
+        let g = Arc::clone(self.groups.get(&key).expect("a split group"));
+        let base = self.promote(key, positions, params, x);
+        self.groups.remove(&key);
+        undo.removed.push((key, Arc::clone(&g)));
+        for (t, &p) in positions.iter().enumerate() {
+            let lat = g.stations[p];
+            for c in 0..2 {
+                undo.places.push((lat + c, self.place[lat + c]));
+                self.place[lat + c] = Place::Junction(base + 2 * t + c);
+                self.global_of.push(lat + c);
+            }
+        }
+        let (k, nc) = (g.k(), g.cols.len());
+        let split_off: HashSet<usize> = positions.iter().copied().collect();
+        let rest: Vec<usize> = (0..g.stations.len())
+            .filter(|p| !split_off.contains(p))
+            .collect();
+        if rest.is_empty() {
+            return Ok(());
+        }
+        let r: Vec<usize> = rest.iter().flat_map(|&p| [2 * p, 2 * p + 1]).collect();
+        let s: Vec<usize> = positions.iter().flat_map(|&p| [2 * p, 2 * p + 1]).collect();
+        let kr = r.len();
+        let mut info = Vec::with_capacity(kr * kr);
+        for &b in &r {
+            info.extend(r.iter().map(|&a| g.info[b * k + a]));
+        }
+        let mut cols = g.cols.clone();
+        let mut coupling = Vec::with_capacity(kr * (nc + s.len()));
+        for c in 0..nc {
+            coupling.extend(r.iter().map(|&a| g.coupling[c * k + a]));
+        }
+        for (t, &b) in s.iter().enumerate() {
+            cols.push(base + t);
+            coupling.extend(r.iter().map(|&a| g.info[b * k + a]));
+        }
+        let stations: Vec<usize> = rest.iter().map(|&p| g.stations[p]).collect();
+        let first = stations[0];
+        let h = Group::new(stations, info, cols, coupling, || params.key(first).name())?;
+        for (p, &lat) in h.stations.iter().enumerate() {
+            for c in 0..2 {
+                undo.places.push((lat + c, self.place[lat + c]));
+                self.place[lat + c] = Place::Inner {
+                    group: first,
+                    local: 2 * p + c,
+                };
+            }
+        }
+        undo.added.push(first);
+        self.groups.insert(first, Arc::new(h));
+        Ok(())
+    }
+
+    /// Restores what [`Blocks::split`] changed (the dense update failed).
+    fn restore(&mut self, undo: Undo) {
+        self.junctions.truncate(undo.junctions);
+        self.global_of.truncate(undo.global_of);
+        for key in undo.added {
+            self.groups.remove(&key);
+        }
+        for (key, g) in undo.removed {
+            self.groups.insert(key, g);
+        }
+        for (i, p) in undo.places.into_iter().rev() {
+            self.place[i] = p;
+        }
+    }
+
+    /// After the junction solution absorbed `rows`: demotes the junction
+    /// parameters from `h0` on whose `keep` is false (station coordinates),
+    /// grouped as the rows and the `promoted` groups (each with the junction
+    /// index its parameters were appended at) tie them, each new group's
+    /// information the promoted groups' plus the rows'; brings every
+    /// estimate and place up to date. `before` is the junction estimate
+    /// before the update, `global_tail` the global index of each junction
+    /// parameter from `h0` on.
+    #[allow(clippy::too_many_arguments)] // the state of one update, used once
+    fn settle(
+        &mut self,
+        params: &ParameterSet,
+        x: &mut [f64],
+        h0: usize,
+        before: &[f64],
+        global_tail: &[usize],
+        keep: &[bool],
+        rows: &[ObservationRow],
+        promoted: &[(usize, Arc<Group>)],
+    ) -> Result<()> {
+        let jn = &self.junctions;
+        // Demoted coordinates: junction index -> (global latitude, component).
+        let mut demoted: HashMap<usize, (usize, usize)> = HashMap::new();
+        let mut kept_at: HashMap<usize, usize> = HashMap::new();
+        // Demoted stations in junction order.
+        let mut order: Vec<usize> = Vec::new();
+        let mut next = h0;
+        for (t, (&g, &k)) in global_tail.iter().zip(keep).enumerate() {
+            if k {
+                kept_at.insert(h0 + t, next);
+                next += 1;
+            } else {
+                let component = usize::from(matches!(
+                    params.key(g),
+                    ParamKey::Station(_, Component::Lon)
+                ));
+                demoted.insert(h0 + t, (g - component, component));
+                if component == 0 {
+                    order.push(g);
+                }
+            }
+        }
+        // Tie the demoted stations: those of one promoted group, and those
+        // of one row.
+        let mut parent: HashMap<usize, usize> = order.iter().map(|&s| (s, s)).collect();
+        fn root(parent: &mut HashMap<usize, usize>, mut s: usize) -> usize {
+            while parent[&s] != s {
+                let up = parent[&parent[&s]];
+                parent.insert(s, up);
+                s = up;
+            }
+            s
+        }
+        let tie = |parent: &mut HashMap<usize, usize>, a: usize, b: usize| {
+            let (ra, rb) = (root(parent, a), root(parent, b));
+            if ra != rb {
+                parent.insert(ra.max(rb), ra.min(rb));
+            }
+        };
+        for (base, g) in promoted {
+            let mut first = None;
+            for (p, &lat) in g.stations.iter().enumerate() {
+                if demoted.contains_key(&(base + 2 * p)) {
+                    match first {
+                        None => first = Some(lat),
+                        Some(f) => tie(&mut parent, f, lat),
+                    }
+                }
+            }
+        }
+        for row in rows {
+            let mut first = None;
+            for &(j, _) in &row.coefficients {
+                if let Some(&(lat, _)) = demoted.get(&j) {
+                    match first {
+                        None => first = Some(lat),
+                        Some(f) if f != lat => tie(&mut parent, f, lat),
+                        Some(_) => {}
+                    }
+                }
+            }
+        }
+        // The new groups, their stations ascending.
+        let mut members: Vec<Vec<usize>> = Vec::new();
+        let mut member_of: HashMap<usize, usize> = HashMap::new();
+        for &s in &order {
+            let r = root(&mut parent, s);
+            let m = *member_of.entry(r).or_insert_with(|| {
+                members.push(Vec::new());
+                members.len() - 1
+            });
+            members[m].push(s);
+        }
+        let mut position: HashMap<usize, (usize, usize)> = HashMap::new();
+        for (m, stations) in members.iter_mut().enumerate() {
+            stations.sort_unstable();
+            for (p, &lat) in stations.iter().enumerate() {
+                position.insert(lat, (m, p));
+            }
+        }
+        // Junction index -> (new group, local).
+        let at: HashMap<usize, (usize, usize)> = demoted
+            .iter()
+            .map(|(&j, &(lat, c))| {
+                let (m, p) = position[&lat];
+                (j, (m, 2 * p + c))
+            })
+            .collect();
+        let mut acc: Vec<Accumulator> = members
+            .iter()
+            .map(|s| Accumulator::new(2 * s.len()))
+            .collect();
+        // The promoted groups' information and coupling.
+        for (base, g) in promoted {
+            let k = g.k();
+            let locs: Vec<Option<(usize, usize)>> =
+                (0..k).map(|a| at.get(&(base + a)).copied()).collect();
+            let Some(m) = locs.iter().flatten().map(|l| l.0).next() else {
+                continue;
+            };
+            let a_m = &mut acc[m];
+            let km = a_m.k;
+            let mut values = vec![0.0; km];
+            for (b, lb) in locs.iter().enumerate() {
+                let column = &g.info[b * k..(b + 1) * k];
+                match lb {
+                    Some((_, lb)) => {
+                        for (la, v) in locs.iter().zip(column) {
+                            if let Some((_, la)) = la {
+                                a_m.info[lb * km + la] += v;
+                            }
+                        }
+                    }
+                    None => {
+                        // Kept (the origin): the entries become coupling.
+                        values.fill(0.0);
+                        for (la, v) in locs.iter().zip(column) {
+                            if let Some((_, la)) = la {
+                                values[*la] = *v;
+                            }
+                        }
+                        a_m.add_column(base + b, &values);
+                    }
+                }
+            }
+            for (c, &kc) in g.cols.iter().enumerate() {
+                values.fill(0.0);
+                for (la, v) in locs.iter().zip(&g.coupling[c * k..(c + 1) * k]) {
+                    if let Some((_, la)) = la {
+                        values[*la] = *v;
+                    }
+                }
+                a_m.add_column(kc, &values);
+            }
+        }
+        // The rows'.
+        let mut a: Vec<f64> = Vec::new();
+        let mut nonzero: Vec<usize> = Vec::new();
+        let mut values: Vec<f64> = Vec::new();
+        // Rows of a group of several stations (whitened rows, dense over
+        // the group) go in as one dense product per group.
+        let mut dense_rows: Vec<Vec<&ObservationRow>> = vec![Vec::new(); acc.len()];
+        for row in rows {
+            let Some(m) = row
+                .coefficients
+                .iter()
+                .find_map(|(j, _)| at.get(j).map(|l| l.0))
+            else {
+                continue;
+            };
+            let a_m = &mut acc[m];
+            let km = a_m.k;
+            if km > 2 {
+                dense_rows[m].push(row);
+                continue;
+            }
+            a.clear();
+            a.resize(km, 0.0);
+            for &(j, v) in &row.coefficients {
+                if let Some(&(g, l)) = at.get(&j) {
+                    debug_assert_eq!(g, m, "a row ties one group");
+                    a[l] += v;
+                }
+            }
+            let w = weight(row)?;
+            nonzero.clear();
+            if km == 2 {
+                nonzero.extend([0, 1]);
+            } else {
+                nonzero.extend((0..km).filter(|&l| a[l] != 0.0));
+            }
+            for &i in &nonzero {
+                for &j in &nonzero {
+                    a_m.info[j * km + i] += w * a[i] * a[j];
+                }
+            }
+            for &(j, v) in &row.coefficients {
+                if !at.contains_key(&j) {
+                    values.clear();
+                    values.extend(a.iter().map(|&al| w * v * al));
+                    a_m.add_column(j, &values);
+                }
+            }
+        }
+        for (a_m, block) in acc.iter_mut().zip(&dense_rows) {
+            if !block.is_empty() {
+                a_m.add_rows(block, |j| at.get(&j).map(|l| l.1))?;
+            }
+        }
+        let mut conditionals = Vec::with_capacity(acc.len());
+        for (stations, a_m) in members.into_iter().zip(acc) {
+            let cols = a_m
+                .cols
+                .iter()
+                .map(|j| kept_at.get(j).copied().unwrap_or(*j))
+                .collect();
+            let first = stations[0];
+            let c = Group::new(stations, a_m.info, cols, a_m.coupling, || {
+                params.key(first).name()
+            })?;
+            conditionals.push(c);
+        }
+        // Estimates: the demoted from the joint update, the untouched groups
+        // along their gains, the junctions as they are.
+        for (&j, &(lat, c)) in &demoted {
+            x[lat + c] = jn.x[j];
+        }
+        let d: Vec<f64> = (0..h0).map(|k| jn.x[k] - before[k]).collect();
+        let replaced: HashSet<usize> = promoted.iter().map(|(_, g)| g.key()).collect();
+        for (key, g) in &self.groups {
+            if replaced.contains(key) {
+                continue;
+            }
+            let k = g.k();
+            for a in 0..k {
+                let mut s = 0.0;
+                for (c, &kc) in g.cols.iter().enumerate() {
+                    s += g.gain[c * k + a] * d[kc];
+                }
+                x[g.global(a)] -= s;
+            }
+        }
+        self.junctions.retain_tail(h0, keep);
+        self.global_of.truncate(h0);
+        self.place.resize(params.len(), Place::Junction(usize::MAX));
+        for (t, (&g, &k)) in global_tail.iter().zip(keep).enumerate() {
+            if k {
+                self.place[g] = Place::Junction(kept_at[&(h0 + t)]);
+                self.global_of.push(g);
+            }
+        }
+        for (p, &g) in self.global_of.iter().enumerate() {
+            x[g] = self.junctions.x[p];
+        }
+        for key in &replaced {
+            self.groups.remove(key);
+        }
+        for c in conditionals {
+            let key = c.key();
+            for a in 0..c.k() {
+                self.place[c.global(a)] = Place::Inner {
+                    group: key,
+                    local: a,
+                };
+            }
+            self.groups.insert(key, Arc::new(c));
+        }
+        Ok(())
+    }
+}
+
+/// Scratch space of [`Blocks::carry`].
+#[derive(Debug, Default)]
+struct Carry {
+    /// Groups a row touches, with the offset of their dense part in `dense`.
+    touched: Vec<(usize, usize)>,
+    dense: Vec<f64>,
+    nonzero: Vec<usize>,
+}
+
+/// Global index of a junction solution's parameter.
+fn global_index(params: &ParameterSet, key: &ParamKey) -> usize {
+    params
+        .index(key)
+        .expect("every junction parameter is a global one")
+}
+
+/// A solution in blocked form: the global parameters, estimate and v'Pv
+/// bookkeeping, and the cofactors as [`Blocks`].
+#[derive(Debug, Clone, Default)]
+pub struct BlockedSolution {
+    /// The unknowns, their names and fixed approximate values X0.
+    pub(crate) params: ParameterSet,
+    /// Corrections x to X0 (internal units), so the estimate is X0 + x.
+    pub(crate) x: Vec<f64>,
+    /// Running weighted sum of squared residuals v'Pv.
+    pub(crate) vtpv: f64,
+    /// Number of traverse observations (2 per point).
+    pub(crate) n1: usize,
+    /// Number of prior observations (5 per traverse, 2 per constraint).
+    pub(crate) n2: usize,
+    /// The cofactors: the junctions' dense solution and the groups (boxed,
+    /// so that the two forms of a solution are about the same size).
+    pub(crate) blocks: Box<Blocks>,
+}
+
+impl BlockedSolution {
+    /// Number of junction parameters.
+    pub(crate) fn junction_count(&self) -> usize {
+        self.blocks.junctions.params.len()
+    }
+
+    /// [`crate::core::solution::Solution::add_traverse`] of a blocked solution.
+    pub(crate) fn add_traverse(
+        &mut self,
+        model: &ModelConfig,
+        traverse: &Traverse,
+    ) -> Result<TraverseUpdate> {
+        if self.params.traverse(&traverse.id).is_some() {
+            return Err(AdjustmentError::DuplicateTraverse(traverse.id.clone()));
+        }
+        let BlockedSolution {
+            params,
+            x,
+            blocks: b,
+            ..
+        } = self;
+        // The groups the traverse visits, with the positions of the stations
+        // it visits in each, in order of the first visit.
+        let mut visits: Vec<(usize, Vec<usize>)> = Vec::new();
+        let mut seen: HashSet<usize> = HashSet::new();
+        for p in &traverse.points {
+            if let Some(lat) = params.station(&p.station)
+                && let Place::Inner { group, local } = b.place[lat]
+                && seen.insert(lat)
+            {
+                match visits.iter_mut().find(|(g, _)| *g == group) {
+                    Some((_, positions)) => positions.push(local / 2),
+                    None => visits.push((group, vec![local / 2])),
+                }
+            }
+        }
+        // Promoted whole (and merged with the traverse's stations) or, when
+        // the rows tie the stations and the traverse visits less than half
+        // of the group, split (module docs).
+        let ties = ties_stations(model);
+        let mut whole = Vec::new();
+        let mut splits = Vec::new();
+        for (key, mut positions) in visits {
+            if !ties || 2 * positions.len() >= b.group(key).stations.len() {
+                whole.push(key);
+            } else {
+                positions.sort_unstable();
+                splits.push((key, positions));
+            }
+        }
+        let mut undo = Undo {
+            junctions: b.junctions.params.len(),
+            global_of: b.global_of.len(),
+            removed: Vec::new(),
+            added: Vec::new(),
+            places: Vec::new(),
+        };
+        for (key, positions) in &splits {
+            if let Err(e) = b.split(*key, positions, params, x, &mut undo) {
+                b.restore(undo);
+                return Err(e);
+            }
+        }
+        let h0 = b.junctions.params.len();
+        let before = b.junctions.x.clone();
+        let mut promoted: Vec<(usize, Arc<Group>)> = Vec::with_capacity(whole.len());
+        for key in whole {
+            let g = Arc::clone(b.groups.get(&key).expect("a visited group"));
+            let positions: Vec<usize> = (0..g.stations.len()).collect();
+            let base = b.promote(key, &positions, params, x);
+            promoted.push((base, g));
+        }
+        let (update, rows) = match b.junctions.add_traverse_dense(model, traverse) {
+            Ok(r) => r,
+            Err(e) => {
+                b.restore(undo);
+                return Err(e);
+            }
+        };
+        params.push_traverse(&traverse.id);
+        let jn = &b.junctions;
+        for id in &update.new_stations {
+            let j = jn.params.station(id).expect("new station in the junctions");
+            params.push_station_at(id, jn.params.x0(j), jn.params.x0(j + 1));
+        }
+        x.resize(params.len(), 0.0);
+        let origin = params
+            .station(&traverse.points[0].station)
+            .expect("origin station");
+        let global_tail: Vec<usize> = (h0..jn.params.len())
+            .map(|j| global_index(params, jn.params.key(j)))
+            .collect();
+        let keep: Vec<bool> = global_tail
+            .iter()
+            .map(|&g| match params.key(g) {
+                ParamKey::System(..) => true,
+                ParamKey::Station(id, _) => params.station(id) == Some(origin),
+            })
+            .collect();
+        b.settle(
+            params,
+            x,
+            h0,
+            &before,
+            &global_tail,
+            &keep,
+            &rows,
+            &promoted,
+        )?;
+        self.vtpv += update.innovation.vtpv;
+        self.n1 += update.observations;
+        self.n2 += 5;
+        Ok(update)
+    }
+
+    /// [`crate::core::solution::Solution::add_constraint`] of a blocked solution.
+    pub(crate) fn add_constraint(&mut self, control: &ControlPoint) -> Result<Absorbed> {
+        let BlockedSolution {
+            params,
+            x,
+            blocks: b,
+            ..
+        } = self;
+        let Some(lat) = params.station(&control.station) else {
+            // A station no traverse has reached: a group of its own, its
+            // prior its conditional.
+            let lat = params.push_station(&control.station, control.lat, control.lon);
+            x.resize(params.len(), 0.0);
+            let info = vec![
+                control.sigma_lat_arcsec.powi(-2),
+                0.0,
+                0.0,
+                control.sigma_lon_arcsec.powi(-2),
+            ];
+            let c = Group::new(vec![lat], info, Vec::new(), Vec::new(), || {
+                params.key(lat).name()
+            })?;
+            b.groups.insert(lat, Arc::new(c));
+            b.place.push(Place::Inner {
+                group: lat,
+                local: 0,
+            });
+            b.place.push(Place::Inner {
+                group: lat,
+                local: 1,
+            });
+            self.n2 += 2;
+            return Ok(Absorbed { vtpv: 0.0, dof: 0 });
+        };
+        let h0 = b.junctions.params.len();
+        let before = b.junctions.x.clone();
+        let mut promoted = Vec::new();
+        let mut station_at = None;
+        if let Place::Inner { group, local } = b.place[lat] {
+            // The whole group: the constraint's rows then touch junctions
+            // only, and the group is demoted again with them.
+            let g = Arc::clone(b.groups.get(&group).expect("the station's group"));
+            let positions: Vec<usize> = (0..g.stations.len()).collect();
+            let base = b.promote(group, &positions, params, x);
+            station_at = Some(base + local);
+            promoted.push((base, g));
+        }
+        let absorbed = match b.junctions.add_constraint(control) {
+            Ok(a) => a,
+            Err(e) => {
+                b.junctions.truncate(h0);
+                return Err(e);
+            }
+        };
+        let (tail, keep, rows) = match (&promoted[..], station_at) {
+            ([(_, g)], Some(at)) => {
+                let jn = &b.junctions;
+                let rows = constraint_rows(control, at, |k| jn.value(k)).to_vec();
+                let tail: Vec<usize> = (0..g.k()).map(|a| g.global(a)).collect();
+                let keep = vec![false; tail.len()];
+                (tail, keep, rows)
+            }
+            _ => (Vec::new(), Vec::new(), Vec::new()),
+        };
+        b.settle(params, x, h0, &before, &tail, &keep, &rows, &promoted)?;
+        self.vtpv += absorbed.vtpv;
+        self.n2 += 2;
+        Ok(absorbed)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::core::model::TraverseInput;
+
+    /// A traverse `id` through `stations` (name, latitude, longitude), a
+    /// point every 5 minutes from `hour`, each observation up to 1e-6
+    /// degrees (11 cm) off, deterministically, so that the rows have
+    /// residuals.
+    fn traverse(id: &str, hour: u32, stations: &[(String, f64, f64)]) -> Traverse {
+        let points: Vec<String> = stations
+            .iter()
+            .enumerate()
+            .map(|(k, (name, lat, lon))| {
+                let e = 1e-6 * (1.7 * k as f64).sin();
+                format!(
+                    r#"{{"station": "{name}", "time": "1980-06-10T{hour:02}:{:02}:00Z", "lat": {}, "lon": {}}}"#,
+                    5 * k,
+                    lat + e,
+                    lon - e
+                )
+            })
+            .collect();
+        let json = format!(r#"{{"id": "{id}", "points": [{}]}}"#, points.join(", "));
+        let input: TraverseInput = serde_json::from_str(&json).expect("a traverse body");
+        Traverse::from_input(&input, |_| false).expect("a valid traverse")
+    }
+
+    /// The blocked solution of two crossing routes under the correlated
+    /// model (tau 30 minutes): a route north through N0..N7, then one east
+    /// through E0..E6 that crosses it at N3, which it splits off the first
+    /// route's group.
+    fn crossing_routes() -> BlockedSolution {
+        let mut model = ModelConfig::default();
+        model.correlation.tau_minutes = Some(30.0);
+        let north: Vec<(String, f64, f64)> = (0..8)
+            .map(|k| (format!("N{k}"), 49.0 + 0.05 * f64::from(k), -98.0))
+            .collect();
+        let east: Vec<(String, f64, f64)> = (0..7)
+            .map(|k| match k {
+                3 => ("N3".to_string(), 49.15, -98.0),
+                _ => (format!("E{k}"), 49.15, -98.15 + 0.05 * f64::from(k)),
+            })
+            .collect();
+        let mut s = BlockedSolution::default();
+        for t in [traverse("R1", 14, &north), traverse("R2", 16, &east)] {
+            s.add_traverse(&model, &t).expect("an accepted traverse");
+        }
+        s
+    }
+
+    /// Every float and index of a blocked form: `Q_JJ` and the junction
+    /// estimate, the places, the junctions' global indices, and each group.
+    type Fingerprint = (Vec<u64>, Vec<Place>, Vec<usize>, Vec<(usize, Vec<u64>)>);
+
+    /// The [`Fingerprint`] of `b`, for comparisons by bits.
+    fn fingerprint(b: &Blocks) -> Fingerprint {
+        let n = b.junctions.params.len();
+        let q = (0..n)
+            .flat_map(|a| (0..=a).map(move |c| (a, c)))
+            .map(|(a, c)| b.q(a, c).to_bits())
+            .chain(b.junctions.x.iter().map(|v| v.to_bits()))
+            .collect();
+        let mut groups: Vec<(usize, Vec<u64>)> = b
+            .groups
+            .iter()
+            .map(|(&key, g)| {
+                let floats = g
+                    .info
+                    .iter()
+                    .chain(&g.cof)
+                    .chain(&g.coupling)
+                    .chain(&g.gain)
+                    .map(|v| v.to_bits())
+                    .chain(g.stations.iter().chain(&g.cols).map(|&i| i as u64))
+                    .collect();
+                (key, floats)
+            })
+            .collect();
+        groups.sort_unstable_by_key(|g| g.0);
+        (q, b.place.clone(), b.global_of.clone(), groups)
+    }
+
+    /// A split for good and its undo (what a failed dense update leaves)
+    /// restore the blocked form to its bits; and the split itself keeps
+    /// every cofactor.
+    #[test]
+    fn a_split_keeps_the_cofactors_and_its_undo_restores_the_bits() {
+        let s = crossing_routes();
+        let before = &s.blocks;
+        assert!(matches!(
+            before.place[s.params.station("N3").unwrap()],
+            Place::Junction(_)
+        ));
+        let (&key, g) = before
+            .groups
+            .iter()
+            .filter(|(_, g)| g.stations.len() >= 3)
+            .min_by_key(|(key, _)| **key)
+            .expect("a group of several stations");
+        let moved = g.stations[1];
+        let mut b = before.clone();
+        let mut undo = Undo {
+            junctions: b.junctions.params.len(),
+            global_of: b.global_of.len(),
+            removed: Vec::new(),
+            added: Vec::new(),
+            places: Vec::new(),
+        };
+        b.split(key, &[1], &s.params, &s.x, &mut undo).unwrap();
+        assert!(matches!(b.place[moved], Place::Junction(_)));
+        let u = s.params.len();
+        for i in (0..u).step_by(3) {
+            for j in (0..u).step_by(2) {
+                let (was, is) = (before.cofactor(i, j), b.cofactor(i, j));
+                let scale = (before.cofactor(i, i) * before.cofactor(j, j)).sqrt();
+                // The same cofactor through another ordering: rounding of
+                // sums over the junctions and the group (1e-10 relative).
+                assert!(
+                    (was - is).abs() <= 1e-10 * scale,
+                    "Q[{i}, {j}]: {was} against {is}"
+                );
+            }
+        }
+        b.restore(undo);
+        assert!(fingerprint(&b) == fingerprint(before));
+    }
+}

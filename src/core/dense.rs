@@ -1,0 +1,873 @@
+//! The dense form of a solution ([`DenseSolution`]: estimate, the whole
+//! cofactor matrix `Q` and v'Pv) and Uotila's sequential observation
+//! equations on it (DESIGN.md section 5).
+//!
+//! Of `Q` only the lower triangle is kept current (the rank-k update below
+//! writes nothing else). The dense form is a network's solution below
+//! [`crate::core::solution::AUTO_BLOCKED_FROM`] parameters, and the junction
+//! solution inside the blocked form ([`crate::core::blocked`]), which absorbs
+//! each traverse with the update below in the junction space. It imports
+//! [`crate::core::factors`] and nothing of the other engines.
+//!
+//! A new block of observation rows touches old parameters `x_o` and new ones
+//! `x_n` (stations seen for the first time). After whitening, a Householder QR
+//! of the new columns splits the block into a top part `R_n d_n + B d_o + l_t`,
+//! which only fixes `d_n`, and a bottom part `C d_o + l_b` with unit weight,
+//! which carries all the block says about the old parameters. The old ones
+//! are updated in gain form,
+//!
+//! ```text
+//! M = I + C Q C',  K = Q C' M^-1,  d_o = -K l_b,  Q_oo <- Q - K C Q,
+//! v'Pv += l_b' M^-1 l_b,
+//! ```
+//!
+//! computed as `W = L^-1 C Q` with `M = L L'`, so that `Q -= W'W` is one
+//! in-place lower-triangle rank-k update. The new parameters are appended from
+//! the top part: `d_n = -R_n^-1 (B d_o + l_t)`, `Q_no = -R_n^-1 B Q_oo`,
+//! `Q_nn = R_n^-1 (I + B Q_oo B') R_n^-T`. No parameter ever gets an invented
+//! large prior, so the result equals the batch solution up to linearization.
+//!
+//! The model is bilinear, so a traverse linearized once at its arrival carries
+//! a second-order error: its own system parameters start at zero and its new
+//! stations at their raw observations, tens of metres off. Before the update,
+//! the traverse is therefore re-linearized at its own local solution (a few
+//! Gauss-Newton steps that use only the marginal cofactors of the old
+//! parameters it touches, cheap next to the update). The misclosures stay
+//! referred to the current estimate, so the update itself is the one above.
+//! On the first Manitoba-like fixture (constraints on a third of the end
+//! points) this took the difference from the converged batch solution from
+//! 9.4 mm (0.87 % of sigma) down to 1.0 mm (0.07 %).
+//!
+//! Every fallible step (rank of `R_n`, Cholesky of `M`, finiteness) runs before
+//! anything is written, and a failed update rolls back what it appended.
+
+mod codec;
+
+use crate::core::error::{AdjustmentError, Result};
+use crate::core::factors::{Estimate, NormalEquations, normal_entries, root_weight};
+use crate::core::model::{ControlPoint, ModelConfig, Traverse};
+use crate::core::observation::{
+    ObservationRow, constraint_rows, system_prior_sigma, traverse_rows,
+};
+use crate::core::params::{ParameterSet, SystemParameter};
+use faer::linalg::matmul::matmul;
+use faer::linalg::matmul::triangular::{BlockStructure, matmul as tri_matmul};
+use faer::linalg::solvers::{DenseSolveCore, Llt, Solve};
+use faer::linalg::triangular_solve::{
+    solve_lower_triangular_in_place, solve_upper_triangular_in_place,
+};
+use faer::{Accum, Mat, Par, Side};
+use std::collections::HashMap;
+
+/// What one absorbed block of observations did to the solution.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Absorbed {
+    /// Increment of v'Pv: the innovation quadratic form l_b' M^-1 l_b.
+    pub vtpv: f64,
+    /// Its degrees of freedom: rows minus new parameters.
+    pub dof: usize,
+}
+
+/// Result of adding a traverse sequentially.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TraverseUpdate {
+    /// Stations that entered the solution with this traverse, in order.
+    pub new_stations: Vec<String>,
+    /// Number of observation rows (2 per point).
+    pub observations: usize,
+    /// The innovation of the traverse on arrival.
+    pub innovation: Absorbed,
+    /// How the traverse's own re-linearization before the update went.
+    pub local: LocalLinearization,
+}
+
+/// The re-linearization of an arriving traverse at its local solution.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+pub struct LocalLinearization {
+    /// Linearization points tried after the first.
+    pub iterations: usize,
+    /// Whether the predicted next change fell below
+    /// [`RELINEARIZATION_TOLERANCE`] (false: stopped at
+    /// [`MAX_RELINEARIZATIONS`], and the network's relinearization after
+    /// the update finishes the work).
+    pub converged: bool,
+}
+
+/// Most re-linearizations of an arriving traverse.
+pub const MAX_RELINEARIZATIONS: usize = 5;
+/// Change of the linearization point (arcseconds or ppm) below which it is final.
+pub const RELINEARIZATION_TOLERANCE: f64 = 1e-7;
+
+/// Parallelism for a kernel of about `flops` floating point operations.
+fn par_for(flops: f64) -> Par {
+    if flops > 2e7 {
+        faer::get_global_parallelism()
+    } else {
+        Par::Seq
+    }
+}
+
+/// The lower triangle of the innovation cofactor `I + G C'`, where
+/// `G = C Q_TT` (so the product is symmetric and its upper half is not
+/// formed): the r x r matrix whose Cholesky factor whitens the innovation.
+fn innovation_cofactor(g: faer::MatRef<'_, f64>, c: faer::MatRef<'_, f64>) -> Mat<f64> {
+    let r = g.nrows();
+    let mut m = Mat::<f64>::identity(r, r);
+    tri_matmul(
+        m.as_mut(),
+        BlockStructure::TriangularLower,
+        Accum::Add,
+        g,
+        BlockStructure::Rectangular,
+        c.transpose(),
+        BlockStructure::Rectangular,
+        1.0,
+        par_for((r * r * g.ncols()) as f64),
+    );
+    m
+}
+
+/// Estimate, the whole cofactor matrix and the v'Pv bookkeeping: the dense
+/// form of a [`crate::core::solution::Solution`].
+#[derive(Debug)]
+pub struct DenseSolution {
+    /// The unknowns, their names and fixed approximate values X0.
+    pub(crate) params: ParameterSet,
+    /// Corrections x to X0 (internal units), so the estimate is X0 + x.
+    pub(crate) x: Vec<f64>,
+    /// Cofactor matrix (A'PA + P2)^-1 of the estimate; lower triangle valid.
+    pub(crate) q: Mat<f64>,
+    /// Rows reserved in `q`, so that growth is amortized instead of a copy of
+    /// the whole matrix per traverse.
+    pub(crate) capacity: usize,
+    /// Running weighted sum of squared residuals v'Pv.
+    pub(crate) vtpv: f64,
+    /// Number of traverse observations (2 per point).
+    pub(crate) n1: usize,
+    /// Number of prior observations (5 per traverse, 2 per constraint).
+    pub(crate) n2: usize,
+}
+
+impl Default for DenseSolution {
+    fn default() -> Self {
+        Self {
+            params: ParameterSet::default(),
+            x: Vec::new(),
+            q: Mat::zeros(0, 0),
+            capacity: 0,
+            vtpv: 0.0,
+            n1: 0,
+            n2: 0,
+        }
+    }
+}
+
+impl Clone for DenseSolution {
+    /// Copies the lower triangle of `Q` column by column into a matrix with
+    /// the same reserved capacity. (faer's own clone copies element by
+    /// element into an exact fit, so the next growth would reallocate and
+    /// copy the whole matrix again: that cost a service, which clones the
+    /// solution on every write, a full copy of `Q` per promoted station.)
+    fn clone(&self) -> Self {
+        let n = self.q.nrows();
+        let cap = self.capacity.max(n);
+        let mut q = Mat::<f64>::zeros(0, 0);
+        q.reserve(cap, cap);
+        q.resize_with(n, n, |_, _| 0.0);
+        for j in 0..n {
+            q.col_mut(j)
+                .subrows_mut(j, n - j)
+                .copy_from(self.q.col(j).subrows(j, n - j));
+        }
+        Self {
+            params: self.params.clone(),
+            x: self.x.clone(),
+            q,
+            capacity: cap,
+            vtpv: self.vtpv,
+            n1: self.n1,
+            n2: self.n2,
+        }
+    }
+}
+
+impl DenseSolution {
+    /// Current estimate X0 + x of parameter `i`, internal units.
+    pub(crate) fn value(&self, i: usize) -> f64 {
+        self.params.x0(i) + self.x[i]
+    }
+
+    /// Element (i, j) of the cofactor matrix, from its lower triangle.
+    pub(crate) fn cofactor(&self, i: usize, j: usize) -> f64 {
+        if i >= j {
+            self.q[(i, j)]
+        } else {
+            self.q[(j, i)]
+        }
+    }
+
+    /// The block of the cofactor matrix over `indices` (ascending), read
+    /// column by column from the lower triangle, so that each column of `Q`
+    /// is walked once downwards.
+    pub(crate) fn cofactor_block(&self, indices: &[usize]) -> Mat<f64> {
+        let k = indices.len();
+        let mut q = Mat::<f64>::zeros(k, k);
+        for b in 0..k {
+            for a in b..k {
+                let v = self.cofactor(indices[a], indices[b]);
+                q[(a, b)] = v;
+                q[(b, a)] = v;
+            }
+        }
+        q
+    }
+
+    /// The 2 x 2 cofactor block of the station whose latitude is index `i`.
+    pub(crate) fn station_cofactor(&self, i: usize) -> [[f64; 2]; 2] {
+        let off = self.cofactor(i, i + 1);
+        [
+            [self.cofactor(i, i), off],
+            [off, self.cofactor(i + 1, i + 1)],
+        ]
+    }
+
+    /// Quadratic form a Q a' of a sparse row.
+    pub(crate) fn quadratic_form(&self, row: &[(usize, f64)]) -> f64 {
+        let mut s = 0.0;
+        for &(i, ai) in row {
+            for &(j, aj) in row {
+                s += ai * aj * self.cofactor(i, j);
+            }
+        }
+        s
+    }
+
+    /// The product `Q g` of the full cofactor matrix with a vector, O(u^2)
+    /// from the lower triangle.
+    pub(crate) fn cofactor_product(&self, g: &[f64]) -> Vec<f64> {
+        let n = self.q.nrows();
+        let mut y = vec![0.0; n];
+        for j in 0..n {
+            let col = &self.q.col_as_slice(j)[j..];
+            let gj = g[j];
+            let mut s = col[0] * gj;
+            for (k, &q) in col.iter().enumerate().skip(1) {
+                y[j + k] += q * gj;
+                s += q * g[j + k];
+            }
+            y[j] += s;
+        }
+        y
+    }
+
+    /// Grows `q` and `x` to `n` parameters, new entries zero. Reserves ahead so
+    /// that a sequence of small growths costs amortized O(u^2) in all.
+    pub(crate) fn grow(&mut self, n: usize) {
+        if n > self.capacity {
+            let cap = (n + n / 4).max(64);
+            self.q.reserve(cap, cap);
+            self.capacity = cap;
+        }
+        self.q.resize_with(n, n, |_, _| 0.0);
+        self.x.resize(n, 0.0);
+    }
+
+    /// Keeps, of the parameters from index `start` on, those with `keep` set,
+    /// in order: `Q`, `x` and the parameter set shrink together. Only the
+    /// rows from `start` on move, so the cost is O(start) per kept index.
+    pub(crate) fn retain_tail(&mut self, start: usize, keep: &[bool]) {
+        let kept: Vec<usize> = (0..keep.len())
+            .filter(|&k| keep[k])
+            .map(|k| start + k)
+            .collect();
+        for (r, &old) in kept.iter().enumerate() {
+            let new = start + r;
+            if new != old {
+                for c in 0..start {
+                    self.q[(new, c)] = self.q[(old, c)];
+                }
+            }
+            for (rc, &oldc) in kept[..=r].iter().enumerate() {
+                self.q[(new, start + rc)] = self.q[(old, oldc)];
+            }
+            self.x[new] = self.x[old];
+        }
+        let n = start + kept.len();
+        self.q.truncate(n, n);
+        self.x.truncate(n);
+        self.params.retain_tail(start, keep);
+    }
+
+    /// Drops every parameter from index `n` on (rollback of a failed update).
+    pub(crate) fn truncate(&mut self, n: usize) {
+        self.q.truncate(n, n);
+        self.x.truncate(n);
+        self.params.truncate(n);
+    }
+}
+
+impl DenseSolution {
+    /// Adds a traverse (DESIGN.md section 5, steps 1 to 6) and returns the
+    /// observation rows it absorbed (at their final linearization point). On
+    /// error the solution is unchanged.
+    pub(crate) fn add_traverse_dense(
+        &mut self,
+        model: &ModelConfig,
+        traverse: &Traverse,
+    ) -> Result<(TraverseUpdate, Vec<ObservationRow>)> {
+        if self.params.traverse(&traverse.id).is_some() {
+            return Err(AdjustmentError::DuplicateTraverse(traverse.id.clone()));
+        }
+        let u_old = self.params.len();
+        // Step 1: the system parameters join the old parameters with their prior.
+        let sys = self.params.push_traverse(&traverse.id);
+        self.grow(u_old + 5);
+        for p in SystemParameter::ALL {
+            let i = sys + p.offset();
+            self.q[(i, i)] = system_prior_sigma(model, p).powi(2);
+        }
+        let first_new = self.params.len();
+        // New stations get provisional values from their first observation.
+        let mut new_stations = Vec::new();
+        for p in &traverse.points {
+            if self.params.station(&p.station).is_none() {
+                self.params.push_station(&p.station, p.lat, p.lon);
+                new_stations.push(p.station.clone());
+            }
+        }
+        // Step 2: linearize at the current estimate (new stations at X0), then
+        // move the linearization point of the rows to the traverse's own local
+        // solution (Gauss-Newton on this traverse with the old parameters'
+        // marginal cofactors as their prior) and linearize again there. The
+        // misclosures stay referred to the current estimate of the old
+        // parameters, so the update below is the same gain-form update; only
+        // the second-order error of a single linearization goes away.
+        let mut offset: HashMap<usize, f64> = HashMap::new();
+        let mut rows = match self.rows_at(model, traverse, first_new, &offset) {
+            Ok(r) => r,
+            Err(e) => {
+                self.truncate(u_old);
+                return Err(e);
+            }
+        };
+        let mut local = LocalLinearization::default();
+        let mut previous_change = f64::INFINITY;
+        for _ in 0..MAX_RELINEARIZATIONS {
+            let block = match self.eliminate(&rows, first_new, &traverse.id) {
+                Ok(b) => b,
+                Err(e) => {
+                    self.truncate(u_old);
+                    return Err(e);
+                }
+            };
+            let (d_t, d_n) = match self.local_corrections(&block, &traverse.id) {
+                Ok(d) => d,
+                Err(e) => {
+                    self.truncate(u_old);
+                    return Err(e);
+                }
+            };
+            let mut change: f64 = 0.0;
+            for (&i, &d) in block.touched.iter().zip(&d_t) {
+                let previous = offset.insert(i, d).unwrap_or(0.0);
+                change = change.max((d - previous).abs());
+            }
+            for (k, &d) in d_n.iter().enumerate() {
+                let i = first_new + k;
+                self.params.set_x0(i, self.params.x0(i) + d);
+                change = change.max(d.abs());
+            }
+            rows = match self.rows_at(model, traverse, first_new, &offset) {
+                Ok(r) => r,
+                Err(e) => {
+                    self.truncate(u_old);
+                    return Err(e);
+                }
+            };
+            local.iterations += 1;
+            // Convergence is linear once the point is close (the changes seen
+            // go 165, 0.82, 1.9e-4, 1e-6, 4.7e-10), so the next change is
+            // predicted as this one times the last ratio: stop when that is
+            // below the tolerance, instead of taking one more step to see it.
+            let predicted = if previous_change.is_finite() {
+                change * (change / previous_change).min(1.0)
+            } else {
+                f64::INFINITY
+            };
+            previous_change = change;
+            if change < RELINEARIZATION_TOLERANCE || predicted < RELINEARIZATION_TOLERANCE {
+                local.converged = true;
+                break;
+            }
+        }
+        if !local.converged {
+            tracing::warn!(
+                traverse = %traverse.id,
+                iterations = local.iterations,
+                last_change = previous_change,
+                "the traverse's local re-linearization stopped at its iteration limit"
+            );
+        }
+        match self.absorb(&rows, first_new, &traverse.id) {
+            Ok(innovation) => {
+                self.n1 += rows.len();
+                self.n2 += 5;
+                Ok((
+                    TraverseUpdate {
+                        new_stations,
+                        observations: rows.len(),
+                        innovation,
+                        local,
+                    },
+                    rows,
+                ))
+            }
+            Err(e) => {
+                self.truncate(u_old);
+                Err(e)
+            }
+        }
+    }
+
+    /// Adds a constraint (a priori observation of a control point). A station
+    /// already in the solution gets the identity-row update; one that no
+    /// traverse has reached yet enters as a parameter carrying the constraint
+    /// as its prior. On error the solution is unchanged.
+    pub(crate) fn add_constraint(&mut self, control: &ControlPoint) -> Result<Absorbed> {
+        match self.params.station(&control.station) {
+            Some(i) => {
+                let rows = constraint_rows(control, i, |k| self.value(k));
+                let absorbed = self.absorb(&rows, self.params.len(), &control.station)?;
+                self.n2 += 2;
+                Ok(absorbed)
+            }
+            None => {
+                let i = self
+                    .params
+                    .push_station(&control.station, control.lat, control.lon);
+                self.grow(i + 2);
+                self.q[(i, i)] = control.sigma_lat_arcsec.powi(2);
+                self.q[(i + 1, i + 1)] = control.sigma_lon_arcsec.powi(2);
+                self.n2 += 2;
+                Ok(Absorbed { vtpv: 0.0, dof: 0 })
+            }
+        }
+    }
+
+    /// Absorbs observation rows into the solution. Parameters with index
+    /// `>= first_new` are new: they are in `params` but not yet in `x` or `q`.
+    /// Updates x, Q and v'Pv; the caller keeps n1 and n2.
+    pub(crate) fn absorb(
+        &mut self,
+        rows: &[ObservationRow],
+        first_new: usize,
+        context: &str,
+    ) -> Result<Absorbed> {
+        let block = self.eliminate(rows, first_new, context)?;
+        self.commit(block, context)
+    }
+
+    /// Rows of `traverse` linearized at the current estimate moved by `offset`
+    /// (old parameters) and at X0 (new ones), with the misclosures referred
+    /// back to the current estimate of the old parameters; whitened when the
+    /// model is correlated (the referral is linear, so it commutes with the
+    /// whitening).
+    fn rows_at(
+        &self,
+        model: &ModelConfig,
+        traverse: &Traverse,
+        first_new: usize,
+        offset: &HashMap<usize, f64>,
+    ) -> Result<Vec<ObservationRow>> {
+        let mut rows = traverse_rows(model, traverse, &self.params, |i| {
+            if i < first_new {
+                self.value(i) + offset.get(&i).copied().unwrap_or(0.0)
+            } else {
+                self.params.x0(i)
+            }
+        });
+        for row in &mut rows {
+            for &(i, a) in &row.coefficients {
+                if let Some(d) = offset.get(&i) {
+                    row.misclosure -= a * d;
+                }
+            }
+        }
+        crate::core::correlation::whiten(model, traverse, rows)
+    }
+
+    /// Steps 3 of DESIGN.md section 5: whitening and the exact elimination of
+    /// the new parameters. Reads the solution only.
+    fn eliminate(&self, rows: &[ObservationRow], first_new: usize, context: &str) -> Result<Block> {
+        let u_old = first_new;
+        let p = self.params.len() - u_old;
+        let m = rows.len();
+        debug_assert!(self.x.len() == u_old && self.q.nrows() == u_old);
+
+        // Old parameters the rows touch, in index order.
+        let mut touched: Vec<usize> = rows
+            .iter()
+            .flat_map(|r| r.coefficients.iter().map(|&(i, _)| i))
+            .filter(|&i| i < u_old)
+            .collect();
+        touched.sort_unstable();
+        touched.dedup();
+        let t = touched.len();
+        let column = |i: usize| touched.binary_search(&i).expect("touched index");
+
+        // Whitened design: new columns in `an`, touched old columns and the
+        // misclosure (last column) in `ao`.
+        let mut an = Mat::<f64>::zeros(m, p);
+        let mut ao = Mat::<f64>::zeros(m, t + 1);
+        for (k, row) in rows.iter().enumerate() {
+            let w = root_weight(row)?;
+            for &(i, a) in &row.coefficients {
+                if i >= u_old {
+                    an[(k, i - u_old)] += a * w;
+                } else {
+                    ao[(k, column(i))] += a * w;
+                }
+            }
+            ao[(k, t)] = row.misclosure * w;
+        }
+        if !all_finite(ao.as_ref()) || !all_finite(an.as_ref()) {
+            return Err(AdjustmentError::NotFinite(format!(
+                "observations of `{context}`"
+            )));
+        }
+        if p == 0 {
+            return Ok(Block {
+                touched,
+                new: None,
+                bottom: ao,
+            });
+        }
+        if m < p {
+            return Err(AdjustmentError::Undetermined {
+                traverse: context.into(),
+                parameter: self.params.key(u_old + m).name(),
+            });
+        }
+        let qr = an.qr();
+        let r_n = qr.thin_R().to_owned();
+        let scale = (0..p).map(|k| an.col(k).norm_l2()).fold(0.0, f64::max);
+        for k in 0..p {
+            let pivot = r_n[(k, k)].abs();
+            if pivot.is_nan() || pivot <= 1e-10 * scale {
+                return Err(AdjustmentError::Undetermined {
+                    traverse: context.into(),
+                    parameter: self.params.key(u_old + k).name(),
+                });
+            }
+        }
+        // Q' [A_o | e] by applying the Householder reflectors to it in place:
+        // O(m p t) work and no m x m matrix.
+        let mut rotated = ao;
+        let scratch = faer::linalg::householder::apply_block_householder_sequence_transpose_on_the_left_in_place_scratch::<f64>(
+            m,
+            qr.Q_coeff().nrows(),
+            t + 1,
+        );
+        let mut buffer = faer::dyn_stack::MemBuffer::new(scratch);
+        faer::linalg::householder::apply_block_householder_sequence_transpose_on_the_left_in_place_with_conj(
+            qr.Q_basis(),
+            qr.Q_coeff(),
+            faer::Conj::No,
+            rotated.as_mut(),
+            Par::Seq,
+            faer::dyn_stack::MemStack::new(&mut buffer),
+        );
+        let top = rotated.subrows(0, p).to_owned();
+        let bottom = rotated.subrows(p, m - p).to_owned();
+        Ok(Block {
+            touched,
+            new: Some((r_n, top)),
+            bottom,
+        })
+    }
+
+    /// The corrections of the touched old parameters and of the new ones that
+    /// a block implies, from the marginal cofactors of the touched parameters
+    /// alone (no update of Q). Used to iterate the linearization point.
+    fn local_corrections(&self, block: &Block, context: &str) -> Result<(Vec<f64>, Vec<f64>)> {
+        let t = block.touched.len();
+        let r = block.bottom.nrows();
+        let mut d_t = Mat::<f64>::zeros(t, 1);
+        if r > 0 && t > 0 {
+            let c = block.bottom.subcols(0, t);
+            let l_b = block.bottom.subcols(t, 1);
+            let q_tt = Mat::from_fn(t, t, |a, b| {
+                self.cofactor(block.touched[a], block.touched[b])
+            });
+            let g = c * &q_tt; // r x t
+            let llt = innovation_cofactor(g.as_ref(), c)
+                .llt(Side::Lower)
+                .map_err(|_| AdjustmentError::NotPositiveDefinite {
+                    context: format!("innovation matrix of `{context}`"),
+                })?;
+            let y = llt.solve(l_b);
+            matmul(
+                d_t.as_mut(),
+                Accum::Replace,
+                g.transpose(),
+                y.as_ref(),
+                -1.0,
+                Par::Seq,
+            );
+        }
+        let d_n = match &block.new {
+            Some((r_n, top)) => new_corrections(
+                r_n,
+                top,
+                d_t.col(0).iter().copied().collect::<Vec<_>>().as_slice(),
+            ),
+            None => Vec::new(),
+        };
+        Ok((d_t.col(0).iter().copied().collect(), d_n))
+    }
+
+    /// Steps 4 to 6 of DESIGN.md section 5 on an eliminated block.
+    fn commit(&mut self, block: Block, context: &str) -> Result<Absorbed> {
+        let Block {
+            touched,
+            new,
+            bottom,
+        } = block;
+        let r = bottom.nrows();
+        // Step 4: gain-form update of the old parameters with the bottom block.
+        let (increment, d_o) = self.update_old(&touched, &bottom, context)?;
+        // Step 5: append the new parameters from the top block.
+        if let Some((r_n, top)) = new {
+            self.append_new(&touched, &d_o, &r_n, &top);
+        }
+        self.vtpv += increment;
+        Ok(Absorbed {
+            vtpv: increment,
+            dof: r,
+        })
+    }
+
+    /// Step 4 of DESIGN.md section 5: the gain-form update of x and Q with
+    /// the bottom block `[C | l_b]` on the `touched` old parameters. Returns
+    /// the v'Pv increment and the corrections of the old parameters.
+    fn update_old(
+        &mut self,
+        touched: &[usize],
+        bottom: &Mat<f64>,
+        context: &str,
+    ) -> Result<(f64, Vec<f64>)> {
+        let u_old = self.x.len();
+        let t = touched.len();
+        let r = bottom.nrows();
+        let mut increment = 0.0;
+        let mut d_o = vec![0.0; u_old];
+        if r > 0 {
+            let c = bottom.subcols(0, t);
+            let l_b = bottom.col(t);
+            if t == 0 {
+                increment = l_b.squared_norm_l2();
+            } else {
+                let q_t = self.gather_rows(touched); // t x u_old
+                let flops = 2.0 * (r * t * u_old) as f64;
+                let mut g = Mat::<f64>::zeros(r, u_old); // C Q
+                matmul(
+                    g.as_mut(),
+                    Accum::Replace,
+                    c,
+                    q_t.as_ref(),
+                    1.0,
+                    par_for(flops),
+                );
+                let mut g_t = Mat::<f64>::zeros(r, t); // C Q_TT
+                for (k, &i) in touched.iter().enumerate() {
+                    g_t.col_mut(k).copy_from(g.col(i));
+                }
+                let llt = innovation_cofactor(g_t.as_ref(), c)
+                    .llt(Side::Lower)
+                    .map_err(|_| AdjustmentError::NotPositiveDefinite {
+                        context: format!("innovation matrix of `{context}`"),
+                    })?;
+                let l = llt.L();
+                let mut z = l_b.to_owned().as_mat().to_owned();
+                solve_lower_triangular_in_place(l, z.as_mut(), Par::Seq);
+                solve_lower_triangular_in_place(l, g.as_mut(), par_for(flops));
+                // g now holds W = L^-1 C Q.
+                if !all_finite(g.as_ref()) || !all_finite(z.as_ref()) {
+                    return Err(AdjustmentError::NotFinite(format!(
+                        "update with `{context}`"
+                    )));
+                }
+                increment = z.col(0).squared_norm_l2();
+                let mut d = Mat::<f64>::zeros(u_old, 1);
+                matmul(
+                    d.as_mut(),
+                    Accum::Replace,
+                    g.transpose(),
+                    z.as_ref(),
+                    -1.0,
+                    Par::Seq,
+                );
+                tri_matmul(
+                    self.q.as_mut(),
+                    BlockStructure::TriangularLower,
+                    Accum::Add,
+                    g.transpose(),
+                    BlockStructure::Rectangular,
+                    g.as_ref(),
+                    BlockStructure::Rectangular,
+                    -1.0,
+                    par_for(flops * u_old as f64 / t as f64 / 2.0),
+                );
+                for ((xi, di), &dk) in self.x.iter_mut().zip(d_o.iter_mut()).zip(d.col(0).iter()) {
+                    *xi += dk;
+                    *di = dk;
+                }
+            }
+        }
+
+        Ok((increment, d_o))
+    }
+
+    /// Step 5 of DESIGN.md section 5: appends the new parameters from the
+    /// top block `[B | l_t]` and `R_n`, given the old parameters' corrections
+    /// `d_o` (Q already updated).
+    fn append_new(&mut self, touched: &[usize], d_o: &[f64], r_n: &Mat<f64>, top: &Mat<f64>) {
+        let u_old = self.x.len();
+        let t = touched.len();
+        let p = r_n.nrows();
+        let b = top.subcols(0, t);
+        let d_t: Vec<f64> = touched.iter().map(|&i| d_o[i]).collect();
+        let d_n = new_corrections(r_n, top, &d_t);
+        let q_t = self.gather_rows(touched); // updated Q_oo rows, t x u_old
+        // Q_no = -R^-1 B Q_oo(T, :)
+        let mut q_no = Mat::<f64>::zeros(p, u_old);
+        matmul(
+            q_no.as_mut(),
+            Accum::Replace,
+            b,
+            q_t.as_ref(),
+            -1.0,
+            par_for((2 * p * t * u_old) as f64),
+        );
+        solve_upper_triangular_in_place(
+            r_n.as_ref(),
+            q_no.as_mut(),
+            par_for((p * p * u_old) as f64),
+        );
+        // Q_nn = R^-1 (I + B Q_TT B') R^-T
+        let mut q_tt = Mat::<f64>::zeros(t, t);
+        for (k, &i) in touched.iter().enumerate() {
+            q_tt.col_mut(k).copy_from(q_t.col(i));
+        }
+        let bq = b * &q_tt;
+        let mut s = Mat::<f64>::identity(p, p);
+        matmul(
+            s.as_mut(),
+            Accum::Add,
+            bq.as_ref(),
+            b.transpose(),
+            1.0,
+            Par::Seq,
+        );
+        solve_upper_triangular_in_place(r_n.as_ref(), s.as_mut(), Par::Seq);
+        let mut q_nn = s.transpose().to_owned();
+        solve_upper_triangular_in_place(r_n.as_ref(), q_nn.as_mut(), Par::Seq);
+        self.grow(u_old + p);
+        for col in 0..u_old {
+            for row in 0..p {
+                self.q[(u_old + row, col)] = q_no[(row, col)];
+            }
+        }
+        for col in 0..p {
+            for row in col..p {
+                self.q[(u_old + row, u_old + col)] = 0.5 * (q_nn[(row, col)] + q_nn[(col, row)]);
+            }
+        }
+        self.x[u_old..u_old + p].copy_from_slice(&d_n);
+    }
+
+    /// Rows `idx` of the full symmetric Q, gathered from its lower triangle.
+    fn gather_rows(&self, idx: &[usize]) -> Mat<f64> {
+        let u = self.q.nrows();
+        Mat::from_fn(idx.len(), u, |k, c| self.cofactor(idx[k], c))
+    }
+}
+
+/// The dense form's side of the batch adjustment ([`crate::core::batch`]): the
+/// whole normal matrix and its Cholesky factor; `Q` is the inverse of the
+/// last one.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct DenseNormal;
+
+impl NormalEquations for DenseNormal {
+    type Factor = Llt<f64>;
+    type Solution = DenseSolution;
+
+    fn solve(
+        &self,
+        rows: &[ObservationRow],
+        params: &ParameterSet,
+    ) -> Result<(Vec<f64>, Llt<f64>)> {
+        let (n, rhs) = normal_equations(rows, params.len())?;
+        let llt = n
+            .llt(Side::Lower)
+            .map_err(|_| AdjustmentError::NotPositiveDefinite {
+                context: "batch normal matrix".into(),
+            })?;
+        let dx = llt.solve(&rhs);
+        Ok((dx.col(0).iter().copied().collect(), llt))
+    }
+
+    fn solution(self, llt: Llt<f64>, estimate: Estimate) -> DenseSolution {
+        let Estimate {
+            params,
+            x,
+            vtpv,
+            n1,
+            n2,
+        } = estimate;
+        let q = llt.inverse();
+        DenseSolution {
+            params,
+            x,
+            capacity: q.nrows(),
+            q,
+            vtpv,
+            n1,
+            n2,
+        }
+    }
+}
+
+/// Normal matrix A'PA + P2 and right-hand side A'P L of whitened rows.
+fn normal_equations(rows: &[ObservationRow], u: usize) -> Result<(Mat<f64>, Mat<f64>)> {
+    let mut n = Mat::<f64>::zeros(u, u);
+    let mut rhs = Mat::<f64>::zeros(u, 1);
+    normal_entries(rows, &mut rhs, |i, j, v| n[(i, j)] += v)?;
+    Ok((n, rhs))
+}
+
+/// A block of whitened rows after the elimination of its new parameters.
+struct Block {
+    /// Old parameters the rows touch, ascending.
+    touched: Vec<usize>,
+    /// `R_n` and the top rows `[B | l_t]`, when there are new parameters.
+    new: Option<(Mat<f64>, Mat<f64>)>,
+    /// The bottom rows `[C | l_b]`, unit weight.
+    bottom: Mat<f64>,
+}
+
+/// `d_n = -R_n^-1 (B d_T + l_t)` from the top rows `[B | l_t]`.
+fn new_corrections(r_n: &Mat<f64>, top: &Mat<f64>, d_t: &[f64]) -> Vec<f64> {
+    let p = r_n.nrows();
+    let t = d_t.len();
+    let mut rhs = Mat::from_fn(p, 1, |row, _| {
+        top[(row, t)] + (0..t).map(|k| top[(row, k)] * d_t[k]).sum::<f64>()
+    });
+    solve_upper_triangular_in_place(r_n.as_ref(), rhs.as_mut(), Par::Seq);
+    rhs.col(0).iter().map(|v| -v).collect()
+}
+
+fn all_finite(m: faer::MatRef<'_, f64>) -> bool {
+    (0..m.ncols()).all(|j| m.col(j).iter().all(|v| v.is_finite()))
+}

@@ -1,0 +1,195 @@
+//! Observation equations of the paper (section 2), linearized.
+//!
+//! For traverse k with initial station s and each point j:
+//!
+//! ```text
+//! lat_obs(j) = phi_j    + S_phi    (phi_j - phi_s)    + theta_n (lambda_j - lambda_s)
+//! lon_obs(j) = lambda_j + S_lambda (lambda_j - lambda_s) + theta_e (phi_j - phi_s)
+//!                       + a sin(omega_s (t_j - t_s))
+//! ```
+//!
+//! Rows are built at the current estimate X* with the misclosure
+//! `e = f(X*) - L_b`, so that the residual of a correction d is `v = e + A d`.
+//! Each row is sparse (at most seven coefficients) and carries its a priori
+//! sigma; whitening is left to the solver.
+
+use crate::core::model::{ControlPoint, ModelConfig, Traverse};
+use crate::core::params::{Component, PPM, ParameterSet, SystemParameter};
+
+/// One linearized observation.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ObservationRow {
+    /// Index of the point in its traverse (or 0 for a prior observation).
+    pub point: usize,
+    /// Which coordinate the row observes.
+    pub component: Component,
+    /// Sparse design row: (parameter index, partial derivative), indices unique.
+    pub coefficients: Vec<(usize, f64)>,
+    /// Misclosure f(X*) - L_b in the observation's unit (arcseconds or ppm).
+    pub misclosure: f64,
+    /// A priori sigma of the observation, same unit.
+    pub sigma: f64,
+}
+
+impl ObservationRow {
+    fn add(&mut self, index: usize, value: f64) {
+        if let Some(entry) = self.coefficients.iter_mut().find(|(i, _)| *i == index) {
+            entry.1 += value;
+        } else {
+            self.coefficients.push((index, value));
+        }
+    }
+}
+
+/// Builds the 2 rows per point of `traverse`, at the values `value(i)` of the
+/// parameters (internal units, absolute). Every station of the traverse and its
+/// system parameters must already be in `params`.
+///
+/// ```
+/// use isnet::core::model::{ModelConfig, Traverse, TraverseInput};
+/// use isnet::core::params::ParameterSet;
+/// use isnet::core::observation::traverse_rows;
+/// let input: TraverseInput = serde_json::from_str(r#"{"id": "T", "points": [
+///   {"station": "A", "time": "1980-06-10T14:00:00Z", "lat": 49.0, "lon": -98.0},
+///   {"station": "B", "time": "1980-06-10T15:00:00Z", "lat": 49.1, "lon": -98.0}]}"#).unwrap();
+/// let t = Traverse::from_input(&input, |_| true).unwrap();
+/// let mut params = ParameterSet::default();
+/// params.push_traverse("T");
+/// params.push_station("A", 49.0, -98.0);
+/// params.push_station("B", 49.1, -98.0);
+/// let rows = traverse_rows(&ModelConfig::default(), &t, &params, |i| params.x0(i));
+/// assert_eq!(rows.len(), 4);
+/// // At X0 = observed values and zero system parameters the misclosures vanish.
+/// assert!(rows.iter().all(|r| r.misclosure.abs() < 1e-9));
+/// // The latitude row of B depends on S_phi through phi_B - phi_A = 360".
+/// let d_scale = rows[2].coefficients.iter().find(|(i, _)| *i == 0).unwrap().1;
+/// assert!((d_scale - 360.0e-6).abs() < 1e-9);
+/// ```
+pub fn traverse_rows(
+    model: &ModelConfig,
+    traverse: &Traverse,
+    params: &ParameterSet,
+    value: impl Fn(usize) -> f64,
+) -> Vec<ObservationRow> {
+    let sys = params
+        .traverse(&traverse.id)
+        .expect("traverse system parameters are in the parameter set");
+    let station = |id: &str| {
+        params
+            .station(id)
+            .expect("traverse stations are in the parameter set")
+    };
+    let i_scale_lat = sys + SystemParameter::ScaleLat.offset();
+    let i_scale_lon = sys + SystemParameter::ScaleLon.offset();
+    let i_mis_n = sys + SystemParameter::MisalignmentN.offset();
+    let i_mis_e = sys + SystemParameter::MisalignmentE.offset();
+    let i_schuler = sys + SystemParameter::SchulerAmplitude.offset();
+    let s_lat = value(i_scale_lat) / PPM;
+    let s_lon = value(i_scale_lon) / PPM;
+    let th_n = value(i_mis_n) / PPM;
+    let th_e = value(i_mis_e) / PPM;
+    let a = value(i_schuler);
+    let omega = model.schuler_omega_per_s();
+
+    let s = station(&traverse.points[0].station);
+    let (phi_s, lam_s) = (value(s), value(s + 1));
+    let mut rows = Vec::with_capacity(2 * traverse.points.len());
+    for (j, p) in traverse.points.iter().enumerate() {
+        let i = station(&p.station);
+        let (phi, lam) = (value(i), value(i + 1));
+        let (dphi, dlam) = (phi - phi_s, lam - lam_s);
+        let (sigma_lat, sigma_lon) =
+            model.observation_sigmas(traverse.direction, traverse.origin, p.elapsed_s);
+        let sine = (omega * p.elapsed_s).sin();
+
+        let mut lat = ObservationRow {
+            point: j,
+            component: Component::Lat,
+            coefficients: Vec::with_capacity(6),
+            misclosure: (phi - p.lat * 3600.0) + s_lat * dphi + th_n * dlam,
+            sigma: sigma_lat,
+        };
+        lat.add(i, 1.0 + s_lat);
+        lat.add(s, -s_lat);
+        lat.add(i + 1, th_n);
+        lat.add(s + 1, -th_n);
+        lat.add(i_scale_lat, dphi / PPM);
+        lat.add(i_mis_n, dlam / PPM);
+
+        let mut lon = ObservationRow {
+            point: j,
+            component: Component::Lon,
+            coefficients: Vec::with_capacity(7),
+            misclosure: (lam - p.lon * 3600.0) + s_lon * dlam + th_e * dphi + a * sine,
+            sigma: sigma_lon,
+        };
+        lon.add(i + 1, 1.0 + s_lon);
+        lon.add(s + 1, -s_lon);
+        lon.add(i, th_e);
+        lon.add(s, -th_e);
+        lon.add(i_scale_lon, dlam / PPM);
+        lon.add(i_mis_e, dphi / PPM);
+        lon.add(i_schuler, sine);
+
+        rows.push(lat);
+        rows.push(lon);
+    }
+    rows
+}
+
+/// The five prior observations of a traverse's system parameters (observed as 0).
+pub fn system_prior_rows(
+    model: &ModelConfig,
+    first: usize,
+    value: impl Fn(usize) -> f64,
+) -> Vec<ObservationRow> {
+    SystemParameter::ALL
+        .iter()
+        .map(|&p| {
+            let i = first + p.offset();
+            ObservationRow {
+                point: 0,
+                component: Component::Lat,
+                coefficients: vec![(i, 1.0)],
+                misclosure: value(i),
+                sigma: system_prior_sigma(model, p),
+            }
+        })
+        .collect()
+}
+
+/// A priori sigma of a system parameter, internal units.
+pub fn system_prior_sigma(model: &ModelConfig, p: SystemParameter) -> f64 {
+    match p {
+        SystemParameter::ScaleLat | SystemParameter::ScaleLon => model.prior_sigma.scale * PPM,
+        SystemParameter::MisalignmentN | SystemParameter::MisalignmentE => {
+            model.prior_sigma.misalignment * PPM
+        }
+        SystemParameter::SchulerAmplitude => model.prior_sigma.schuler_amplitude_arcsec,
+    }
+}
+
+/// The two prior observations (A2 = I) of a constrained control point whose
+/// latitude has index `i`.
+pub fn constraint_rows(
+    control: &ControlPoint,
+    i: usize,
+    value: impl Fn(usize) -> f64,
+) -> [ObservationRow; 2] {
+    [
+        ObservationRow {
+            point: 0,
+            component: Component::Lat,
+            coefficients: vec![(i, 1.0)],
+            misclosure: value(i) - control.lat * 3600.0,
+            sigma: control.sigma_lat_arcsec,
+        },
+        ObservationRow {
+            point: 0,
+            component: Component::Lon,
+            coefficients: vec![(i + 1, 1.0)],
+            misclosure: value(i + 1) - control.lon * 3600.0,
+            sigma: control.sigma_lon_arcsec,
+        },
+    ]
+}

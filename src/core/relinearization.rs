@@ -1,0 +1,237 @@
+//! Relinearization while ingesting (DESIGN.md section 5a): after every
+//! sequential update, the estimate is moved onto the converged batch
+//! solution of the same observations.
+//!
+//! The model is bilinear, so rows linearized at one estimate and used at
+//! another carry a second-order error, (S - S_lin)((phi_j - phi_s) -
+//! (phi_j - phi_s)_lin) and the like. Summed over a stream of traverses
+//! this left the sequential solution up to 1.1 cm from the batch one on
+//! random area surveys. DESIGN.md 5a proposes replacing the rows of every
+//! traverse whose product bound exceeds a threshold (a downdate and an
+//! update per traverse). We do something cheaper that reaches the same
+//! fixed point exactly:
+//!
+//! ```text
+//! g = A(X)' P e(X)            every row at the current estimate X
+//! dx = Q g,  X <- X - dx,     v'Pv <- e'Pe - g' Q g
+//! ```
+//!
+//! repeated until the error the last step leaves is predicted below
+//! [`ASSUMED_CONTRACTION`] times a tolerance (metres): the first step when it
+//! moves no station and no adjusted observation by more than the tolerance,
+//! a later one when it times its ratio to the step before is below that
+//! (a stopping rule on the predicted next change, which saves the confirming
+//! step of a reverse run at 100,000 parameters). The gradient `g` is that of
+//! the batch objective itself, so the only fixed point is the batch solution; `Q` is
+//! the solution's cofactor matrix, the inverse of a normal matrix whose rows
+//! were linearized where each traverse arrived, and serves as the
+//! (quasi-Newton) metric. It differs from the batch `N^-1` only in that
+//! linearization point: design coefficients such as `phi_j - phi_s` move by
+//! metres in hundreds of kilometres, `1 + S` by up to the scale factor's
+//! change since arrival (1e-4), so each step shrinks the remaining error by
+//! a large factor: the second step was 0.015 to 0.03 of the first on area
+//! surveys of 20,000 to 100,000 parameters, and a third smaller again by
+//! 1e-4. After a direct run one step is usually enough, after a reverse run
+//! (which moves the network by millimetres) two.
+//!
+//! `Q` itself is kept as it is: the sigmas it gives differ from the batch
+//! ones by that staleness of the design, up to 3.7e-4 relative on 300
+//! random surveys at every revision, inside the 0.1 % DESIGN.md section 5
+//! allows (the property tests hold it). `POST .../solve` replaces it by the
+//! batch inverse.
+//!
+//! The cost per write is one evaluation of every row (O(n)) and one product
+//! `Q g`: O(u^2) in the dense form, O(u_J^2 + u) in the blocked one (see
+//! [`crate::core::blocked`]), against O(u^2 k) and O(u_J^2 k) for the update.
+
+use crate::core::correlation::{uncorrelated_weights, weighted_misclosures};
+use crate::core::error::Result;
+use crate::core::factors::{Observed, item_rows_as};
+use crate::core::geodesy::metres_per_arcsec;
+use crate::core::model::ModelConfig;
+use crate::core::observation::ObservationRow;
+use crate::core::params::ParamKey;
+use crate::core::solution::Solution;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+/// Default tolerance, metres. A first step that moves no station and no
+/// adjusted observation by more than this is the last one; the error it
+/// leaves is that step times the contraction (measured 0.015 to 0.03 at
+/// 20,000 to 100,000 parameters), a few micrometres, far inside DESIGN.md's
+/// 1 mm and 0.1 % of sigma.
+pub const DEFAULT_TOLERANCE_M: f64 = 1e-4;
+
+/// The contraction assumed before two steps have measured one: the error a
+/// step leaves is taken as this times the step. It sets what the stopping
+/// rule aims at, `ASSUMED_CONTRACTION * tolerance` (5 micrometres at the
+/// default), so that a later step is the last when the step it predicts
+/// next is below that.
+pub const ASSUMED_CONTRACTION: f64 = 0.05;
+
+/// Most correction steps after one update. Each divides the remaining error
+/// by 1e4 or more, so hitting this limit means something is badly wrong (a
+/// network whose linearization point moved by kilometres); it is reported,
+/// never silent.
+pub const MAX_STEPS: usize = 8;
+
+/// North or east metres per arcsecond never exceed this (GRS80, at the
+/// poles), so it bounds the metres of an adjusted observation's change.
+const METRES_PER_ARCSEC_MAX: f64 = 31.0;
+
+/// What relinearizing the network after a change did.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct Relinearization {
+    /// Correction steps taken.
+    pub steps: usize,
+    /// Whether the stopping rule was met (false: stopped at [`MAX_STEPS`]).
+    pub converged: bool,
+    /// Size of the first step, metres: how far the sequential update alone
+    /// was from the batch solution.
+    pub first_step_m: f64,
+    /// Size of the last step, metres.
+    pub last_step_m: f64,
+}
+
+/// One item's raw rows with their weights and weighted misclosures
+/// ([`weighted_misclosures`]).
+type WeightedRows = (Vec<ObservationRow>, Vec<(f64, f64)>);
+
+impl Solution {
+    /// Moves the estimate onto the batch solution of `items` (everything the
+    /// solution holds, in order of entry) by Gauss-Newton steps with the
+    /// solution's own cofactors as the metric (module docs), and sets v'Pv to
+    /// that of every observation there. A step that is not finite (it cannot
+    /// be, for rows the solution has absorbed) ends the iteration where it
+    /// was, reported as not converged.
+    ///
+    /// ```
+    /// use isnet::core::batch::adjust;
+    /// use isnet::core::factors::Observed;
+    /// use isnet::core::model::{ModelConfig, Traverse, TraverseInput};
+    /// use isnet::core::solution::Solution;
+    /// let input: TraverseInput = serde_json::from_str(r#"{"id": "T1", "points": [
+    ///   {"station": "A", "time": "1980-06-10T14:00:00Z", "lat": 49.0, "lon": -98.0},
+    ///   {"station": "B", "time": "1980-06-10T14:30:00Z", "lat": 49.2, "lon": -98.0},
+    ///   {"station": "A", "time": "1980-06-10T15:00:00Z", "lat": 49.00001, "lon": -98.0}]}"#).unwrap();
+    /// let t = Traverse::from_input(&input, |_| false).unwrap();
+    /// let model = ModelConfig::default();
+    /// let mut s = Solution::default();
+    /// s.add_traverse(&model, &t).unwrap();
+    /// let items = [Observed::Traverse(&t)];
+    /// let r = s.relinearize(&model, &items, 1e-4);
+    /// assert!(r.converged);
+    /// let (batch, _) = adjust(&model, &items, None).unwrap();
+    /// // Same estimate as the converged batch, to far below a micrometre
+    /// // (1e-7" is 3 micrometres).
+    /// assert!((0..s.parameter_count()).all(|i| (s.value(i) - batch.value(i)).abs() < 1e-7));
+    /// assert!((s.vtpv() - batch.vtpv()).abs() < 1e-9 * batch.vtpv().max(1.0));
+    /// ```
+    pub fn relinearize(
+        &mut self,
+        model: &ModelConfig,
+        items: &[Observed<'_>],
+        tolerance_m: f64,
+    ) -> Relinearization {
+        let u = self.parameter_count();
+        let mut x = self.x().to_vec();
+        let mut report = Relinearization::default();
+        let mut vtpv = self.vtpv();
+        for _ in 0..MAX_STEPS {
+            // Rows item by item in parallel (building them is most of a
+            // step's time), summed in item order so the result does not
+            // depend on the thread count.
+            let params = self.params();
+            let x_now = &x;
+            let parts: Result<Vec<WeightedRows>> = items
+                .par_iter()
+                .map(|item| {
+                    let value = |i: usize| params.x0(i) + x_now[i];
+                    let rows = item_rows_as(model, item, params, value, false)?.0;
+                    let weighted = match item {
+                        Observed::Traverse(t) => weighted_misclosures(model, t, &rows)?,
+                        Observed::Constraint(_) => uncorrelated_weights(&rows),
+                    };
+                    Ok((rows, weighted))
+                })
+                .collect();
+            // The rows' covariances depend on the times alone, and every
+            // item's were factored when it was absorbed: they cannot fail
+            // now, and if they did the estimate would stay where it is.
+            let Ok(parts) = parts else { break };
+            let mut g = vec![0.0; u];
+            let mut epe = 0.0;
+            for (rows, weighted) in &parts {
+                for (row, &(w, e)) in rows.iter().zip(weighted) {
+                    // g = A' P e and e' P e from the raw rows: with the
+                    // diagonal model w = 1/sigma^2 and e the misclosure,
+                    // summed as they always were; correlated, w = 1 and e
+                    // the row's (Sigma^-1 e).
+                    epe += w * e * row.misclosure;
+                    for &(i, a) in &row.coefficients {
+                        g[i] += a * w * e;
+                    }
+                }
+            }
+            let rows: Vec<Vec<ObservationRow>> = parts.into_iter().map(|(r, _)| r).collect();
+            let dx = self.cofactor_product(&g);
+            if dx.iter().any(|d| !d.is_finite()) {
+                break;
+            }
+            let gqg: f64 = g.iter().zip(&dx).map(|(a, b)| a * b).sum();
+            for (xi, di) in x.iter_mut().zip(&dx) {
+                *xi -= di;
+            }
+            // The objective is quadratic to the order the step neglects, so
+            // v'Pv after the step is e'Pe minus the decrease g'Qg.
+            vtpv = (epe - gqg).max(0.0);
+            let step = self.step_metres(&rows, &dx, &x);
+            // The error this step leaves is about the next step: this one
+            // times the contraction, measured from the last two steps once
+            // there are two (the stopping rule on the predicted next change).
+            let contraction = if report.steps == 0 {
+                report.first_step_m = step;
+                ASSUMED_CONTRACTION
+            } else {
+                (step / report.last_step_m).min(1.0)
+            };
+            report.steps += 1;
+            report.last_step_m = step;
+            if contraction * step < ASSUMED_CONTRACTION * tolerance_m {
+                report.converged = true;
+                break;
+            }
+        }
+        self.set_estimate(x, vtpv);
+        report
+    }
+
+    /// The largest change, metres, that the step `dx` makes to a station
+    /// (at the estimate `x`) or to an adjusted observation (rows in
+    /// arcseconds; the system parameters' prior rows are not positions).
+    fn step_metres(&self, rows: &[Vec<ObservationRow>], dx: &[f64], x: &[f64]) -> f64 {
+        let params = self.params();
+        let stations = params
+            .stations()
+            .par_iter()
+            .map(|id| {
+                let i = params.station(id).expect("listed station");
+                let (north, east) = metres_per_arcsec((params.x0(i) + x[i]) / 3600.0);
+                (dx[i] * north).hypot(dx[i + 1] * east)
+            })
+            .reduce(|| 0.0, f64::max);
+        let observations = rows
+            .par_iter()
+            .flatten()
+            .filter(|row| {
+                !matches!(row.coefficients.as_slice(),
+                    [(i, _)] if matches!(params.key(*i), ParamKey::System(..)))
+            })
+            .map(|row| {
+                let change: f64 = row.coefficients.iter().map(|&(i, a)| a * dx[i]).sum();
+                change.abs() * METRES_PER_ARCSEC_MAX
+            })
+            .reduce(|| 0.0, f64::max);
+        stations.max(observations)
+    }
+}

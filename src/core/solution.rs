@@ -1,0 +1,320 @@
+//! A least-squares solution: estimate, cofactor matrix and bookkeeping.
+//!
+//! Both engines produce a [`Solution`]: the sequential one updates it
+//! traverse by traverse ([`Solution::add_traverse`]), the batch one
+//! ([`crate::core::batch`]) computes it from every observation at once. Views and
+//! statistics ([`crate::analysis::views`]) only read it.
+//!
+//! A solution keeps its cofactors in one of two forms ([`Engine`]):
+//!
+//! - [`Solution::Dense`] ([`crate::core::dense`]): the whole cofactor matrix `Q`,
+//!   of which only the lower triangle is kept current, and the sequential
+//!   (Uotila) update on it;
+//! - [`Solution::Blocked`] ([`crate::core::blocked`]): Helmert blocking, a dense
+//!   solution over the junction parameters and each inner group's
+//!   conditional given them.
+//!
+//! Both answer every cofactor exactly; the methods of [`Solution`] dispatch
+//! to the form and hide which. The engines layer as [`crate::core::factors`] ->
+//! [`crate::core::dense`] -> [`crate::core::blocked`] -> `solution` -> [`crate::core::batch`],
+//! [`crate::core::relinearization`] and [`crate::network`]: each imports only
+//! the ones before it.
+
+mod codec;
+
+use crate::core::blocked::BlockedSolution;
+use crate::core::dense::{Absorbed, DenseSolution, TraverseUpdate};
+use crate::core::error::Result;
+use crate::core::model::{ControlPoint, ModelConfig, Traverse};
+use crate::core::params::ParameterSet;
+use serde::{Deserialize, Serialize};
+
+/// Which form a network's solution keeps its cofactors in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Engine {
+    /// Dense below [`AUTO_BLOCKED_FROM`] parameters, blocked from there on.
+    #[default]
+    Auto,
+    /// Always the dense `Q` (cost per traverse grows as u^2).
+    Dense,
+    /// Always Helmert blocking (cost per traverse grows as the square of the
+    /// junction count, a few per cent of u in an area survey).
+    Blocked,
+}
+
+/// Parameter count from which [`Engine::Auto`] turns to the blocked form:
+/// where the benchmark (`docs/performance.md`) shows it ahead.
+pub const AUTO_BLOCKED_FROM: usize = 1000;
+
+impl std::str::FromStr for Engine {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "auto" => Ok(Engine::Auto),
+            "dense" => Ok(Engine::Dense),
+            "blocked" => Ok(Engine::Blocked),
+            _ => Err(format!("unknown engine `{s}` (auto, dense or blocked)")),
+        }
+    }
+}
+
+/// Estimate, cofactors and the v'Pv bookkeeping of one network, in the
+/// dense or the blocked form.
+#[derive(Debug, Clone)]
+pub enum Solution {
+    /// The whole cofactor matrix ([`crate::core::dense`]).
+    Dense(DenseSolution),
+    /// Helmert blocking ([`crate::core::blocked`]).
+    Blocked(BlockedSolution),
+}
+
+impl Default for Solution {
+    /// An empty dense solution.
+    fn default() -> Self {
+        Solution::Dense(DenseSolution::default())
+    }
+}
+
+impl Solution {
+    /// An empty solution that keeps its cofactors in Helmert blocks.
+    pub fn blocked() -> Self {
+        Solution::Blocked(BlockedSolution::default())
+    }
+
+    /// An empty solution of the form `engine` starts in.
+    pub fn for_engine(engine: Engine) -> Self {
+        match engine {
+            Engine::Blocked => Self::blocked(),
+            Engine::Auto | Engine::Dense => Self::default(),
+        }
+    }
+
+    /// Whether the cofactors are kept in Helmert blocks.
+    pub fn is_blocked(&self) -> bool {
+        matches!(self, Solution::Blocked(_))
+    }
+
+    /// Number of junction parameters of a blocked solution (all of them
+    /// when dense).
+    pub fn junction_count(&self) -> usize {
+        match self {
+            Solution::Dense(d) => d.params.len(),
+            Solution::Blocked(b) => b.junction_count(),
+        }
+    }
+
+    /// The parameters in index order.
+    pub fn params(&self) -> &ParameterSet {
+        match self {
+            Solution::Dense(d) => &d.params,
+            Solution::Blocked(b) => &b.params,
+        }
+    }
+
+    /// The corrections x to X0 (internal units), so the estimate is X0 + x.
+    pub(crate) fn x(&self) -> &[f64] {
+        match self {
+            Solution::Dense(d) => &d.x,
+            Solution::Blocked(b) => &b.x,
+        }
+    }
+
+    /// Number of parameters u.
+    pub fn parameter_count(&self) -> usize {
+        self.params().len()
+    }
+
+    /// Current estimate X0 + x of parameter `i`, internal units.
+    pub fn value(&self, i: usize) -> f64 {
+        self.params().x0(i) + self.x()[i]
+    }
+
+    /// Element (i, j) of the cofactor matrix.
+    pub fn cofactor(&self, i: usize, j: usize) -> f64 {
+        match self {
+            Solution::Dense(d) => d.cofactor(i, j),
+            Solution::Blocked(b) => b.blocks.cofactor(i, j),
+        }
+    }
+
+    /// The block of the cofactor matrix over `indices` (ascending): what the
+    /// correlated tests of a traverse need. Dense: read column by column
+    /// from the lower triangle, so that each column of `Q` is walked once
+    /// downwards. Blocked: at once, `D + Z Q_CC Z'` over the junctions the
+    /// parameters involve ([`crate::core::blocked`]), instead of a product over
+    /// the junctions for each entry between inner stations (5k, tau 30
+    /// min: 163 parameters, 51.7 ms entry by entry, 0.6 ms as a block).
+    ///
+    /// ```
+    /// use isnet::core::model::{ModelConfig, Traverse, TraverseInput};
+    /// use isnet::core::solution::Solution;
+    /// let input: TraverseInput = serde_json::from_str(r#"{"id": "T1", "points": [
+    ///   {"station": "A", "time": "1980-06-10T14:00:00Z", "lat": 49.0, "lon": -98.0},
+    ///   {"station": "B", "time": "1980-06-10T14:30:00Z", "lat": 49.2, "lon": -98.0}]}"#).unwrap();
+    /// let t = Traverse::from_input(&input, |_| false).unwrap();
+    /// let mut s = Solution::default();
+    /// s.add_traverse(&ModelConfig::default(), &t).unwrap();
+    /// let idx = [0, 2, 5, 8];
+    /// let q = s.cofactor_block(&idx);
+    /// for (a, &i) in idx.iter().enumerate() {
+    ///     for (b, &j) in idx.iter().enumerate() {
+    ///         assert_eq!(q[(a, b)], s.cofactor(i, j));
+    ///     }
+    /// }
+    /// ```
+    pub fn cofactor_block(&self, indices: &[usize]) -> faer::Mat<f64> {
+        match self {
+            Solution::Dense(d) => d.cofactor_block(indices),
+            Solution::Blocked(b) => b.blocks.cofactor_block(indices),
+        }
+    }
+
+    /// Standard deviation (a priori, unit weight) of parameter `i`.
+    pub fn sigma(&self, i: usize) -> f64 {
+        self.cofactor(i, i).max(0.0).sqrt()
+    }
+
+    /// Weighted sum of squared residuals.
+    pub fn vtpv(&self) -> f64 {
+        match self {
+            Solution::Dense(d) => d.vtpv,
+            Solution::Blocked(b) => b.vtpv,
+        }
+    }
+
+    /// Number of traverse observations n1.
+    pub fn n1(&self) -> usize {
+        match self {
+            Solution::Dense(d) => d.n1,
+            Solution::Blocked(b) => b.n1,
+        }
+    }
+
+    /// Number of prior observations n2.
+    pub fn n2(&self) -> usize {
+        match self {
+            Solution::Dense(d) => d.n2,
+            Solution::Blocked(b) => b.n2,
+        }
+    }
+
+    /// Degrees of freedom n1 + n2 - u.
+    pub fn dof(&self) -> i64 {
+        self.n1() as i64 + self.n2() as i64 - self.params().len() as i64
+    }
+
+    /// A posteriori variance of unit weight, `None` without redundancy.
+    pub fn sigma0_squared(&self) -> Option<f64> {
+        let dof = self.dof();
+        (dof > 0).then(|| self.vtpv() / dof as f64)
+    }
+
+    /// The 2 x 2 cofactor block of the station whose latitude is index `i`.
+    pub fn station_cofactor(&self, i: usize) -> [[f64; 2]; 2] {
+        match self {
+            Solution::Dense(d) => d.station_cofactor(i),
+            Solution::Blocked(b) => b.blocks.station_cofactor(i),
+        }
+    }
+
+    /// Quadratic forms a Q a' of sparse rows, one per row: faster than
+    /// [`Solution::quadratic_form`] row by row for a blocked solution.
+    pub fn quadratic_forms(&self, rows: &[&[(usize, f64)]]) -> Vec<f64> {
+        match self {
+            Solution::Dense(d) => rows.iter().map(|r| d.quadratic_form(r)).collect(),
+            Solution::Blocked(b) => b.blocks.quadratic_forms(rows),
+        }
+    }
+
+    /// Quadratic form a Q a' of a sparse row.
+    pub fn quadratic_form(&self, row: &[(usize, f64)]) -> f64 {
+        match self {
+            Solution::Dense(d) => d.quadratic_form(row),
+            Solution::Blocked(b) => b.blocks.quadratic_forms(&[row])[0],
+        }
+    }
+
+    /// The product `Q g` of the full cofactor matrix with a vector, in
+    /// O(u^2) dense (from the lower triangle) and O(u_J^2 + u) blocked.
+    ///
+    /// ```
+    /// use isnet::core::model::{ModelConfig, Traverse, TraverseInput};
+    /// use isnet::core::solution::Solution;
+    /// let input: TraverseInput = serde_json::from_str(r#"{"id": "T1", "points": [
+    ///   {"station": "A", "time": "1980-06-10T14:00:00Z", "lat": 49.0, "lon": -98.0},
+    ///   {"station": "B", "time": "1980-06-10T14:30:00Z", "lat": 49.2, "lon": -98.0}]}"#).unwrap();
+    /// let t = Traverse::from_input(&input, |_| false).unwrap();
+    /// let mut s = Solution::default();
+    /// s.add_traverse(&ModelConfig::default(), &t).unwrap();
+    /// let u = s.parameter_count();
+    /// let g: Vec<f64> = (0..u).map(|i| (i as f64).sin()).collect();
+    /// let qg = s.cofactor_product(&g);
+    /// for i in 0..u {
+    ///     let direct: f64 = (0..u).map(|j| s.cofactor(i, j) * g[j]).sum();
+    ///     // Same sums in another order: rounding only.
+    ///     assert!((qg[i] - direct).abs() <= 1e-12 * direct.abs().max(1e-6));
+    /// }
+    /// ```
+    pub fn cofactor_product(&self, g: &[f64]) -> Vec<f64> {
+        match self {
+            Solution::Dense(d) => d.cofactor_product(g),
+            Solution::Blocked(b) => b.blocks.cofactor_product(g),
+        }
+    }
+
+    /// Replaces the corrections x (to the same X0), keeping every form's
+    /// copy of the estimate in step, and v'Pv.
+    pub(crate) fn set_estimate(&mut self, x: Vec<f64>, vtpv: f64) {
+        match self {
+            Solution::Dense(d) => {
+                d.x = x;
+                d.vtpv = vtpv;
+            }
+            Solution::Blocked(b) => {
+                b.blocks.set_estimate(&x);
+                b.x = x;
+                b.vtpv = vtpv;
+            }
+        }
+    }
+
+    /// Adds a traverse (DESIGN.md section 5, steps 1 to 6). On error the
+    /// solution is unchanged.
+    ///
+    /// ```
+    /// use isnet::core::model::{ModelConfig, Traverse, TraverseInput};
+    /// use isnet::core::solution::Solution;
+    /// let input: TraverseInput = serde_json::from_str(r#"{"id": "T1", "points": [
+    ///   {"station": "A", "time": "1980-06-10T14:00:00Z", "lat": 49.0, "lon": -98.0},
+    ///   {"station": "B", "time": "1980-06-10T14:30:00Z", "lat": 49.2, "lon": -98.0}]}"#).unwrap();
+    /// let t = Traverse::from_input(&input, |_| false).unwrap();
+    /// let mut s = Solution::default();
+    /// let up = s.add_traverse(&ModelConfig::default(), &t).unwrap();
+    /// assert_eq!(up.new_stations, ["A", "B"]);
+    /// // 4 observations + 5 priors - (4 coordinates + 5 system parameters) = 0.
+    /// assert_eq!(s.dof(), 0);
+    /// assert_eq!(up.innovation.dof, 0);
+    /// ```
+    pub fn add_traverse(
+        &mut self,
+        model: &ModelConfig,
+        traverse: &Traverse,
+    ) -> Result<TraverseUpdate> {
+        match self {
+            Solution::Dense(d) => d.add_traverse_dense(model, traverse).map(|(up, _)| up),
+            Solution::Blocked(b) => b.add_traverse(model, traverse),
+        }
+    }
+
+    /// Adds a constraint (a priori observation of a control point). A station
+    /// already in the solution gets the identity-row update; one that no
+    /// traverse has reached yet enters as a parameter carrying the constraint
+    /// as its prior. On error the solution is unchanged.
+    pub fn add_constraint(&mut self, control: &ControlPoint) -> Result<Absorbed> {
+        match self {
+            Solution::Dense(d) => d.add_constraint(control),
+            Solution::Blocked(b) => b.add_constraint(control),
+        }
+    }
+}

@@ -1,0 +1,216 @@
+//! A network as the service keeps it: the [`Network`] itself, the answers
+//! given to posted traverses (for idempotent re-posts) and the per-revision
+//! history dashboards plot. Every accepted change is a [`JournalEntry`];
+//! applying the journal in order rebuilds exactly this state.
+//!
+//! A state also survives as a snapshot ([`crate::service::snapshot`]), from which a
+//! restart replays only the journal after it.
+//!
+//! Synchronous and free of HTTP: the web layer clones a state, applies a
+//! change to the clone on a blocking thread, commits the entry to the store
+//! and only then publishes the clone.
+
+use crate::analysis::views;
+use crate::core::error::AdjustmentError;
+use crate::core::model::{ModelConfig, Traverse, TraverseInput};
+use crate::core::stats::Innovation;
+use crate::network::{Change, Network, SolveReport, Solver};
+use crate::service::journal::{JournalEntry, JournalRow, TraverseAccepted};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use std::collections::HashMap;
+use std::sync::Arc;
+
+/// One revision of a network, as the history lists it (API.md,
+/// `GET .../history`): every change, not only traverses; of a traverse's
+/// arrival only its innovation test, from the engine's record
+/// (`docs/architecture.md`, "Five shapes of a traverse").
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct HistoryEntry {
+    /// Revision.
+    pub revision: u64,
+    /// The traverse this revision added; null for other changes.
+    pub traverse: Option<String>,
+    /// sigma0^2 after the change; null without redundancy.
+    pub sigma0_squared: Option<f64>,
+    /// Degrees of freedom after the change.
+    pub dof: i64,
+    /// Largest station sigma (north or east), metres.
+    pub max_station_sigma_m: f64,
+    /// The innovation test of the added traverse; null for other changes.
+    pub innovation: Option<Innovation>,
+}
+
+/// What was answered when a traverse was accepted.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Posted {
+    /// The body as posted.
+    pub input: TraverseInput,
+    /// The 201 answer.
+    pub result: TraverseAccepted,
+}
+
+/// A served network.
+#[derive(Debug, Clone)]
+pub struct ServedNetwork {
+    /// The network and its solution.
+    pub network: Network,
+    /// Accepted traverse bodies and answers, by id; shared, so that the
+    /// copy-on-write clone per write does not copy them.
+    pub posted: HashMap<String, Arc<Posted>>,
+    /// One entry per revision, oldest first.
+    pub history: Vec<HistoryEntry>,
+    /// The quality summary of the current revision, computed once by the
+    /// write that made it: its largest |w| needs every residual's cofactor,
+    /// too much work to repeat for each read.
+    pub quality: Arc<views::Quality>,
+    /// The last journal entry this state includes (0: none yet), so that a
+    /// snapshot of it says where the replay after it starts.
+    pub journal_seq: i64,
+}
+
+impl ServedNetwork {
+    /// An empty network.
+    pub fn new(name: &str, model: ModelConfig) -> Result<Self, AdjustmentError> {
+        Self::with_solver(name, model, Solver::default())
+    }
+
+    /// An empty network on the given solver.
+    pub fn with_solver(
+        name: &str,
+        model: ModelConfig,
+        solver: Solver,
+    ) -> Result<Self, AdjustmentError> {
+        let network = Network::with_solver(name, model, solver)?;
+        Ok(Self {
+            quality: Arc::new(views::quality(&network)),
+            network,
+            posted: HashMap::new(),
+            history: Vec::new(),
+            journal_seq: 0,
+        })
+    }
+
+    /// Rebuilds a network from its journal.
+    pub fn replay(
+        name: &str,
+        model: ModelConfig,
+        solver: Solver,
+        rows: &[JournalRow],
+    ) -> Result<Self, (i64, AdjustmentError)> {
+        let mut s = Self::with_solver(name, model, solver).map_err(|e| (0, e))?;
+        s.replay_rows(rows)?;
+        Ok(s)
+    }
+
+    /// Applies journal rows in order (the journal after a snapshot).
+    pub fn replay_rows(&mut self, rows: &[JournalRow]) -> Result<(), (i64, AdjustmentError)> {
+        for row in rows {
+            if let Ok(at) = chrono::DateTime::parse_from_rfc3339(&row.at) {
+                self.network.set_updated_at(at.with_timezone(&chrono::Utc));
+            }
+            self.apply(&row.entry).map_err(|e| (row.seq, e))?;
+            self.journal_seq = row.seq;
+        }
+        Ok(())
+    }
+
+    /// Applies a journaled change. Returns whether it changed anything.
+    pub fn apply(&mut self, entry: &JournalEntry) -> Result<Change, AdjustmentError> {
+        match entry {
+            JournalEntry::PutControl { station, control } => {
+                let change = self.network.put_control(station, control)?;
+                if change == Change::Applied {
+                    self.record(None, None);
+                }
+                Ok(change)
+            }
+            JournalEntry::DeleteControl { station } => {
+                self.network.delete_control(station)?;
+                self.record(None, None);
+                Ok(Change::Applied)
+            }
+            JournalEntry::AddTraverse {
+                input,
+                traverse,
+                result,
+            } => {
+                self.add_traverse(input.clone(), traverse.clone(), Some(result.clone()))?;
+                Ok(Change::Applied)
+            }
+            JournalEntry::DeleteTraverse { id } => {
+                self.network.delete_traverse(id)?;
+                self.posted.remove(id);
+                self.record(None, None);
+                Ok(Change::Applied)
+            }
+            JournalEntry::Solve => {
+                self.solve()?;
+                Ok(Change::Applied)
+            }
+        }
+    }
+
+    /// Re-solves with the batch adjustment.
+    pub fn solve(&mut self) -> Result<SolveReport, AdjustmentError> {
+        let report = self.network.solve()?;
+        self.record(None, None);
+        Ok(report)
+    }
+
+    /// Adds a validated traverse; `result` is the stored answer when
+    /// replaying, `None` when it is accepted now (the answer is computed).
+    pub fn add_traverse(
+        &mut self,
+        input: TraverseInput,
+        traverse: Traverse,
+        result: Option<TraverseAccepted>,
+    ) -> Result<TraverseAccepted, AdjustmentError> {
+        let id = traverse.id.clone();
+        let record = self.network.add_validated_traverse(traverse)?.clone();
+        self.record(Some(id.clone()), Some(record.arrival.innovation));
+        let result = result.unwrap_or_else(|| {
+            TraverseAccepted::new(
+                self.network.name(),
+                self.network.revision(),
+                &id,
+                &record,
+                (*self.quality).clone(),
+            )
+        });
+        self.posted.insert(
+            id.clone(),
+            Arc::new(Posted {
+                input,
+                result: result.clone(),
+            }),
+        );
+        Ok(result)
+    }
+
+    fn record(&mut self, traverse: Option<String>, innovation: Option<Innovation>) {
+        let s = self.network.solution();
+        // Each station's sigma needs its cofactor block: in parallel (the
+        // largest is the same in any order).
+        let max_sigma = s
+            .params()
+            .stations()
+            .par_iter()
+            .map(|id| {
+                let i = s.params().station(id).expect("listed station");
+                let (north, east) = crate::core::geodesy::metres_per_arcsec(s.value(i) / 3600.0);
+                let q = s.station_cofactor(i);
+                (q[0][0].max(0.0).sqrt() * north).max(q[1][1].max(0.0).sqrt() * east)
+            })
+            .reduce(|| 0.0, f64::max);
+        self.quality = Arc::new(views::quality(&self.network));
+        self.history.push(HistoryEntry {
+            revision: self.network.revision(),
+            traverse,
+            sigma0_squared: s.sigma0_squared(),
+            dof: s.dof(),
+            max_station_sigma_m: max_sigma,
+            innovation,
+        });
+    }
+}
