@@ -62,7 +62,7 @@ impl NormalEquations for BlockedNormal {
     ) -> Result<(Vec<f64>, BlockedFactor)> {
         let h = self.global_of.len();
         let system = Normal::assemble(rows, &self.place, h, &self.members)?;
-        let (schur, rhs, groups) = system.eliminate_inner(params, &self.members)?;
+        let Reduced { schur, rhs, groups } = system.eliminate_inner(params, &self.members)?;
         let llt = schur
             .llt(Side::Lower)
             .map_err(|_| AdjustmentError::NotPositiveDefinite {
@@ -464,12 +464,11 @@ impl Normal {
 
     /// The Schur complement over the junctions and its right-hand side, with
     /// each group's conditional and right-hand side.
-    #[allow(clippy::type_complexity)]
     fn eliminate_inner(
         self,
         params: &ParameterSet,
         members: &HashMap<usize, Vec<usize>>,
-    ) -> Result<(Mat<f64>, Mat<f64>, HashMap<usize, (Group, Vec<f64>)>)> {
+    ) -> Result<Reduced> {
         let Normal {
             mut jj,
             mut rhs,
@@ -540,6 +539,20 @@ impl Normal {
             }
             out.insert(key, (c, r));
         }
-        Ok((jj, rhs, out))
+        Ok(Reduced {
+            schur: jj,
+            rhs,
+            groups: out,
+        })
     }
+}
+
+/// The normal equations with the inner groups eliminated.
+struct Reduced {
+    /// `N_JJ - sum_g N_Jg N_gg^-1 N_gJ`, lower triangle.
+    schur: Mat<f64>,
+    /// Its right-hand side.
+    rhs: Mat<f64>,
+    /// Each group's conditional and right-hand side `A_g' P l`, by key.
+    groups: HashMap<usize, (Group, Vec<f64>)>,
 }
