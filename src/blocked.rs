@@ -57,10 +57,11 @@ use crate::batch::{BatchReport, MAX_ITERATIONS, Observed, all_rows, converged, v
 use crate::error::{AdjustmentError, Result};
 use crate::model::{ControlPoint, ModelConfig, Traverse};
 use crate::observation::{ObservationRow, constraint_rows};
-use crate::params::{Component, ParamKey, ParameterSet};
+use crate::params::{Component, ParamKey, ParameterSet, SystemParameter};
 use crate::sequential::{Absorbed, TraverseUpdate};
 use crate::solution::Solution;
 use faer::linalg::matmul::matmul;
+use faer::linalg::matmul::triangular::{BlockStructure, matmul as tri_matmul};
 use faer::linalg::solvers::{DenseSolveCore, Solve};
 use faer::{Accum, Mat, MatRef, Par, Side};
 use std::collections::{HashMap, HashSet};
@@ -686,6 +687,78 @@ impl Blocks {
         s
     }
 
+    /// Rows of `Q_JJ` combined: for each request `(cols, rows)` the product
+    /// `rows Q_{cols,J}` (`rows` m x cols, the result m x u_J). `Q_JJ` keeps
+    /// its lower triangle only, so row c of it lies half down column c and
+    /// half along row c across the columns; read that way (a TLB miss per
+    /// entry) the rows of a group's ~100 junctions cost 26 ms at u_J =
+    /// 5,260. Here every column is read once, top to bottom: the entries
+    /// below the diagonal of a requested column add to whole output rows,
+    /// and the requested rows of every column add to one output entry each.
+    fn combined_rows(&self, requests: &[(&[usize], MatRef<'_, f64>)]) -> Vec<Mat<f64>> {
+        let q = &self.junctions.q;
+        let n = q.nrows();
+        // Output row offset of each request in one flat row of all outputs.
+        let mut offsets = Vec::with_capacity(requests.len());
+        let mut width = 0;
+        for (_, rows) in requests {
+            offsets.push(width);
+            width += rows.nrows();
+        }
+        // Every requested junction row: (row, output offset, m, coefficient
+        // offset), its coefficients (a column of `rows`) in `coef`.
+        let mut members: Vec<(usize, usize, usize, usize)> = Vec::new();
+        let mut coef: Vec<f64> = Vec::new();
+        for ((cols, rows), &off) in requests.iter().zip(&offsets) {
+            for (c, &r) in cols.iter().enumerate() {
+                members.push((r, off, rows.nrows(), coef.len()));
+                coef.extend(rows.col(c).iter().copied());
+            }
+        }
+        members.sort_unstable();
+        // out[(off + a) * n + j]: entry (a, j) of the request at `off`.
+        let mut out = vec![0.0; n * width];
+        let mut below = vec![0.0; width];
+        let mut first = 0;
+        for j in 0..n {
+            let col = &q.col_as_slice(j)[..n];
+            while first < members.len() && members[first].0 < j {
+                first += 1;
+            }
+            let mut m = first;
+            // Column j is requested: Q(j, r) for r >= j, into whole rows.
+            while m < members.len() && members[m].0 == j {
+                let (_, off, rows, at) = members[m];
+                for a in 0..rows {
+                    let g = coef[at + a];
+                    if g != 0.0 {
+                        let dst = &mut out[(off + a) * n + j..(off + a + 1) * n];
+                        for (d, v) in dst.iter_mut().zip(&col[j..]) {
+                            *d += g * v;
+                        }
+                    }
+                }
+                m += 1;
+            }
+            // Requested rows r > j: Q(r, j), into entry j.
+            below.fill(0.0);
+            for &(r, off, rows, at) in &members[m..] {
+                let v = col[r];
+                for (e, g) in below[off..off + rows].iter_mut().zip(&coef[at..at + rows]) {
+                    *e += g * v;
+                }
+            }
+            for (t, b) in below.iter().enumerate() {
+                out[t * n + j] += b;
+            }
+        }
+        requests
+            .iter()
+            .zip(&offsets)
+            .map(|((_, rows), &off)| Mat::from_fn(rows.nrows(), n, |a, j| out[(off + a) * n + j]))
+            .collect()
+    }
+
     /// The marginal cofactors of local parameters `locals` of the group
     /// `key` (whole stations): `P = G_I Q_JC` (rows `locals` of the gain
     /// times the rows of `Q_JJ` its columns name, so `Q_IJ = -P`) and
@@ -696,16 +769,11 @@ impl Blocks {
         let jn = &self.junctions;
         let n = jn.params.len();
         let gi = Mat::from_fn(m, nc, |r, c| g.gain[c * k + locals[r]]);
-        let qct = Mat::from_fn(nc, n, |c, r| self.q(g.cols[c], r));
-        let mut p = Mat::<f64>::zeros(m, n);
-        matmul(
-            p.as_mut(),
-            Accum::Replace,
-            gi.as_ref(),
-            qct.as_ref(),
-            1.0,
-            par_for(2.0 * (m * nc * n) as f64),
-        );
+        let p = self
+            .combined_rows(&[(&g.cols, gi.as_ref())])
+            .pop()
+            .expect("one request");
+        debug_assert_eq!(p.ncols(), n);
         let mut qii = Mat::from_fn(m, m, |a, b| g.cof[locals[b] * k + locals[a]]);
         let pc = Mat::from_fn(m, nc, |a, c| p[(a, g.cols[c])]);
         matmul(
@@ -793,20 +861,128 @@ impl Blocks {
         n
     }
 
-    /// Makes the stations at `positions` (ascending) of group `key`
-    /// junctions for good; the group keeps its other stations, conditioned
-    /// on these too: its information restricted to them, its coupling
-    /// extended by the information entries between the two parts.
-    fn split(
+    /// Makes the stations at `positions` (ascending) of each group `key` of
+    /// `splits` junctions for good (see [`Blocks::split_off`]), with their
+    /// exact cofactors: `Q_IJ = -G_I Q_JJ` from one pass over `Q_JJ` for
+    /// all of them ([`Blocks::combined_rows`]; a crossing route splits one
+    /// station off each route it crosses), and between the stations split
+    /// off groups g and h `Q_IK = G_I Q_JJ G_K' + delta_gh N^-1_IK`.
+    fn split_all(
         &mut self,
-        key: usize,
-        positions: &[usize],
+        splits: &[(usize, Vec<usize>)],
         params: &ParameterSet,
         x: &[f64],
         undo: &mut Undo,
     ) -> Result<()> {
-        let g = Arc::clone(self.groups.get(&key).expect("a split group"));
-        let base = self.promote(key, positions, params, x);
+        if splits.is_empty() {
+            return Ok(());
+        }
+        let n = self.junctions.params.len();
+        let groups: Vec<Arc<Group>> = splits
+            .iter()
+            .map(|(key, _)| Arc::clone(self.groups.get(key).expect("a split group")))
+            .collect();
+        let locals: Vec<Vec<usize>> = splits
+            .iter()
+            .map(|(_, positions)| positions.iter().flat_map(|&p| [2 * p, 2 * p + 1]).collect())
+            .collect();
+        let gains: Vec<Mat<f64>> = groups
+            .iter()
+            .zip(&locals)
+            .map(|(g, l)| Mat::from_fn(l.len(), g.cols.len(), |r, c| g.gain[c * g.k() + l[r]]))
+            .collect();
+        let requests: Vec<(&[usize], MatRef<'_, f64>)> = groups
+            .iter()
+            .zip(&gains)
+            .map(|(g, gi)| (g.cols.as_slice(), gi.as_ref()))
+            .collect();
+        let p = self.combined_rows(&requests);
+        let mut offsets = Vec::with_capacity(splits.len());
+        let mut total = 0;
+        for l in &locals {
+            offsets.push(total);
+            total += l.len();
+        }
+        let mut block = Mat::<f64>::zeros(total, total);
+        for (i, (g, gi)) in groups.iter().zip(&gains).enumerate() {
+            let k = g.k();
+            for j in 0..=i {
+                // G_i Q(cols_i, cols_j) G_j' = G_i (P_j at the columns cols_i)'.
+                let pj = Mat::from_fn(gi.ncols(), p[j].nrows(), |c, b| p[j][(b, g.cols[c])]);
+                let mut qij = Mat::<f64>::zeros(gi.nrows(), p[j].nrows());
+                matmul(
+                    qij.as_mut(),
+                    Accum::Replace,
+                    gi.as_ref(),
+                    pj.as_ref(),
+                    1.0,
+                    Par::Seq,
+                );
+                for b in 0..qij.ncols() {
+                    for a in 0..qij.nrows() {
+                        let v = if i == j {
+                            let l = &locals[i];
+                            if a < b {
+                                continue;
+                            }
+                            0.5 * (qij[(a, b)] + qij[(b, a)])
+                                + 0.5 * (g.cof[l[b] * k + l[a]] + g.cof[l[a] * k + l[b]])
+                        } else {
+                            qij[(a, b)]
+                        };
+                        block[(offsets[i] + a, offsets[j] + b)] = v;
+                    }
+                }
+            }
+        }
+        let jn = &mut self.junctions;
+        jn.grow(n + total);
+        for r in 0..n {
+            let col = &mut jn.q.col_as_slice_mut(r)[n..n + total];
+            for (i, pi) in p.iter().enumerate() {
+                for a in 0..pi.nrows() {
+                    col[offsets[i] + a] = -pi[(a, r)];
+                }
+            }
+        }
+        for b in 0..total {
+            for a in b..total {
+                jn.q[(n + a, n + b)] = block[(a, b)];
+            }
+        }
+        for (g, (_, positions)) in groups.iter().zip(splits) {
+            for &pos in positions {
+                let lat = g.stations[pos];
+                let ParamKey::Station(id, _) = params.key(lat) else {
+                    unreachable!("a group holds stations")
+                };
+                let at = jn
+                    .params
+                    .push_station_at(id, params.x0(lat), params.x0(lat + 1));
+                jn.x[at] = x[lat];
+                jn.x[at + 1] = x[lat + 1];
+            }
+        }
+        for ((g, (key, positions)), off) in groups.into_iter().zip(splits).zip(offsets) {
+            self.split_off(g, *key, positions, n + off, params, undo)?;
+        }
+        Ok(())
+    }
+
+    /// After the stations at `positions` (ascending) of group `key` were
+    /// appended to the junctions at `base`: makes them junctions for good;
+    /// the group keeps its other stations, conditioned on these too: its
+    /// information restricted to them, its coupling extended by the
+    /// information entries between the two parts.
+    fn split_off(
+        &mut self,
+        g: Arc<Group>,
+        key: usize,
+        positions: &[usize],
+        base: usize,
+        params: &ParameterSet,
+        undo: &mut Undo,
+    ) -> Result<()> {
         self.groups.remove(&key);
         undo.removed.push((key, Arc::clone(&g)));
         for (t, &p) in positions.iter().enumerate() {
@@ -858,7 +1034,7 @@ impl Blocks {
         Ok(())
     }
 
-    /// Restores what [`Blocks::split`] changed (the dense update failed).
+    /// Restores what [`Blocks::split_all`] changed (the dense update failed).
     fn restore(&mut self, undo: Undo) {
         self.junctions.truncate(undo.junctions);
         self.global_of.truncate(undo.global_of);
@@ -1144,6 +1320,316 @@ impl Blocks {
     }
 }
 
+/// A traverse absorbed into the junction set, before [`Blocks::settle`]
+/// demotes its stations: the update, its rows over junction indices, and
+/// each group it visited whole with the junction index its stations were
+/// appended at.
+struct Joined {
+    update: TraverseUpdate,
+    rows: Vec<ObservationRow>,
+    promoted: Vec<(usize, Arc<Group>)>,
+}
+
+/// A traverse's update through the part of the junction set it reaches
+/// (see [`Blocks::absorb_local`]): the junctions `cols` (whole stations
+/// and traverses, ascending) that its rows and the groups it visits whole
+/// are conditioned on, and those groups.
+struct Local {
+    cols: Vec<usize>,
+    groups: Vec<Arc<Group>>,
+    /// Cholesky factor of the current `Q_cc`.
+    llt: faer::linalg::solvers::Llt<f64>,
+}
+
+impl Blocks {
+    /// The plan of [`Blocks::absorb_local`] for a traverse that visits the
+    /// groups `whole` whole, or `None` when the update through the whole
+    /// junction set with the groups promoted costs less (the rank of the
+    /// local path's `Q_JJ` update is the number of junctions reached, that
+    /// of the promoted path the traverse's redundant rows) or `Q_cc` is not
+    /// numerically positive definite.
+    fn local_plan(
+        &self,
+        traverse: &Traverse,
+        whole: &[usize],
+        params: &ParameterSet,
+    ) -> Option<Local> {
+        let jn = &self.junctions;
+        let mut reached: Vec<usize> = Vec::new();
+        let mut new_stations = HashSet::new();
+        for p in &traverse.points {
+            match params.station(&p.station) {
+                Some(lat) => {
+                    if let Place::Junction(a) = self.place[lat] {
+                        reached.push(a);
+                    }
+                }
+                None => {
+                    new_stations.insert(p.station.as_str());
+                }
+            }
+        }
+        let groups: Vec<Arc<Group>> = whole
+            .iter()
+            .map(|key| Arc::clone(self.groups.get(key).expect("a visited group")))
+            .collect();
+        for g in &groups {
+            reached.extend_from_slice(&g.cols);
+        }
+        // Whole stations and traverses, so that the small solution names
+        // its parameters as the junction set does.
+        let mut cols: Vec<usize> = Vec::with_capacity(reached.len() + 8);
+        for &j in &reached {
+            match jn.params.key(j) {
+                ParamKey::Station(id, _) => {
+                    let a = jn.params.station(id).expect("a junction station");
+                    cols.extend([a, a + 1]);
+                }
+                ParamKey::System(id, _) => {
+                    let a = jn.params.traverse(id).expect("a junction traverse");
+                    cols.extend(a..a + 5);
+                }
+            }
+        }
+        cols.sort_unstable();
+        cols.dedup();
+        let (n, nc) = (jn.params.len() as f64, cols.len() as f64);
+        let kg: usize = groups.iter().map(|g| g.k()).sum();
+        let redundant = (2 * traverse.points.len()).saturating_sub(5 + 2 * new_stations.len());
+        // The promoted path also gathers the touched rows of `Q` twice and
+        // appends every new parameter's row to it: half again its update.
+        if cols.is_empty() || nc * n * n >= 1.5 * redundant as f64 * (n + kg as f64).powi(2) {
+            return None;
+        }
+        let qcc = Mat::from_fn(cols.len(), cols.len(), |a, b| self.q(cols[a], cols[b]));
+        let llt = qcc.llt(Side::Lower).ok()?;
+        Some(Local { cols, groups, llt })
+    }
+
+    /// Absorbs a traverse that visits groups whole without promoting them
+    /// into the whole junction set. The rows touch the junctions `c` of the
+    /// plan and the groups' stations g, and a group depends on the
+    /// junctions through `c` alone, so every other junction is independent
+    /// of the rows given `x_c`. The dense engine therefore absorbs the
+    /// traverse in a small solution over `c`, g and the traverse's new
+    /// parameters (prior: their exact joint cofactors), and the rest of the
+    /// junction set follows exactly through its regression on `x_c`,
+    /// `B = Q_cc^-1 Q_cJ` (unit columns at `c`):
+    ///
+    /// ```text
+    /// Q_JJ += B' (Q'_cc - Q_cc) B,   x_J += B' (x'_c - x_c),   Q'_aJ = Q'_ac B
+    /// ```
+    ///
+    /// for the appended parameters a (the groups' stations, then the
+    /// traverse's system parameters and new stations), a rank-|c| update
+    /// of `Q_JJ` at its current size. Returns the update, its rows over
+    /// junction indices, and each group with the junction index its stations
+    /// were appended at, for [`Blocks::settle`]. On error nothing changed.
+    fn absorb_local(
+        &mut self,
+        model: &ModelConfig,
+        traverse: &Traverse,
+        plan: Local,
+        params: &ParameterSet,
+        x: &[f64],
+    ) -> Result<Joined> {
+        let Local { cols, groups, llt } = plan;
+        let mut small = self.local_solution(&cols, &groups, params, x);
+        let (update, mut rows) = small.add_traverse_dense(model, traverse)?;
+        let n = self.junctions.params.len();
+        let nc = cols.len();
+        let appended = small.params.len() - nc;
+        // B = Q_cc^-1 Q_cJ, exact unit columns at c.
+        let identity = Mat::<f64>::identity(nc, nc);
+        let qcj = self
+            .combined_rows(&[(&cols, identity.as_ref())])
+            .pop()
+            .expect("one request");
+        let mut b = llt.solve(qcj.as_ref());
+        for (a, &c) in cols.iter().enumerate() {
+            b.col_mut(c).fill(0.0);
+            b[(a, c)] = 1.0;
+        }
+        let delta = Mat::from_fn(nc, nc, |a, c| {
+            small.q[(a.max(c), a.min(c))] - self.q(cols[a], cols[c])
+        });
+        let dx: Vec<f64> = cols
+            .iter()
+            .enumerate()
+            .map(|(a, &c)| small.x[a] - self.junctions.x[c])
+            .collect();
+        let mut db = Mat::<f64>::zeros(nc, n);
+        matmul(
+            db.as_mut(),
+            Accum::Replace,
+            delta.as_ref(),
+            b.as_ref(),
+            1.0,
+            par_for(2.0 * (nc * nc * n) as f64),
+        );
+        // The appended parameters' rows: Q'_ac B.
+        let qac = Mat::from_fn(appended, nc, |i, a| small.q[(nc + i, a)]);
+        let mut qaj = Mat::<f64>::zeros(appended, n);
+        matmul(
+            qaj.as_mut(),
+            Accum::Replace,
+            qac.as_ref(),
+            b.as_ref(),
+            1.0,
+            par_for(2.0 * (appended * nc * n) as f64),
+        );
+        let jn = &mut self.junctions;
+        for i in nc..small.params.len() {
+            match small.params.key(i) {
+                ParamKey::Station(id, Component::Lat) => {
+                    jn.params
+                        .push_station_at(id, small.params.x0(i), small.params.x0(i + 1));
+                }
+                ParamKey::System(id, SystemParameter::ScaleLat) => {
+                    let s = jn.params.push_traverse(id);
+                    for p in 0..5 {
+                        jn.params.set_x0(s + p, small.params.x0(i + p));
+                    }
+                }
+                _ => {}
+            }
+        }
+        jn.grow(n + appended);
+        tri_matmul(
+            jn.q.as_mut().submatrix_mut(0, 0, n, n),
+            BlockStructure::TriangularLower,
+            Accum::Add,
+            b.transpose(),
+            BlockStructure::Rectangular,
+            db.as_ref(),
+            BlockStructure::Rectangular,
+            1.0,
+            par_for((nc * n * n) as f64),
+        );
+        for j in 0..n {
+            for i in 0..appended {
+                jn.q[(n + i, j)] = qaj[(i, j)];
+            }
+        }
+        for j in 0..appended {
+            for i in j..appended {
+                jn.q[(n + i, n + j)] = small.q[(nc + i, nc + j)];
+            }
+        }
+        for (j, xj) in jn.x[..n].iter_mut().enumerate() {
+            *xj += b.col(j).iter().zip(&dx).map(|(bj, d)| bj * d).sum::<f64>();
+        }
+        jn.x[n..].copy_from_slice(&small.x[nc..]);
+        jn.vtpv += small.vtpv;
+        jn.n1 += small.n1;
+        jn.n2 += small.n2;
+        let junction = |i: usize| if i < nc { cols[i] } else { n + i - nc };
+        for row in &mut rows {
+            for (j, _) in &mut row.coefficients {
+                *j = junction(*j);
+            }
+        }
+        let mut promoted = Vec::with_capacity(groups.len());
+        let mut base = n;
+        for g in groups {
+            let k = g.k();
+            promoted.push((base, g));
+            base += k;
+        }
+        Ok(Joined {
+            update,
+            rows,
+            promoted,
+        })
+    }
+
+    /// Absorbs a traverse into the whole junction set with the groups
+    /// `whole` promoted into it (their stations appended with their exact
+    /// cofactors). Returns what [`Blocks::absorb_local`] does; on error the
+    /// promoted stations are dropped again.
+    fn absorb_promoted(
+        &mut self,
+        model: &ModelConfig,
+        traverse: &Traverse,
+        whole: &[usize],
+        params: &ParameterSet,
+        x: &[f64],
+    ) -> Result<Joined> {
+        let h0 = self.junctions.params.len();
+        let mut promoted: Vec<(usize, Arc<Group>)> = Vec::with_capacity(whole.len());
+        for &key in whole {
+            let g = Arc::clone(self.groups.get(&key).expect("a visited group"));
+            let positions: Vec<usize> = (0..g.stations.len()).collect();
+            let base = self.promote(key, &positions, params, x);
+            promoted.push((base, g));
+        }
+        let r = self.junctions.add_traverse_dense(model, traverse);
+        match r {
+            Ok((update, rows)) => Ok(Joined {
+                update,
+                rows,
+                promoted,
+            }),
+            Err(e) => {
+                self.junctions.truncate(h0);
+                Err(e)
+            }
+        }
+    }
+
+    /// The dense solution of [`Blocks::absorb_local`] before the traverse:
+    /// the junctions `cols`, then the stations of `groups`, with their
+    /// estimates and exact joint cofactors.
+    fn local_solution(
+        &self,
+        cols: &[usize],
+        groups: &[Arc<Group>],
+        params: &ParameterSet,
+        x: &[f64],
+    ) -> Solution {
+        let jn = &self.junctions;
+        let mut small = Solution::default();
+        let mut global: Vec<usize> = Vec::new();
+        let mut t = 0;
+        while t < cols.len() {
+            let j = cols[t];
+            let width = match jn.params.key(j) {
+                ParamKey::Station(id, _) => {
+                    small
+                        .params
+                        .push_station_at(id, jn.params.x0(j), jn.params.x0(j + 1));
+                    2
+                }
+                ParamKey::System(id, _) => {
+                    let s = small.params.push_traverse(id);
+                    for p in 0..5 {
+                        small.params.set_x0(s + p, jn.params.x0(j + p));
+                    }
+                    5
+                }
+            };
+            global.extend(cols[t..t + width].iter().map(|&c| self.global_of[c]));
+            small.x.extend(cols[t..t + width].iter().map(|&c| jn.x[c]));
+            t += width;
+        }
+        for g in groups {
+            for &lat in &g.stations {
+                let ParamKey::Station(id, _) = params.key(lat) else {
+                    unreachable!("a group holds stations")
+                };
+                small
+                    .params
+                    .push_station_at(id, params.x0(lat), params.x0(lat + 1));
+                global.extend([lat, lat + 1]);
+                small.x.extend([x[lat], x[lat + 1]]);
+            }
+        }
+        small.q = self.cofactor_block(&global);
+        small.capacity = global.len();
+        small
+    }
+}
+
 /// Scratch space of [`Blocks::carry`].
 #[derive(Debug, Default)]
 struct Carry {
@@ -1210,22 +1696,21 @@ impl Solution {
             added: Vec::new(),
             places: Vec::new(),
         };
-        for (key, positions) in &splits {
-            if let Err(e) = b.split(*key, positions, params, x, &mut undo) {
-                b.restore(undo);
-                return Err(e);
-            }
+        if let Err(e) = b.split_all(&splits, params, x, &mut undo) {
+            b.restore(undo);
+            return Err(e);
         }
         let h0 = b.junctions.params.len();
         let before = b.junctions.x.clone();
-        let mut promoted: Vec<(usize, Arc<Group>)> = Vec::with_capacity(whole.len());
-        for key in whole {
-            let g = Arc::clone(b.groups.get(&key).expect("a visited group"));
-            let positions: Vec<usize> = (0..g.stations.len()).collect();
-            let base = b.promote(key, &positions, params, x);
-            promoted.push((base, g));
-        }
-        let (update, rows) = match b.junctions.add_traverse_dense(model, traverse) {
+        let absorbed = match b.local_plan(traverse, &whole, params) {
+            Some(plan) => b.absorb_local(model, traverse, plan, params, x),
+            None => b.absorb_promoted(model, traverse, &whole, params, x),
+        };
+        let Joined {
+            update,
+            rows,
+            promoted,
+        } = match absorbed {
             Ok(r) => r,
             Err(e) => {
                 b.restore(undo);
@@ -1923,13 +2408,20 @@ mod tests {
         let net = ds.to_network_with(Engine::Blocked, |_, _| {}).unwrap();
         let s = net.solution();
         let before = s.blocks.as_ref().unwrap();
-        let (&key, g) = before
+        // Two groups split at once, so that the cofactors between the
+        // stations split off either are checked too.
+        let mut keys: Vec<usize> = before
             .groups
             .iter()
             .filter(|(_, g)| g.stations.len() >= 3)
-            .min_by_key(|(key, _)| **key)
-            .expect("a group of several stations");
-        let moved = g.stations[1];
+            .map(|(key, _)| *key)
+            .collect();
+        keys.sort_unstable();
+        assert!(keys.len() >= 2, "two groups of several stations");
+        let moved: Vec<usize> = keys[..2]
+            .iter()
+            .map(|k| before.groups[k].stations[1])
+            .collect();
         let mut b = before.clone();
         let mut undo = Undo {
             junctions: b.junctions.params.len(),
@@ -1938,8 +2430,11 @@ mod tests {
             added: Vec::new(),
             places: Vec::new(),
         };
-        b.split(key, &[1], &s.params, &s.x, &mut undo).unwrap();
-        assert!(matches!(b.place[moved], Place::Junction(_)));
+        let splits = vec![(keys[0], vec![1]), (keys[1], vec![1, 2])];
+        b.split_all(&splits, &s.params, &s.x, &mut undo).unwrap();
+        for m in moved {
+            assert!(matches!(b.place[m], Place::Junction(_)));
+        }
         let u = s.params.len();
         for i in (0..u).step_by(3) {
             for j in (0..u).step_by(2) {
