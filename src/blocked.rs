@@ -431,16 +431,30 @@ impl Blocks {
                     [c.cof[l * k + l], c.cof[(l + 1) * k + l]],
                     [c.cof[l * k + l + 1], c.cof[(l + 1) * k + l + 1]],
                 ];
+                // G Q_CC G' over the pairs of columns, each unordered pair
+                // once (Q_CC is symmetric): s = sum of q g_c g_d' over d < c.
+                let mut s = [[0.0f64; 2]; 2];
                 for (ci, &kc) in c.cols.iter().enumerate() {
                     let gk = [c.gain[ci * k + l], c.gain[ci * k + l + 1]];
-                    for (di, &lc) in c.cols.iter().enumerate() {
+                    let q = self.q(kc, kc);
+                    for (a, row) in m.iter_mut().enumerate() {
+                        for (b, e) in row.iter_mut().enumerate() {
+                            *e += gk[a] * q * gk[b];
+                        }
+                    }
+                    for (di, &lc) in c.cols[..ci].iter().enumerate() {
                         let gl = [c.gain[di * k + l], c.gain[di * k + l + 1]];
                         let q = self.q(kc, lc);
-                        for (a, row) in m.iter_mut().enumerate() {
+                        for (a, row) in s.iter_mut().enumerate() {
                             for (b, e) in row.iter_mut().enumerate() {
                                 *e += gk[a] * q * gl[b];
                             }
                         }
+                    }
+                }
+                for a in 0..2 {
+                    for b in 0..2 {
+                        m[a][b] += s[a][b] + s[b][a];
                     }
                 }
                 m

@@ -257,6 +257,37 @@ fn manitoba_like_with_correlation_blocked_equals_dense() {
         value < 1e-7 && cofactor < 1e-9 && vtpv < 1e-9,
         "{value:e} {cofactor:e} {vtpv:e}"
     );
+    // The residual tests: the blocked engine forms each component's
+    // A Q A' from the rows carried over to the junctions, the dense one from
+    // the block of the parameters. The solutions agree to 1e-7 sigma and
+    // 1e-9 relative in Q (above), so w (a residual over its sigma, both of
+    // order 1) to 1e-6, r (0 to 1) to 1e-7, MDB (metres, about 1) to 1e-6
+    // relative.
+    let close = |a: Option<f64>, b: Option<f64>, tol: f64, what: &str| match (a, b) {
+        (Some(a), Some(b)) => assert!(
+            (a - b).abs() <= tol * b.abs().max(1.0),
+            "{what}: {a} blocked, {b} dense"
+        ),
+        (a, b) => assert_eq!(a.is_some(), b.is_some(), "{what}: {a:?} against {b:?}"),
+    };
+    for t in net.traverses() {
+        let (rb, rd) = (
+            isnet::views::residuals(&net, &t.id).unwrap(),
+            isnet::views::residuals(&dense, &t.id).unwrap(),
+        );
+        assert_eq!(rb.len(), rd.len());
+        for (b, d) in rb.iter().zip(&rd) {
+            close(b.w_lat, d.w_lat, 1e-6, "w_lat");
+            close(b.w_lon, d.w_lon, 1e-6, "w_lon");
+            close(b.r_lat, d.r_lat, 1e-7, "r_lat");
+            close(b.r_lon, d.r_lon, 1e-7, "r_lon");
+            close(b.mdb_lat_m, d.mdb_lat_m, 1e-6, "mdb_lat_m");
+            close(b.mdb_lon_m, d.mdb_lon_m, 1e-6, "mdb_lon_m");
+        }
+    }
+    let (qb, qd) = (isnet::views::quality(&net), isnet::views::quality(&dense));
+    let (mb, md) = (qb.max_abs_w.unwrap(), qd.max_abs_w.unwrap());
+    assert!((mb.value - md.value).abs() <= 1e-6 * md.value.max(1.0));
     // The crossings are junctions now, on top of the diagonal model's five
     // per traverse and two per origin; the other stations stay inner.
     let diagonal = SurveyPlan::manitoba_like();
@@ -542,6 +573,24 @@ fn measure_per_post_cost() {
                         if correlated { "correlated" } else { "diagonal" },
                         idx.len(),
                         last.id
+                    ));
+                    // The rest of a served write: the quality summary, the
+                    // largest station sigma of the history entry (every
+                    // station's 2 x 2 block), and the copy of the state.
+                    let quality = time3(&|| {
+                        isnet::views::quality(&net);
+                    });
+                    let stations = time3(&|| {
+                        for id in s.params().stations() {
+                            s.station_cofactor(s.params().station(id).unwrap());
+                        }
+                    });
+                    let clone = time3(&|| {
+                        drop(net.clone());
+                    });
+                    notes.push(format!(
+                        "{size}, {}: quality summary {quality:.1} ms, every station's cofactor block {stations:.1} ms, clone + drop of the network {clone:.1} ms",
+                        if correlated { "correlated" } else { "diagonal" },
                     ));
                     let start = Instant::now();
                     let (converged, _) =
