@@ -40,6 +40,17 @@
 //! the five parameters of each traverse plus two per origin, a few per cent
 //! of u in an area survey.
 //!
+//! When that costs more than the alternative, nothing is promoted: the
+//! rows touch a few junctions c and the visited groups, whose conditionals
+//! depend on the junctions through c alone, so every other junction is
+//! independent of the rows given `x_c`. The dense engine then absorbs the
+//! traverse in a small solution over c, the groups and the new parameters,
+//! and the junction set follows through its regression on `x_c`
+//! (`Blocks::absorb_local`): a rank-|c| update of `Q_JJ` at its size,
+//! where the promoted update has the rank of the traverse's redundant rows
+//! on `Q_JJ` grown by the groups (a reverse run of a route: 107 against
+//! about 230 at u_J = 5,260).
+//!
 //! With correlated rows a traverse that visits only a few stations of an
 //! old group (a crossing route visits one station of each route it
 //! crosses) would merge the groups into one ever larger group. Instead the
@@ -917,38 +928,7 @@ impl Blocks {
             offsets.push(total);
             total += l.len();
         }
-        let mut block = Mat::<f64>::zeros(total, total);
-        for (i, (g, gi)) in groups.iter().zip(&gains).enumerate() {
-            let k = g.k();
-            for j in 0..=i {
-                // G_i Q(cols_i, cols_j) G_j' = G_i (P_j at the columns cols_i)'.
-                let pj = Mat::from_fn(gi.ncols(), p[j].nrows(), |c, b| p[j][(b, g.cols[c])]);
-                let mut qij = Mat::<f64>::zeros(gi.nrows(), p[j].nrows());
-                matmul(
-                    qij.as_mut(),
-                    Accum::Replace,
-                    gi.as_ref(),
-                    pj.as_ref(),
-                    1.0,
-                    Par::Seq,
-                );
-                for b in 0..qij.ncols() {
-                    for a in 0..qij.nrows() {
-                        let v = if i == j {
-                            let l = &locals[i];
-                            if a < b {
-                                continue;
-                            }
-                            0.5 * (qij[(a, b)] + qij[(b, a)])
-                                + 0.5 * (g.cof[l[b] * k + l[a]] + g.cof[l[a] * k + l[b]])
-                        } else {
-                            qij[(a, b)]
-                        };
-                        block[(offsets[i] + a, offsets[j] + b)] = v;
-                    }
-                }
-            }
-        }
+        let block = split_block(&groups, &gains, &locals, &p, &offsets, total);
         let jn = &mut self.junctions;
         jn.grow(n + total);
         for r in 0..n {
@@ -1452,11 +1432,36 @@ impl Blocks {
         let (update, mut rows) = small.add_traverse_dense(model, traverse)?;
         let n = self.junctions.params.len();
         let nc = cols.len();
-        let appended = small.params.len() - nc;
-        // B = Q_cc^-1 Q_cJ, exact unit columns at c.
+        let regression = self.regression(&cols, &llt);
+        self.follow(&cols, &regression, &small);
+        let junction = |i: usize| if i < nc { cols[i] } else { n + i - nc };
+        for row in &mut rows {
+            for (j, _) in &mut row.coefficients {
+                *j = junction(*j);
+            }
+        }
+        let mut promoted = Vec::with_capacity(groups.len());
+        let mut base = n;
+        for g in groups {
+            let k = g.k();
+            promoted.push((base, g));
+            base += k;
+        }
+        Ok(Joined {
+            update,
+            rows,
+            promoted,
+        })
+    }
+
+    /// The regression `B = Q_cc^-1 Q_cJ` of the junctions on `cols`
+    /// (`llt`, the factor of `Q_cc`), its columns at `cols` exact unit
+    /// vectors.
+    fn regression(&self, cols: &[usize], llt: &faer::linalg::solvers::Llt<f64>) -> Mat<f64> {
+        let nc = cols.len();
         let identity = Mat::<f64>::identity(nc, nc);
         let qcj = self
-            .combined_rows(&[(&cols, identity.as_ref())])
+            .combined_rows(&[(cols, identity.as_ref())])
             .pop()
             .expect("one request");
         let mut b = llt.solve(qcj.as_ref());
@@ -1464,6 +1469,18 @@ impl Blocks {
             b.col_mut(c).fill(0.0);
             b[(a, c)] = 1.0;
         }
+        b
+    }
+
+    /// Brings the junction set up to the small solution of
+    /// [`Blocks::absorb_local`], which absorbed the traverse over `cols`
+    /// and then the appended parameters: `Q_JJ` and `x_J` through the
+    /// regression `b`, the appended parameters' rows `Q'_ac B`, their own
+    /// block, estimates and names as the small solution has them.
+    fn follow(&mut self, cols: &[usize], b: &Mat<f64>, small: &Solution) {
+        let n = self.junctions.params.len();
+        let nc = cols.len();
+        let appended = small.params.len() - nc;
         let delta = Mat::from_fn(nc, nc, |a, c| {
             small.q[(a.max(c), a.min(c))] - self.q(cols[a], cols[c])
         });
@@ -1537,24 +1554,6 @@ impl Blocks {
         jn.vtpv += small.vtpv;
         jn.n1 += small.n1;
         jn.n2 += small.n2;
-        let junction = |i: usize| if i < nc { cols[i] } else { n + i - nc };
-        for row in &mut rows {
-            for (j, _) in &mut row.coefficients {
-                *j = junction(*j);
-            }
-        }
-        let mut promoted = Vec::with_capacity(groups.len());
-        let mut base = n;
-        for g in groups {
-            let k = g.k();
-            promoted.push((base, g));
-            base += k;
-        }
-        Ok(Joined {
-            update,
-            rows,
-            promoted,
-        })
     }
 
     /// Absorbs a traverse into the whole junction set with the groups
@@ -1642,6 +1641,54 @@ impl Blocks {
         small.capacity = global.len();
         small
     }
+}
+
+/// The cofactors among the stations split off at once by
+/// [`Blocks::split_all`] (lower triangle, `total` of them, split i's at
+/// `offsets[i]`): between splits i and j `G_i Q(cols_i, cols_j) G_j'`, that
+/// is `G_i` times `P_j` (`G_j Q_{cols_j, J}`) at the columns `cols_i`, and
+/// within one split also the group's own `N^-1` at its `locals`.
+fn split_block(
+    groups: &[Arc<Group>],
+    gains: &[Mat<f64>],
+    locals: &[Vec<usize>],
+    p: &[Mat<f64>],
+    offsets: &[usize],
+    total: usize,
+) -> Mat<f64> {
+    let mut block = Mat::<f64>::zeros(total, total);
+    for (i, (g, gi)) in groups.iter().zip(gains).enumerate() {
+        let k = g.k();
+        for j in 0..=i {
+            // G_i Q(cols_i, cols_j) G_j' = G_i (P_j at the columns cols_i)'.
+            let pj = Mat::from_fn(gi.ncols(), p[j].nrows(), |c, b| p[j][(b, g.cols[c])]);
+            let mut qij = Mat::<f64>::zeros(gi.nrows(), p[j].nrows());
+            matmul(
+                qij.as_mut(),
+                Accum::Replace,
+                gi.as_ref(),
+                pj.as_ref(),
+                1.0,
+                Par::Seq,
+            );
+            for b in 0..qij.ncols() {
+                for a in 0..qij.nrows() {
+                    let v = if i == j {
+                        let l = &locals[i];
+                        if a < b {
+                            continue;
+                        }
+                        0.5 * (qij[(a, b)] + qij[(b, a)])
+                            + 0.5 * (g.cof[l[b] * k + l[a]] + g.cof[l[a] * k + l[b]])
+                    } else {
+                        qij[(a, b)]
+                    };
+                    block[(offsets[i] + a, offsets[j] + b)] = v;
+                }
+            }
+        }
+    }
+    block
 }
 
 /// Scratch space of [`Blocks::carry`].
