@@ -74,6 +74,8 @@ mod codec;
 mod normal;
 mod ties;
 
+use ties::Ties;
+
 pub(crate) use normal::BlockedNormal;
 
 use crate::core::dense::{Absorbed, DenseSolution, TraverseUpdate};
@@ -1059,83 +1061,172 @@ impl Blocks {
         }
     }
 
-    /// After the junction solution absorbed `rows`: demotes the junction
-    /// parameters from `h0` on whose `keep` is false (station coordinates),
-    /// grouped as the rows and the `promoted` groups (each with the junction
-    /// index its parameters were appended at) tie them, each new group's
-    /// information the promoted groups' plus the rows'; brings every
-    /// estimate and place up to date. `before` is the junction estimate
-    /// before the update, `global_tail` the global index of each junction
-    /// parameter from `h0` on.
-    #[allow(clippy::too_many_arguments)] // the state of one update, used once
-    fn settle(
+    /// After the junction solution absorbed an update's rows: demotes the
+    /// junction parameters it appended whose `keep` is false (station
+    /// coordinates), grouped as the rows and the promoted groups tie them,
+    /// each new group's information the promoted groups' plus the rows';
+    /// brings every estimate and place up to date ([`Demotion`] says what
+    /// the update left).
+    fn settle(&mut self, params: &ParameterSet, x: &mut [f64], d: &Demotion<'_>) -> Result<()> {
+        let regrouping = Regrouping::new(params, d);
+        let mut acc: Vec<Accumulator> = regrouping
+            .members
+            .iter()
+            .map(|s| Accumulator::new(2 * s.len()))
+            .collect();
+        regrouping.add_promoted(&mut acc, d.promoted);
+        regrouping.add_rows(&mut acc, d.rows)?;
+        let conditionals = regrouping.conditionals(params, acc)?;
+        self.move_estimates(x, &regrouping.demoted, d);
+        self.replace(params, x, d, &regrouping.kept_at, conditionals);
+        Ok(())
+    }
+
+    /// The estimates after an update: the demoted coordinates from the
+    /// joint update, the untouched groups along their gains (the junctions
+    /// follow in [`Blocks::replace`]).
+    fn move_estimates(
+        &self,
+        x: &mut [f64],
+        demoted: &HashMap<usize, (usize, usize)>,
+        d: &Demotion<'_>,
+    ) {
+        let jn = &self.junctions;
+        for (&j, &(lat, c)) in demoted {
+            x[lat + c] = jn.x[j];
+        }
+        let change: Vec<f64> = (0..d.h0).map(|k| jn.x[k] - d.before[k]).collect();
+        let replaced: HashSet<usize> = d.promoted.iter().map(|(_, g)| g.key()).collect();
+        for (key, g) in &self.groups {
+            if replaced.contains(key) {
+                continue;
+            }
+            let k = g.k();
+            for a in 0..k {
+                let mut s = 0.0;
+                for (c, &kc) in g.cols.iter().enumerate() {
+                    s += g.gain[c * k + a] * change[kc];
+                }
+                x[g.global(a)] -= s;
+            }
+        }
+    }
+
+    /// Drops the demoted junctions, puts the kept ones (`kept_at`: their
+    /// index after the demotion) and the new `conditionals` in place of the
+    /// promoted groups, and copies the junction estimate into `x`.
+    fn replace(
         &mut self,
         params: &ParameterSet,
         x: &mut [f64],
-        h0: usize,
-        before: &[f64],
-        global_tail: &[usize],
-        keep: &[bool],
-        rows: &[ObservationRow],
-        promoted: &[(usize, Arc<Group>)],
-    ) -> Result<()> {
-        let jn = &self.junctions;
-        // Demoted coordinates: junction index -> (global latitude, component).
+        d: &Demotion<'_>,
+        kept_at: &HashMap<usize, usize>,
+        conditionals: Vec<Group>,
+    ) {
+        self.junctions.retain_tail(d.h0, d.keep);
+        self.global_of.truncate(d.h0);
+        self.place.resize(params.len(), Place::Junction(usize::MAX));
+        for (t, (&g, &k)) in d.global_tail.iter().zip(d.keep).enumerate() {
+            if k {
+                self.place[g] = Place::Junction(kept_at[&(d.h0 + t)]);
+                self.global_of.push(g);
+            }
+        }
+        for (p, &g) in self.global_of.iter().enumerate() {
+            x[g] = self.junctions.x[p];
+        }
+        for (_, g) in d.promoted {
+            self.groups.remove(&g.key());
+        }
+        for c in conditionals {
+            let key = c.key();
+            for a in 0..c.k() {
+                self.place[c.global(a)] = Place::Inner {
+                    group: key,
+                    local: a,
+                };
+            }
+            self.groups.insert(key, Arc::new(c));
+        }
+    }
+}
+
+/// What one update leaves for [`Blocks::settle`] to bring into the blocked
+/// form.
+struct Demotion<'a> {
+    /// Junction count before the update; it appended from here on.
+    h0: usize,
+    /// The junction estimate before the update.
+    before: &'a [f64],
+    /// The global index of each junction parameter from `h0` on.
+    global_tail: &'a [usize],
+    /// Whether each of them stays a junction (system parameters, origins).
+    keep: &'a [bool],
+    /// The rows the junction solution absorbed, over junction indices.
+    rows: &'a [ObservationRow],
+    /// The promoted groups, each with the junction index its parameters
+    /// were appended at.
+    promoted: &'a [(usize, Arc<Group>)],
+}
+
+/// The coordinates one update demotes and the groups they form.
+struct Regrouping {
+    /// Demoted junction index -> (global latitude, component).
+    demoted: HashMap<usize, (usize, usize)>,
+    /// Kept junction index from `h0` on -> its index after the demotion.
+    kept_at: HashMap<usize, usize>,
+    /// Each new group's stations, ascending.
+    members: Vec<Vec<usize>>,
+    /// Demoted junction index -> (new group, local index).
+    at: HashMap<usize, (usize, usize)>,
+}
+
+impl Regrouping {
+    /// The demoted coordinates of update `d` and their groups: the stations
+    /// of one promoted group, and those of one row, are tied together.
+    fn new(params: &ParameterSet, d: &Demotion<'_>) -> Self {
         let mut demoted: HashMap<usize, (usize, usize)> = HashMap::new();
         let mut kept_at: HashMap<usize, usize> = HashMap::new();
         // Demoted stations in junction order.
         let mut order: Vec<usize> = Vec::new();
-        let mut next = h0;
-        for (t, (&g, &k)) in global_tail.iter().zip(keep).enumerate() {
+        let mut next = d.h0;
+        for (t, (&g, &k)) in d.global_tail.iter().zip(d.keep).enumerate() {
             if k {
-                kept_at.insert(h0 + t, next);
+                kept_at.insert(d.h0 + t, next);
                 next += 1;
             } else {
                 let component = usize::from(matches!(
                     params.key(g),
                     ParamKey::Station(_, Component::Lon)
                 ));
-                demoted.insert(h0 + t, (g - component, component));
+                demoted.insert(d.h0 + t, (g - component, component));
                 if component == 0 {
                     order.push(g);
                 }
             }
         }
-        // Tie the demoted stations: those of one promoted group, and those
-        // of one row.
-        let mut parent: HashMap<usize, usize> = order.iter().map(|&s| (s, s)).collect();
-        fn root(parent: &mut HashMap<usize, usize>, mut s: usize) -> usize {
-            while parent[&s] != s {
-                let up = parent[&parent[&s]];
-                parent.insert(s, up);
-                s = up;
-            }
-            s
+        let mut ties = Ties::default();
+        for &s in &order {
+            ties.insert(s);
         }
-        let tie = |parent: &mut HashMap<usize, usize>, a: usize, b: usize| {
-            let (ra, rb) = (root(parent, a), root(parent, b));
-            if ra != rb {
-                parent.insert(ra.max(rb), ra.min(rb));
-            }
-        };
-        for (base, g) in promoted {
+        for (base, g) in d.promoted {
             let mut first = None;
             for (p, &lat) in g.stations.iter().enumerate() {
                 if demoted.contains_key(&(base + 2 * p)) {
                     match first {
                         None => first = Some(lat),
-                        Some(f) => tie(&mut parent, f, lat),
+                        Some(f) => ties.tie(f, lat),
                     }
                 }
             }
         }
-        for row in rows {
+        for row in d.rows {
             let mut first = None;
             for &(j, _) in &row.coefficients {
                 if let Some(&(lat, _)) = demoted.get(&j) {
                     match first {
                         None => first = Some(lat),
-                        Some(f) if f != lat => tie(&mut parent, f, lat),
+                        Some(f) if f != lat => ties.tie(f, lat),
                         Some(_) => {}
                     }
                 }
@@ -1145,7 +1236,7 @@ impl Blocks {
         let mut members: Vec<Vec<usize>> = Vec::new();
         let mut member_of: HashMap<usize, usize> = HashMap::new();
         for &s in &order {
-            let r = root(&mut parent, s);
+            let r = ties.root(s);
             let m = *member_of.entry(r).or_insert_with(|| {
                 members.push(Vec::new());
                 members.len() - 1
@@ -1159,19 +1250,26 @@ impl Blocks {
                 position.insert(lat, (m, p));
             }
         }
-        // Junction index -> (new group, local).
-        let at: HashMap<usize, (usize, usize)> = demoted
+        let at = demoted
             .iter()
             .map(|(&j, &(lat, c))| {
                 let (m, p) = position[&lat];
                 (j, (m, 2 * p + c))
             })
             .collect();
-        let mut acc: Vec<Accumulator> = members
-            .iter()
-            .map(|s| Accumulator::new(2 * s.len()))
-            .collect();
-        // The promoted groups' information and coupling.
+        Self {
+            demoted,
+            kept_at,
+            members,
+            at,
+        }
+    }
+
+    /// Adds the promoted groups' information and coupling to the new
+    /// groups' accumulators; a kept station's (the origin's) entries
+    /// become coupling.
+    fn add_promoted(&self, acc: &mut [Accumulator], promoted: &[(usize, Arc<Group>)]) {
+        let at = &self.at;
         for (base, g) in promoted {
             let k = g.k();
             let locs: Vec<Option<(usize, usize)>> =
@@ -1193,7 +1291,6 @@ impl Blocks {
                         }
                     }
                     None => {
-                        // Kept (the origin): the entries become coupling.
                         values.fill(0.0);
                         for (la, v) in locs.iter().zip(column) {
                             if let Some((_, la)) = la {
@@ -1214,12 +1311,17 @@ impl Blocks {
                 a_m.add_column(kc, &values);
             }
         }
-        // The rows'.
+    }
+
+    /// Adds the rows' information and coupling to the new groups'
+    /// accumulators: a row on one station entry by entry, the rows of a
+    /// group of several stations (whitened rows, dense over the group) as
+    /// one dense product per group.
+    fn add_rows(&self, acc: &mut [Accumulator], rows: &[ObservationRow]) -> Result<()> {
+        let at = &self.at;
         let mut a: Vec<f64> = Vec::new();
         let mut nonzero: Vec<usize> = Vec::new();
         let mut values: Vec<f64> = Vec::new();
-        // Rows of a group of several stations (whitened rows, dense over
-        // the group) go in as one dense product per group.
         let mut dense_rows: Vec<Vec<&ObservationRow>> = vec![Vec::new(); acc.len()];
         for row in rows {
             let Some(m) = row
@@ -1268,65 +1370,26 @@ impl Blocks {
                 a_m.add_rows(block, |j| at.get(&j).map(|l| l.1))?;
             }
         }
+        Ok(())
+    }
+
+    /// The new groups' conditionals from their accumulators, the coupling
+    /// columns renumbered past the demoted junctions.
+    fn conditionals(&self, params: &ParameterSet, acc: Vec<Accumulator>) -> Result<Vec<Group>> {
         let mut conditionals = Vec::with_capacity(acc.len());
-        for (stations, a_m) in members.into_iter().zip(acc) {
+        for (stations, a_m) in self.members.iter().zip(acc) {
             let cols = a_m
                 .cols
                 .iter()
-                .map(|j| kept_at.get(j).copied().unwrap_or(*j))
+                .map(|j| self.kept_at.get(j).copied().unwrap_or(*j))
                 .collect();
             let first = stations[0];
-            let c = Group::new(stations, a_m.info, cols, a_m.coupling, || {
+            let c = Group::new(stations.clone(), a_m.info, cols, a_m.coupling, || {
                 params.key(first).name()
             })?;
             conditionals.push(c);
         }
-        // Estimates: the demoted from the joint update, the untouched groups
-        // along their gains, the junctions as they are.
-        for (&j, &(lat, c)) in &demoted {
-            x[lat + c] = jn.x[j];
-        }
-        let d: Vec<f64> = (0..h0).map(|k| jn.x[k] - before[k]).collect();
-        let replaced: HashSet<usize> = promoted.iter().map(|(_, g)| g.key()).collect();
-        for (key, g) in &self.groups {
-            if replaced.contains(key) {
-                continue;
-            }
-            let k = g.k();
-            for a in 0..k {
-                let mut s = 0.0;
-                for (c, &kc) in g.cols.iter().enumerate() {
-                    s += g.gain[c * k + a] * d[kc];
-                }
-                x[g.global(a)] -= s;
-            }
-        }
-        self.junctions.retain_tail(h0, keep);
-        self.global_of.truncate(h0);
-        self.place.resize(params.len(), Place::Junction(usize::MAX));
-        for (t, (&g, &k)) in global_tail.iter().zip(keep).enumerate() {
-            if k {
-                self.place[g] = Place::Junction(kept_at[&(h0 + t)]);
-                self.global_of.push(g);
-            }
-        }
-        for (p, &g) in self.global_of.iter().enumerate() {
-            x[g] = self.junctions.x[p];
-        }
-        for key in &replaced {
-            self.groups.remove(key);
-        }
-        for c in conditionals {
-            let key = c.key();
-            for a in 0..c.k() {
-                self.place[c.global(a)] = Place::Inner {
-                    group: key,
-                    local: a,
-                };
-            }
-            self.groups.insert(key, Arc::new(c));
-        }
-        Ok(())
+        Ok(conditionals)
     }
 }
 
@@ -1843,12 +1906,14 @@ impl BlockedSolution {
         b.settle(
             params,
             x,
-            h0,
-            &before,
-            &global_tail,
-            &keep,
-            &rows,
-            &promoted,
+            &Demotion {
+                h0,
+                before: &before,
+                global_tail: &global_tail,
+                keep: &keep,
+                rows: &rows,
+                promoted: &promoted,
+            },
         )?;
         self.vtpv += update.innovation.vtpv;
         self.n1 += update.observations;
@@ -1920,7 +1985,18 @@ impl BlockedSolution {
             }
             _ => (Vec::new(), Vec::new(), Vec::new()),
         };
-        b.settle(params, x, h0, &before, &tail, &keep, &rows, &promoted)?;
+        b.settle(
+            params,
+            x,
+            &Demotion {
+                h0,
+                before: &before,
+                global_tail: &tail,
+                keep: &keep,
+                rows: &rows,
+                promoted: &promoted,
+            },
+        )?;
         self.vtpv += absorbed.vtpv;
         self.n2 += 2;
         Ok(absorbed)

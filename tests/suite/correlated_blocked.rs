@@ -286,7 +286,10 @@ fn manitoba_like_with_correlation_blocked_equals_dense() {
             close(b.mdb_lon_m, d.mdb_lon_m, 1e-6, "mdb_lon_m");
         }
     }
-    let (qb, qd) = (isnet::analysis::views::quality(&net), isnet::analysis::views::quality(&dense));
+    let (qb, qd) = (
+        isnet::analysis::views::quality(&net),
+        isnet::analysis::views::quality(&dense),
+    );
     let (mb, md) = (qb.max_abs_w.unwrap(), qd.max_abs_w.unwrap());
     assert!((mb.value - md.value).abs() <= 1e-6 * md.value.max(1.0));
     // The crossings are junctions now, on top of the diagonal model's five
