@@ -140,7 +140,7 @@ struct Group {
 }
 
 /// The not-positive-definite error of a group's information.
-fn not_positive_definite(name: String) -> AdjustmentError {
+fn not_positive_definite(name: &str) -> AdjustmentError {
     AdjustmentError::NotPositiveDefinite {
         context: format!("conditional information of `{name}`"),
     }
@@ -166,7 +166,7 @@ impl Group {
             let (i00, i10, i01, i11) = (info[0], info[1], info[2], info[3]);
             let det = i00 * i11 - i01 * i10;
             if !(det.is_finite() && det > 0.0 && i00 > 0.0) {
-                return Err(not_positive_definite(name()));
+                return Err(not_positive_definite(&name()));
             }
             let c = [[i11 / det, -i01 / det], [-i10 / det, i00 / det]];
             let gain = coupling
@@ -183,7 +183,7 @@ impl Group {
             let n = MatRef::from_column_major_slice(&info, k, k);
             let llt = n
                 .llt(Side::Lower)
-                .map_err(|_| not_positive_definite(name()))?;
+                .map_err(|_| not_positive_definite(&name()))?;
             let inv = llt.inverse();
             let mut cof = vec![0.0; k * k];
             for b in 0..k {
@@ -976,7 +976,7 @@ impl Blocks {
             }
         }
         for ((g, (key, positions)), off) in groups.into_iter().zip(splits).zip(offsets) {
-            self.split_off(g, *key, positions, n + off, params, undo)?;
+            self.split_off(&g, *key, positions, n + off, params, undo)?;
         }
         Ok(())
     }
@@ -988,7 +988,7 @@ impl Blocks {
     /// information entries between the two parts.
     fn split_off(
         &mut self,
-        g: Arc<Group>,
+        g: &Arc<Group>,
         key: usize,
         positions: &[usize],
         base: usize,
@@ -996,7 +996,7 @@ impl Blocks {
         undo: &mut Undo,
     ) -> Result<()> {
         self.groups.remove(&key);
-        undo.removed.push((key, Arc::clone(&g)));
+        undo.removed.push((key, Arc::clone(g)));
         for (t, &p) in positions.iter().enumerate() {
             let lat = g.stations[p];
             for c in 0..2 {

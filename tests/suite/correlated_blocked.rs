@@ -162,22 +162,43 @@ fn assert_snapshot_round_trip(s: &Solution) {
     }
 }
 
+/// One random case of the property test below.
+#[derive(Clone, Copy)]
+struct Case<'a> {
+    /// The simulator's seed.
+    seed: u64,
+    /// North-south and east-west routes, and stations between crossings.
+    grid: (usize, usize, usize),
+    /// Whether each route is run back too.
+    reverse: bool,
+    /// The correlation time, minutes.
+    tau: f64,
+    /// Every how many stations a constraint is.
+    constraint_every: usize,
+    /// The order the traverses are entered in.
+    shuffle: &'a [u32],
+    /// Which constraints come after the traverses.
+    late: &'a [bool],
+    /// Which traverses are removed at the end.
+    deletes: &'a [usize],
+}
+
 /// A random survey of `shape` entered in the order it gives, held to the
 /// converged dense batch after every change (DESIGN.md 5a), then the
 /// traverses `deletes` picks removed, held after each; then the blocked
 /// batch and the re-solve against the dense batch (0.01 mm), and the
 /// blocked sequential solution against the dense sequential one.
-#[allow(clippy::too_many_arguments)]
-fn check(
-    seed: u64,
-    (ns, ew, between): (usize, usize, usize),
-    reverse: bool,
-    tau: f64,
-    constraint_every: usize,
-    shuffle: &[u32],
-    late: &[bool],
-    deletes: &[usize],
-) {
+fn check(case: &Case<'_>) {
+    let Case {
+        seed,
+        grid: (ns, ew, between),
+        reverse,
+        tau,
+        constraint_every,
+        shuffle,
+        late,
+        deletes,
+    } = *case;
     let plan = SurveyPlan {
         ns_routes: ns,
         ew_routes: ew,
@@ -354,7 +375,7 @@ proptest! {
         late in prop::collection::vec(any::<bool>(), 1..5),
         deletes in prop::collection::vec(0usize..24, 0..3),
     ) {
-        check(seed, grid, reverse, tau, constraint_every, &shuffle, &late, &deletes);
+        check(&Case { seed, grid, reverse, tau, constraint_every, shuffle: &shuffle, late: &late, deletes: &deletes });
     }
 }
 
@@ -466,9 +487,10 @@ fn peak_rss_mib() -> f64 {
 #[test]
 #[ignore = "a measurement that prints, run by hand"]
 fn measure_per_post_cost() {
-    use std::time::Instant;
     let sizes = std::env::var("ISNET_MEASURE_SIZES").unwrap_or_else(|_| "5k".into());
     let tau: f64 = std::env::var("ISNET_MEASURE_TAU").map_or(30.0, |t| t.parse().unwrap());
+    let models =
+        std::env::var("ISNET_MEASURE_MODELS").unwrap_or_else(|_| "diagonal,correlated".into());
     println!(
         "| survey | model | engine | u | u_J | write p50 / last-10 (ms) | engine alone last-10 (ms) | every row / Q g (ms) | blocked batch (ms) | SuperLU factor + solve (ms) | peak RSS after ingest / after all (MiB) |"
     );
@@ -481,8 +503,6 @@ fn measure_per_post_cost() {
             "20k" => (50, 40, 2),
             other => panic!("unknown size {other}"),
         };
-        let models =
-            std::env::var("ISNET_MEASURE_MODELS").unwrap_or_else(|_| "diagonal,correlated".into());
         for correlated in models.split(',').map(|m| m == "correlated") {
             let mut plan = SurveyPlan {
                 ns_routes: ns,
@@ -503,133 +523,33 @@ fn measure_per_post_cost() {
             } else {
                 &[Engine::Blocked]
             };
+            let label = if correlated { "correlated" } else { "diagonal" };
             for &engine in engines {
-                let mut net = Network::with_engine(&ds.network, ds.config.model, engine).unwrap();
-                for c in &ds.control {
-                    net.put_control(&c.station, &c.body()).unwrap();
-                }
-                let mut write = Vec::new();
-                let mut alone = Vec::new();
-                let n = ds.traverses.len();
-                for (k, t) in ds.traverses.iter().enumerate() {
-                    if k + 10 >= n {
-                        // The engine's update alone, on a copy.
-                        let traverse =
-                            isnet::core::model::Traverse::from_input(t, |_| false).unwrap();
-                        let mut copy = net.solution().clone();
-                        let start = Instant::now();
-                        copy.add_traverse(net.model(), &traverse).unwrap();
-                        alone.push(start.elapsed().as_secs_f64() * 1e3);
-                    }
-                    let start = Instant::now();
-                    net.add_traverse(t).unwrap();
-                    write.push(start.elapsed().as_secs_f64() * 1e3);
-                }
+                let (net, write, alone) = ingest_timed(&ds, engine);
                 let rss_ingest = peak_rss_mib();
                 let s = net.solution();
-                let (u, u_j) = (s.parameter_count(), s.junction_count());
+                let parts = if engine == Engine::Blocked {
+                    blocked_parts(&net, &format!("{size}, {label}"), &mut notes)
+                } else {
+                    Parts::default()
+                };
                 let mut sorted = write.clone();
                 sorted.sort_by(f64::total_cmp);
-                let (mut batch_ms, mut superlu_ms) = ("-".to_string(), "-".to_string());
-                let mut steps = "-".to_string();
-                if engine == Engine::Blocked {
-                    let items = net.observed_items();
-                    // What a relinearization step is made of: every row
-                    // (whitened), and one product Q g.
-                    let time3 = |f: &dyn Fn()| {
-                        let mut t: Vec<f64> = (0..3)
-                            .map(|_| {
-                                let start = Instant::now();
-                                f();
-                                start.elapsed().as_secs_f64() * 1e3
-                            })
-                            .collect();
-                        t.sort_by(f64::total_cmp);
-                        t[1]
-                    };
-                    let rows_ms = time3(&|| {
-                        isnet::core::factors::all_rows(net.model(), &items, s.params(), |i| {
-                            s.value(i)
-                        })
-                        .unwrap();
-                    });
-                    let g: Vec<f64> = (0..u).map(|i| (i as f64).cos()).collect();
-                    let qg_ms = time3(&|| {
-                        s.cofactor_product(&g);
-                    });
-                    steps = format!("{rows_ms:.1} / {qg_ms:.1}");
-                    // What a traverse's correlated residual tests read: the
-                    // cofactors of its parameters, one by one or as a block.
-                    let last = net.traverses().last().unwrap();
-                    let raw = isnet::core::observation::traverse_rows(
-                        net.model(),
-                        last,
-                        s.params(),
-                        |i| s.value(i),
-                    );
-                    let mut idx: Vec<usize> = raw
-                        .iter()
-                        .flat_map(|r| r.coefficients.iter().map(|c| c.0))
-                        .collect();
-                    idx.sort_unstable();
-                    idx.dedup();
-                    let one_by_one = time3(&|| {
-                        faer::Mat::from_fn(idx.len(), idx.len(), |a, b| s.cofactor(idx[a], idx[b]));
-                    });
-                    let block = time3(&|| {
-                        s.cofactor_block(&idx);
-                    });
-                    notes.push(format!(
-                        "{size}, {}: Q of the {} parameters of traverse {}: {one_by_one:.1} ms entry by entry, {block:.1} ms as a block",
-                        if correlated { "correlated" } else { "diagonal" },
-                        idx.len(),
-                        last.id
-                    ));
-                    // The rest of a served write: the quality summary, the
-                    // largest station sigma of the history entry (every
-                    // station's 2 x 2 block), and the copy of the state.
-                    let quality = time3(&|| {
-                        isnet::analysis::views::quality(&net);
-                    });
-                    let stations = time3(&|| {
-                        for id in s.params().stations() {
-                            s.station_cofactor(s.params().station(id).unwrap());
-                        }
-                    });
-                    let clone = time3(&|| {
-                        drop(net.clone());
-                    });
-                    notes.push(format!(
-                        "{size}, {}: quality summary {quality:.1} ms, every station's cofactor block {stations:.1} ms, clone + drop of the network {clone:.1} ms",
-                        if correlated { "correlated" } else { "diagonal" },
-                    ));
-                    let start = Instant::now();
-                    let (converged, _) =
-                        isnet::core::batch::adjust_blocked(net.model(), &items, Some(s)).unwrap();
-                    batch_ms = format!("{:.0}", start.elapsed().as_secs_f64() * 1e3);
-                    if let Ok(py) = std::env::var("ISNET_BENCH_PYTHON") {
-                        let dir = tempfile::tempdir().unwrap();
-                        export_normal(dir.path(), net.model(), &items, &converged);
-                        match peers::run(std::path::Path::new(&py), dir.path(), u) {
-                            Ok(p) => {
-                                if let Some(b) = p.best_superlu() {
-                                    superlu_ms = format!("{:.1}", b.total_ms);
-                                }
-                            }
-                            Err(e) => superlu_ms = format!("not run: {e}"),
-                        }
-                    }
-                }
                 println!(
-                    "| {size}: {ns} x {ew}, {between} between | {} | {engine:?} | {u} | {u_j} | {:.1} / {:.1} | {:.1} | {steps} | {batch_ms} | {superlu_ms} | {rss_ingest:.0} / {:.0} |",
+                    "| {size}: {ns} x {ew}, {between} between | {} | {engine:?} | {} | {} | {:.1} / {:.1} | {:.1} | {} | {} | {} | {rss_ingest:.0} / {:.0} |",
                     if correlated {
                         format!("tau {tau} min")
                     } else {
                         "diagonal".into()
                     },
+                    s.parameter_count(),
+                    s.junction_count(),
                     sorted[sorted.len() / 2],
                     last10_median(&write),
                     last10_median(&alone),
+                    parts.steps,
+                    parts.batch_ms,
+                    parts.superlu_ms,
                     peak_rss_mib(),
                 );
             }
@@ -637,5 +557,138 @@ fn measure_per_post_cost() {
     }
     for note in notes {
         println!("{note}");
+    }
+}
+
+/// The network of `ds` on `engine`, with the time of every write and, for
+/// the last ten, of the engine's update alone (on a copy), in ms.
+fn ingest_timed(ds: &Dataset, engine: Engine) -> (Network, Vec<f64>, Vec<f64>) {
+    use std::time::Instant;
+    let mut net = Network::with_engine(&ds.network, ds.config.model, engine).unwrap();
+    for c in &ds.control {
+        net.put_control(&c.station, &c.body()).unwrap();
+    }
+    let mut write = Vec::new();
+    let mut alone = Vec::new();
+    let n = ds.traverses.len();
+    for (k, t) in ds.traverses.iter().enumerate() {
+        if k + 10 >= n {
+            let traverse = isnet::core::model::Traverse::from_input(t, |_| false).unwrap();
+            let mut copy = net.solution().clone();
+            let start = Instant::now();
+            copy.add_traverse(net.model(), &traverse).unwrap();
+            alone.push(start.elapsed().as_secs_f64() * 1e3);
+        }
+        let start = Instant::now();
+        net.add_traverse(t).unwrap();
+        write.push(start.elapsed().as_secs_f64() * 1e3);
+    }
+    (net, write, alone)
+}
+
+/// The measured parts of a blocked network's write, as printed ("-" when
+/// not measured).
+struct Parts {
+    /// Every row / one product `Q g`, ms.
+    steps: String,
+    /// The blocked batch, ms.
+    batch_ms: String,
+    /// SciPy SuperLU's factor and solve of the same normal matrix, ms.
+    superlu_ms: String,
+}
+
+impl Default for Parts {
+    fn default() -> Self {
+        Self {
+            steps: "-".into(),
+            batch_ms: "-".into(),
+            superlu_ms: "-".into(),
+        }
+    }
+}
+
+/// The median of three runs of `f`, ms.
+fn time3(f: &dyn Fn()) -> f64 {
+    let mut t: Vec<f64> = (0..3)
+        .map(|_| {
+            let start = std::time::Instant::now();
+            f();
+            start.elapsed().as_secs_f64() * 1e3
+        })
+        .collect();
+    t.sort_by(f64::total_cmp);
+    t[1]
+}
+
+/// What a blocked network's write is made of: a relinearization step's
+/// parts (every row, whitened, and one product `Q g`), the cofactors a
+/// traverse's correlated residual tests read (one by one or as a block),
+/// the quality summary, every station's cofactor block, the copy of the
+/// state (as `notes`), the blocked batch and SuperLU of its normal matrix.
+fn blocked_parts(net: &Network, label: &str, notes: &mut Vec<String>) -> Parts {
+    let s = net.solution();
+    let u = s.parameter_count();
+    let items = net.observed_items();
+    let rows_ms = time3(&|| {
+        isnet::core::factors::all_rows(net.model(), &items, s.params(), |i| s.value(i)).unwrap();
+    });
+    let g: Vec<f64> = (0..u).map(|i| (i as f64).cos()).collect();
+    let qg_ms = time3(&|| {
+        s.cofactor_product(&g);
+    });
+    let last = net.traverses().last().unwrap();
+    let raw =
+        isnet::core::observation::traverse_rows(net.model(), last, s.params(), |i| s.value(i));
+    let mut idx: Vec<usize> = raw
+        .iter()
+        .flat_map(|r| r.coefficients.iter().map(|c| c.0))
+        .collect();
+    idx.sort_unstable();
+    idx.dedup();
+    let one_by_one = time3(&|| {
+        faer::Mat::from_fn(idx.len(), idx.len(), |a, b| s.cofactor(idx[a], idx[b]));
+    });
+    let block = time3(&|| {
+        s.cofactor_block(&idx);
+    });
+    notes.push(format!(
+        "{label}: Q of the {} parameters of traverse {}: {one_by_one:.1} ms entry by entry, {block:.1} ms as a block",
+        idx.len(),
+        last.id
+    ));
+    let quality = time3(&|| {
+        isnet::analysis::views::quality(net);
+    });
+    let stations = time3(&|| {
+        for id in s.params().stations() {
+            s.station_cofactor(s.params().station(id).unwrap());
+        }
+    });
+    let clone = time3(&|| {
+        drop(net.clone());
+    });
+    notes.push(format!(
+        "{label}: quality summary {quality:.1} ms, every station's cofactor block {stations:.1} ms, clone + drop of the network {clone:.1} ms",
+    ));
+    let start = std::time::Instant::now();
+    let (converged, _) = isnet::core::batch::adjust_blocked(net.model(), &items, Some(s)).unwrap();
+    let batch_ms = format!("{:.0}", start.elapsed().as_secs_f64() * 1e3);
+    let mut superlu_ms = "-".to_string();
+    if let Ok(py) = std::env::var("ISNET_BENCH_PYTHON") {
+        let dir = tempfile::tempdir().unwrap();
+        export_normal(dir.path(), net.model(), &items, &converged);
+        match peers::run(std::path::Path::new(&py), dir.path(), u) {
+            Ok(p) => {
+                if let Some(b) = p.best_superlu() {
+                    superlu_ms = format!("{:.1}", b.total_ms);
+                }
+            }
+            Err(e) => superlu_ms = format!("not run: {e}"),
+        }
+    }
+    Parts {
+        steps: format!("{rows_ms:.1} / {qg_ms:.1}"),
+        batch_ms,
+        superlu_ms,
     }
 }
