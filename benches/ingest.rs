@@ -56,7 +56,6 @@ use isnet::core::model::{ControlRole, Traverse};
 use isnet::core::solution::{Engine, Solution};
 use isnet::network::Network;
 use isnet::offline::dataset::Dataset;
-use isnet::offline::simulate::{SurveyPlan, simulate};
 use isnet::service::served::ServedNetwork;
 use isnet::service::store::{JournalEntry, Store};
 use std::sync::Arc;
@@ -670,30 +669,6 @@ fn print_table_header() {
     );
 }
 
-/// The simulated survey of a size (`500` to `100k`) and its table label.
-fn survey(size: &str, tau_minutes: Option<f64>) -> (String, Dataset) {
-    let (ns, ew, between) = match size {
-        "500" => (8, 6, 1),
-        "2k" => (14, 12, 2),
-        "5k" => (25, 20, 2),
-        "20k" => (50, 40, 2),
-        "50k" => (78, 62, 2),
-        "100k" => (110, 88, 2),
-        other => panic!("unknown size {other}"),
-    };
-    let mut plan = SurveyPlan {
-        ns_routes: ns,
-        ew_routes: ew,
-        between,
-        lat_range: (49.0, 50.0),
-        lon_range: (-100.0, -97.0),
-        ..SurveyPlan::default()
-    };
-    plan.model.correlation.tau_minutes = tau_minutes;
-    let (ds, _) = simulate(&plan);
-    (format!("{size}: {ns} x {ew} routes, {between} between"), ds)
-}
-
 /// The items of a batch adjustment of `net`: its constraints, then the
 /// traverses.
 fn batch_items<'a>(net: &'a Network, traverses: &'a [Traverse]) -> Vec<Observed<'a>> {
@@ -879,7 +854,7 @@ fn print_row(label: &str, run: &EngineRun, h: Option<&Http>, peer: &PeerTimes) {
 /// when the peers run in `python`), the write path, the peers; prints its
 /// row.
 fn measure(size: &str, options: &Options, python: Option<&std::path::Path>, report: &mut Report) {
-    let (label, ds) = survey(size, options.tau_minutes);
+    let (label, ds) = common::area_survey(size, options.tau_minutes);
     let (run, net, traverses, converged) = engines(&ds);
     let u = run.u;
     let h = options.with_http.then(|| http(&ds, false));

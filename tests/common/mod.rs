@@ -15,6 +15,7 @@ use isnet::core::solution::{Engine, Solution};
 use isnet::http::Settings;
 use isnet::network::Network;
 use isnet::offline::dataset::Dataset;
+use isnet::offline::simulate::{SurveyPlan, simulate};
 use serde_json::Value;
 use std::net::SocketAddr;
 use std::path::Path;
@@ -529,4 +530,29 @@ pub fn property_config(cases: u32) -> proptest::test_runner::Config {
         )),
         ..proptest::test_runner::Config::default()
     }
+}
+
+/// The simulated area survey of a size (`500` to `100k`, about that many
+/// parameters) that the benchmark and the measurements run, and its label.
+pub fn area_survey(size: &str, tau_minutes: Option<f64>) -> (String, Dataset) {
+    let (ns, ew, between) = match size {
+        "500" => (8, 6, 1),
+        "2k" => (14, 12, 2),
+        "5k" => (25, 20, 2),
+        "20k" => (50, 40, 2),
+        "50k" => (78, 62, 2),
+        "100k" => (110, 88, 2),
+        other => panic!("unknown size {other}"),
+    };
+    let mut plan = SurveyPlan {
+        ns_routes: ns,
+        ew_routes: ew,
+        between,
+        lat_range: (49.0, 50.0),
+        lon_range: (-100.0, -97.0),
+        ..SurveyPlan::default()
+    };
+    plan.model.correlation.tau_minutes = tau_minutes;
+    let (ds, _) = simulate(&plan);
+    (format!("{size}: {ns} x {ew} routes, {between} between"), ds)
 }

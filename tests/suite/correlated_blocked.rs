@@ -497,28 +497,9 @@ fn measure_per_post_cost() {
     println!("|---|---|---|---:|---:|---|---:|---|---:|---:|---|");
     let mut notes: Vec<String> = Vec::new();
     for size in sizes.split(',') {
-        let (ns, ew, between) = match size {
-            "2k" => (14, 12, 2),
-            "5k" => (25, 20, 2),
-            "20k" => (50, 40, 2),
-            other => panic!("unknown size {other}"),
-        };
         for correlated in models.split(',').map(|m| m == "correlated") {
-            let mut plan = SurveyPlan {
-                ns_routes: ns,
-                ew_routes: ew,
-                between,
-                lat_range: (49.0, 50.0),
-                lon_range: (-100.0, -97.0),
-                ..SurveyPlan::default()
-            };
-            if correlated {
-                plan.model.correlation = Correlation {
-                    tau_minutes: Some(tau),
-                };
-            }
-            let (ds, _) = simulate(&plan);
-            let engines: &[Engine] = if ns * ew <= 500 && correlated {
+            let (survey, ds) = common::area_survey(size, correlated.then_some(tau));
+            let engines: &[Engine] = if ds.traverses.len() <= 100 && correlated {
                 &[Engine::Blocked, Engine::Dense]
             } else {
                 &[Engine::Blocked]
@@ -536,7 +517,7 @@ fn measure_per_post_cost() {
                 let mut sorted = write.clone();
                 sorted.sort_by(f64::total_cmp);
                 println!(
-                    "| {size}: {ns} x {ew}, {between} between | {} | {engine:?} | {} | {} | {:.1} / {:.1} | {:.1} | {} | {} | {} | {rss_ingest:.0} / {:.0} |",
+                    "| {survey} | {} | {engine:?} | {} | {} | {:.1} / {:.1} | {:.1} | {} | {} | {} | {rss_ingest:.0} / {:.0} |",
                     if correlated {
                         format!("tau {tau} min")
                     } else {
