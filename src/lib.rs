@@ -17,8 +17,9 @@
 //! through others (`tests/suite/architecture.rs` reads the imports from
 //! the source and holds both; `docs/architecture.md` draws them).
 //!
-//! - [`core`]: the numerical core. The model, the unknowns, the
-//!   observation equations and the correlated model; the solution in its
+//! - [`core`]: the numerical core. The stochastic model, the survey's
+//!   traverses and control points, the unknowns, the observation equations
+//!   and the correlated model; the solution in its
 //!   dense and blocked forms, their sequential (Uotila) updates, the one
 //!   Gauss-Newton batch over both, the relinearization; the statistics and
 //!   the binary codec the engine types encode themselves with. No async

@@ -14,12 +14,13 @@ use crate::core::batch;
 use crate::core::dense::{LocalLinearization, TraverseUpdate};
 use crate::core::error::{AdjustmentError, Result};
 use crate::core::factors::Observed;
-use crate::core::model::{
-    ControlInput, ControlPoint, ControlRole, ModelConfig, Traverse, TraverseInput,
-};
 use crate::core::relinearization::{DEFAULT_TOLERANCE_M, Relinearization};
 use crate::core::solution::{AUTO_BLOCKED_FROM, Engine, Solution};
 use crate::core::stats::Innovation;
+use crate::core::{
+    model::ModelConfig,
+    survey::{ControlInput, ControlPoint, ControlRole, Traverse, TraverseInput},
+};
 use chrono::{DateTime, Utc};
 use std::collections::{BTreeMap, HashMap};
 use std::sync::Arc;

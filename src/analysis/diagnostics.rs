@@ -11,7 +11,7 @@
 //!   that do not run control to control are not smoothable.
 
 use crate::core::geodesy::metres_per_arcsec;
-use crate::core::model::ControlRole;
+use crate::core::survey::ControlRole;
 use crate::network::Network;
 use nalgebra::{Matrix4, Vector4};
 use serde::{Deserialize, Serialize};

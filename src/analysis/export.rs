@@ -16,7 +16,10 @@
 
 use crate::analysis::views::{self, StationView};
 use crate::core::geodesy::metres_per_arcsec;
-use crate::core::model::{ControlRole, Direction, Origin};
+use crate::core::{
+    model::{Direction, Origin},
+    survey::ControlRole,
+};
 use crate::network::Network;
 use geojson::{Feature, FeatureCollection, Geometry, JsonObject, Position};
 use serde::{Deserialize, Serialize};

@@ -14,8 +14,8 @@
 use crate::analysis::views;
 use crate::core::error::AdjustmentError;
 use crate::core::geodesy::ErrorEllipse;
-use crate::core::model::{Traverse, TraverseInput};
 use crate::core::params::Component;
+use crate::core::survey::{Traverse, TraverseInput};
 use crate::network::Network;
 use serde::{Deserialize, Serialize};
 use std::collections::HashMap;

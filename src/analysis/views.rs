@@ -8,10 +8,13 @@
 
 use crate::core::correlation;
 use crate::core::geodesy::{ErrorEllipse, metres_per_arcsec};
-use crate::core::model::{ControlRole, Direction, ModelConfig, Origin, Traverse};
 use crate::core::observation::{ObservationRow, traverse_rows};
 use crate::core::params::{Component, PPM, ParamKey, SystemParameter};
 use crate::core::solution::Solution;
+use crate::core::{
+    model::{Direction, ModelConfig, Origin},
+    survey::{ControlRole, Traverse},
+};
 use crate::network::{Arrival, Network};
 
 use crate::core::stats::{

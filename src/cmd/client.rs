@@ -4,7 +4,7 @@
 //! an existing network, or to a new one with the paper's model. Re-running after an interruption skips
 //! what the server already has (identical re-posts answer 200).
 
-use crate::core::model::TraverseInput;
+use crate::core::survey::TraverseInput;
 use crate::offline::csv_in::SurveyTraverse;
 use crate::offline::dataset::Dataset;
 use crate::service::journal::TraverseAccepted;

@@ -4,8 +4,8 @@
 
 use super::{Failure, in_file, read_dataset, read_json};
 use crate::analysis::planning::{Plan, PlanInput, plan};
-use crate::core::model::Traverse;
 use crate::core::solution::Engine;
+use crate::core::survey::Traverse;
 use crate::network::Network;
 use crate::offline::dataset::Dataset;
 use std::path::PathBuf;

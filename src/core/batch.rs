@@ -71,7 +71,7 @@ pub struct BatchReport {
 /// ```
 /// use isnet::core::batch::adjust;
 /// use isnet::core::factors::Observed;
-/// use isnet::core::model::{ModelConfig, Traverse, TraverseInput};
+/// use isnet::core::{model::ModelConfig, survey::{Traverse, TraverseInput}};
 /// let input: TraverseInput = serde_json::from_str(r#"{"id": "T1", "points": [
 ///   {"station": "A", "time": "1980-06-10T14:00:00Z", "lat": 49.0, "lon": -98.0},
 ///   {"station": "B", "time": "1980-06-10T14:30:00Z", "lat": 49.2, "lon": -98.0}]}"#).unwrap();
@@ -180,7 +180,7 @@ fn gauss_newton<N: NormalEquations>(
 /// ```
 /// use isnet::core::batch::{adjust, sparse_step};
 /// use isnet::core::factors::Observed;
-/// use isnet::core::model::{ModelConfig, Traverse, TraverseInput};
+/// use isnet::core::{model::ModelConfig, survey::{Traverse, TraverseInput}};
 /// let input: TraverseInput = serde_json::from_str(r#"{"id": "T1", "points": [
 ///   {"station": "A", "time": "1980-06-10T14:00:00Z", "lat": 49.0, "lon": -98.0},
 ///   {"station": "B", "time": "1980-06-10T14:30:00Z", "lat": 49.2, "lon": -98.0}]}"#).unwrap();

@@ -81,9 +81,12 @@ pub(crate) use normal::BlockedNormal;
 use crate::core::dense::{Absorbed, DenseSolution, TraverseUpdate};
 use crate::core::error::{AdjustmentError, Result};
 use crate::core::factors::{root_weight, weight};
-use crate::core::model::{ControlPoint, ModelConfig, Traverse};
 use crate::core::observation::{ObservationRow, constraint_rows};
 use crate::core::params::{Component, ParamKey, ParameterSet, SystemParameter};
+use crate::core::{
+    model::ModelConfig,
+    survey::{ControlPoint, Traverse},
+};
 use faer::linalg::matmul::matmul;
 use faer::linalg::matmul::triangular::{BlockStructure, matmul as tri_matmul};
 use faer::linalg::solvers::{DenseSolveCore, Solve};
@@ -2006,7 +2009,7 @@ impl BlockedSolution {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::core::model::TraverseInput;
+    use crate::core::survey::TraverseInput;
 
     /// A traverse `id` through `stations` (name, latitude, longitude), a
     /// point every 5 minutes from `hour`, each observation up to 1e-6

@@ -26,9 +26,12 @@
 //! `Q_vv = Sigma - A Q A'`.
 
 use crate::core::error::{AdjustmentError, Result};
-use crate::core::model::{CovarianceFactors, ModelConfig, Traverse};
 use crate::core::observation::{ObservationRow, traverse_rows};
 use crate::core::params::{Component, ParameterSet};
+use crate::core::{
+    model::ModelConfig,
+    survey::{CovarianceFactors, Traverse},
+};
 use faer::linalg::triangular_solve::{
     solve_lower_triangular_in_place, solve_upper_triangular_in_place,
 };
@@ -40,7 +43,7 @@ use std::sync::Arc;
 ///
 /// ```
 /// use isnet::core::correlation::covariance;
-/// use isnet::core::model::{ModelConfig, Traverse, TraverseInput};
+/// use isnet::core::{model::ModelConfig, survey::{Traverse, TraverseInput}};
 /// use isnet::core::params::Component;
 /// let input: TraverseInput = serde_json::from_str(r#"{"id": "T", "points": [
 ///   {"station": "A", "time": "1980-06-10T14:00:00Z", "lat": 49.0, "lon": -98.0},
@@ -301,7 +304,7 @@ pub fn block_test(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::core::model::TraverseInput;
+    use crate::core::survey::TraverseInput;
     use faer::linalg::solvers::Solve;
 
     fn traverse(points: usize) -> Traverse {

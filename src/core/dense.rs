@@ -45,11 +45,14 @@ mod codec;
 
 use crate::core::error::{AdjustmentError, Result};
 use crate::core::factors::{Estimate, NormalEquations, normal_entries, root_weight};
-use crate::core::model::{ControlPoint, ModelConfig, Traverse};
 use crate::core::observation::{
     ObservationRow, constraint_rows, system_prior_sigma, traverse_rows,
 };
 use crate::core::params::{ParameterSet, SystemParameter};
+use crate::core::{
+    model::ModelConfig,
+    survey::{ControlPoint, Traverse},
+};
 use faer::linalg::matmul::matmul;
 use faer::linalg::matmul::triangular::{BlockStructure, matmul as tri_matmul};
 use faer::linalg::solvers::{DenseSolveCore, Llt, Solve};

@@ -17,9 +17,12 @@
 
 use crate::core::correlation::weighted_traverse_rows;
 use crate::core::error::{AdjustmentError, Result};
-use crate::core::model::{ControlPoint, ModelConfig, Traverse};
 use crate::core::observation::{ObservationRow, constraint_rows, system_prior_rows, traverse_rows};
 use crate::core::params::ParameterSet;
+use crate::core::{
+    model::ModelConfig,
+    survey::{ControlPoint, Traverse},
+};
 use faer::Mat;
 
 /// Something an adjustment observes, in order of entry.

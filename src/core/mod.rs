@@ -9,8 +9,10 @@
 //! - [`error`]: the typed failures.
 //! - [`geodesy`]: GRS80 radii, metres per arcsecond, error ellipses.
 //! - [`params`]: the unknowns, their names and internal units.
-//! - [`model`]: model configuration, traverses and control points, their
-//!   wire shapes and validation; the weights of DESIGN.md section 3.
+//! - [`model`]: the stochastic model (configuration, validation, the
+//!   weights of DESIGN.md section 3).
+//! - [`survey`]: what is observed: traverses and control points, their
+//!   wire shapes and validation.
 //! - [`observation`]: the paper's observation equations, linearized into
 //!   rows.
 //! - [`correlation`]: the correlated model of DESIGN.md section 8: each
@@ -49,3 +51,4 @@ pub mod params;
 pub mod relinearization;
 pub mod solution;
 pub mod stats;
+pub mod survey;

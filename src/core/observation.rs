@@ -13,8 +13,11 @@
 //! Each row is sparse (at most seven coefficients) and carries its a priori
 //! sigma; whitening is left to the solver.
 
-use crate::core::model::{ControlPoint, ModelConfig, Traverse};
 use crate::core::params::{Component, PPM, ParameterSet, SystemParameter};
+use crate::core::{
+    model::ModelConfig,
+    survey::{ControlPoint, Traverse},
+};
 
 /// One linearized observation.
 #[derive(Debug, Clone, PartialEq)]
@@ -46,7 +49,7 @@ impl ObservationRow {
 /// system parameters must already be in `params`.
 ///
 /// ```
-/// use isnet::core::model::{ModelConfig, Traverse, TraverseInput};
+/// use isnet::core::{model::ModelConfig, survey::{Traverse, TraverseInput}};
 /// use isnet::core::params::ParameterSet;
 /// use isnet::core::observation::traverse_rows;
 /// let input: TraverseInput = serde_json::from_str(r#"{"id": "T", "points": [

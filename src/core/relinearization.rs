@@ -108,7 +108,7 @@ impl Solution {
     /// ```
     /// use isnet::core::batch::adjust;
     /// use isnet::core::factors::Observed;
-    /// use isnet::core::model::{ModelConfig, Traverse, TraverseInput};
+    /// use isnet::core::{model::ModelConfig, survey::{Traverse, TraverseInput}};
     /// use isnet::core::solution::Solution;
     /// let input: TraverseInput = serde_json::from_str(r#"{"id": "T1", "points": [
     ///   {"station": "A", "time": "1980-06-10T14:00:00Z", "lat": 49.0, "lon": -98.0},

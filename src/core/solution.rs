@@ -25,8 +25,11 @@ mod codec;
 use crate::core::blocked::BlockedSolution;
 use crate::core::dense::{Absorbed, DenseSolution, TraverseUpdate};
 use crate::core::error::Result;
-use crate::core::model::{ControlPoint, ModelConfig, Traverse};
 use crate::core::params::ParameterSet;
+use crate::core::{
+    model::ModelConfig,
+    survey::{ControlPoint, Traverse},
+};
 use serde::{Deserialize, Serialize};
 
 /// Which form a network's solution keeps its cofactors in.
@@ -147,7 +150,7 @@ impl Solution {
     /// min: 163 parameters, 51.7 ms entry by entry, 0.6 ms as a block).
     ///
     /// ```
-    /// use isnet::core::model::{ModelConfig, Traverse, TraverseInput};
+    /// use isnet::core::{model::ModelConfig, survey::{Traverse, TraverseInput}};
     /// use isnet::core::solution::Solution;
     /// let input: TraverseInput = serde_json::from_str(r#"{"id": "T1", "points": [
     ///   {"station": "A", "time": "1980-06-10T14:00:00Z", "lat": 49.0, "lon": -98.0},
@@ -239,7 +242,7 @@ impl Solution {
     /// O(u^2) dense (from the lower triangle) and O(u_J^2 + u) blocked.
     ///
     /// ```
-    /// use isnet::core::model::{ModelConfig, Traverse, TraverseInput};
+    /// use isnet::core::{model::ModelConfig, survey::{Traverse, TraverseInput}};
     /// use isnet::core::solution::Solution;
     /// let input: TraverseInput = serde_json::from_str(r#"{"id": "T1", "points": [
     ///   {"station": "A", "time": "1980-06-10T14:00:00Z", "lat": 49.0, "lon": -98.0},
@@ -283,7 +286,7 @@ impl Solution {
     /// solution is unchanged.
     ///
     /// ```
-    /// use isnet::core::model::{ModelConfig, Traverse, TraverseInput};
+    /// use isnet::core::{model::ModelConfig, survey::{Traverse, TraverseInput}};
     /// use isnet::core::solution::Solution;
     /// let input: TraverseInput = serde_json::from_str(r#"{"id": "T1", "points": [
     ///   {"station": "A", "time": "1980-06-10T14:00:00Z", "lat": 49.0, "lon": -98.0},

@@ -1,7 +1,7 @@
 //! `PUT/GET/DELETE /v1/networks/{network}/control/{station}` and the list.
 
 use super::{ApiError, AppJson, AppPath, AppState, check_path_id, tagged};
-use crate::core::model::{ControlInput, ControlPoint};
+use crate::core::survey::{ControlInput, ControlPoint};
 use crate::network::Change;
 use crate::service::journal::JournalEntry;
 use axum::extract::State;

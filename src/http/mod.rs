@@ -20,11 +20,11 @@ pub mod export;
 pub mod metrics;
 pub mod networks;
 pub mod plan;
+pub mod results;
 pub mod server;
-pub mod solution;
 pub mod traverses;
 
-use crate::core::model::validate_id;
+use crate::core::survey::validate_id;
 use crate::service::journal::JournalEntry;
 use crate::service::served::ServedNetwork;
 use crate::service::store::{Store, StoreError};
@@ -578,7 +578,7 @@ pub fn app(state: AppState) -> Router {
         .merge(networks::router())
         .merge(control::router())
         .merge(traverses::router())
-        .merge(solution::router())
+        .merge(results::router())
         .merge(plan::router())
         .merge(export::router())
         .merge(contract::router())

@@ -7,7 +7,7 @@ use super::error::read_body;
 use super::{ApiError, AppJson, AppPath, AppState, etag, tagged};
 use crate::analysis::views;
 use crate::core::error::AdjustmentError;
-use crate::core::model::{Traverse, TraverseInput};
+use crate::core::survey::{Traverse, TraverseInput};
 use crate::offline::csv_in::{parse_direction, parse_origin, parse_points, point_index};
 use crate::service::journal::JournalEntry;
 use axum::extract::{FromRequest, Query, Request, State};

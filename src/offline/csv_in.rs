@@ -12,7 +12,10 @@
 //! values trimmed. Anything else that does not read fails with the line and
 //! column it is on; what reads goes to the same validation as JSON.
 
-use crate::core::model::{Direction, Origin, PointInput, TraverseInput};
+use crate::core::{
+    model::{Direction, Origin},
+    survey::{PointInput, TraverseInput},
+};
 use thiserror::Error;
 
 /// The columns of a single traverse.

@@ -7,7 +7,10 @@
 
 use crate::analysis::views::{self, CheckPoints, Quality, StationView, TraverseView};
 use crate::core::error::AdjustmentError;
-use crate::core::model::{ControlInput, ControlRole, ModelConfig, TraverseInput};
+use crate::core::{
+    model::ModelConfig,
+    survey::{ControlInput, ControlRole, TraverseInput},
+};
 use crate::network::{Network, SolveReport};
 use serde::{Deserialize, Serialize};
 use std::collections::HashSet;

@@ -9,7 +9,10 @@
 use crate::analysis::diagnostics::{baseline_positions, single_traverse_smoothing};
 use crate::analysis::views::{self, CheckPoints};
 use crate::core::geodesy::metres_per_arcsec;
-use crate::core::model::{ControlInput, ControlRole, Direction};
+use crate::core::{
+    model::Direction,
+    survey::{ControlInput, ControlRole},
+};
 use crate::network::Network;
 use crate::offline::dataset::{Dataset, DatasetError};
 use crate::offline::simulate::Truth;
@@ -75,7 +78,7 @@ impl Canvas {
     }
 
     /// The `points` attribute of a traverse's polyline.
-    fn path(&self, t: &crate::core::model::Traverse) -> String {
+    fn path(&self, t: &crate::core::survey::Traverse) -> String {
         let pts: Vec<String> = t
             .points
             .iter()
@@ -216,7 +219,7 @@ pub fn network_map(net: &Network) -> String {
 /// validated planned traverses.
 pub fn plan_map(
     net: &Network,
-    planned: &[crate::core::model::Traverse],
+    planned: &[crate::core::survey::Traverse],
     plan: &crate::analysis::planning::Plan,
 ) -> String {
     let before = views::stations(net);
@@ -702,7 +705,7 @@ impl SecondExperiment {
     /// One check point in each half, nearest the middle of its half, as the
     /// paper chose one update point in the north and one in the south; none
     /// with fewer than two check points in the solution.
-    fn choose(net: &Network) -> Vec<crate::core::model::ControlPoint> {
+    fn choose(net: &Network) -> Vec<crate::core::survey::ControlPoint> {
         let checks: Vec<_> = net
             .controls()
             .values()
@@ -727,7 +730,7 @@ impl SecondExperiment {
                 .iter()
                 .filter(|c| (c.lat >= mid_lat) == north)
                 .min_by(|a, b| {
-                    let d = |c: &crate::core::model::ControlPoint| {
+                    let d = |c: &crate::core::survey::ControlPoint| {
                         (c.lat - target_lat).abs() + (c.lon - mid_lon).abs()
                     };
                     d(a).total_cmp(&d(b))

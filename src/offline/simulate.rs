@@ -10,8 +10,11 @@
 //! injected; the truth is written separately from the data set.
 
 use crate::core::geodesy::metres_per_arcsec;
-use crate::core::model::{ControlRole, Direction, ModelConfig, Origin, PointInput, TraverseInput};
 use crate::core::params::Component;
+use crate::core::{
+    model::{Direction, ModelConfig, Origin},
+    survey::{ControlRole, PointInput, TraverseInput},
+};
 use crate::offline::dataset::{ControlRecord, Dataset, DatasetConfig};
 use chrono::{DateTime, Duration, Utc};
 use rand::{Rng, SeedableRng};
@@ -719,7 +722,7 @@ mod tests {
     fn observations_follow_the_weight_model_and_times_increase() {
         let (data, _) = simulate(&SurveyPlan::default());
         for t in &data.traverses {
-            let tr = crate::core::model::Traverse::from_input(t, |_| false).unwrap();
+            let tr = crate::core::survey::Traverse::from_input(t, |_| false).unwrap();
             assert!(
                 tr.points
                     .windows(2)

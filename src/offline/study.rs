@@ -130,7 +130,7 @@ pub fn point_spacing_minutes(plan: &SurveyPlan) -> f64 {
     let mut gaps: Vec<f64> = ds
         .traverses
         .iter()
-        .filter_map(|t| crate::core::model::Traverse::from_input(t, |_| false).ok())
+        .filter_map(|t| crate::core::survey::Traverse::from_input(t, |_| false).ok())
         .flat_map(|t| {
             t.points
                 .windows(2)

@@ -19,8 +19,8 @@
 
 use crate::analysis::views::Quality;
 use crate::core::dense::LocalLinearization;
-use crate::core::model::{ControlInput, Traverse, TraverseInput};
 use crate::core::relinearization::Relinearization;
+use crate::core::survey::{ControlInput, Traverse, TraverseInput};
 use crate::network::{Arrival, TraverseRecord};
 use serde::{Deserialize, Serialize, Serializer};
 

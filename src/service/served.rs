@@ -12,8 +12,11 @@
 
 use crate::analysis::views;
 use crate::core::error::AdjustmentError;
-use crate::core::model::{ModelConfig, Traverse, TraverseInput};
 use crate::core::stats::Innovation;
+use crate::core::{
+    model::ModelConfig,
+    survey::{Traverse, TraverseInput},
+};
 use crate::network::{Change, Network, SolveReport, Solver};
 use crate::service::journal::{JournalEntry, JournalRow, TraverseAccepted};
 use rayon::prelude::*;

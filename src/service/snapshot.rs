@@ -38,9 +38,12 @@ use crate::core::codec::{
     CodecError, Decode, DecodeResult, Encode, Reader, Writer, decode_map, encode_map,
 };
 use crate::core::error::AdjustmentError;
-use crate::core::model::{ControlPoint, ControlRole, Direction, Origin, Traverse, TraversePoint};
 use crate::core::params::Component;
 use crate::core::stats::{GlobalTest, Innovation};
+use crate::core::{
+    model::{Direction, Origin},
+    survey::{ControlPoint, ControlRole, Traverse, TraversePoint},
+};
 use crate::network::Solver;
 use crate::service::served::{HistoryEntry, Posted, ServedNetwork};
 use crate::service::store::{Store, StoreError, StoredNetwork};
@@ -337,7 +340,7 @@ impl Decode for Traverse {
             direction: r.get()?,
             origin: r.get()?,
             points: r.get()?,
-            covariance_factors: crate::core::model::CovarianceCache::default(),
+            covariance_factors: crate::core::survey::CovarianceCache::default(),
         })
     }
 }
@@ -1129,7 +1132,7 @@ impl Backlog {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::core::model::Traverse;
+    use crate::core::survey::Traverse;
     use crate::offline::dataset::Dataset;
     use crate::service::store::{JournalEntry, JournalRow};
 

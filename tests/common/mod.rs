@@ -9,9 +9,9 @@
 #![allow(dead_code)]
 
 use isnet::core::geodesy::metres_per_arcsec;
-use isnet::core::model::ControlRole;
 use isnet::core::params::ParamKey;
 use isnet::core::solution::{Engine, Solution};
+use isnet::core::survey::ControlRole;
 use isnet::http::Settings;
 use isnet::network::Network;
 use isnet::offline::dataset::Dataset;

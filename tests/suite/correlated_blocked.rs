@@ -554,7 +554,7 @@ fn ingest_timed(ds: &Dataset, engine: Engine) -> (Network, Vec<f64>, Vec<f64>) {
     let n = ds.traverses.len();
     for (k, t) in ds.traverses.iter().enumerate() {
         if k + 10 >= n {
-            let traverse = isnet::core::model::Traverse::from_input(t, |_| false).unwrap();
+            let traverse = isnet::core::survey::Traverse::from_input(t, |_| false).unwrap();
             let mut copy = net.solution().clone();
             let start = Instant::now();
             copy.add_traverse(net.model(), &traverse).unwrap();

@@ -3,7 +3,7 @@
 //! and bad CSV answered 4xx with its line and column, changing nothing.
 
 use crate::common::TestApp;
-use isnet::core::model::TraverseInput;
+use isnet::core::survey::TraverseInput;
 use isnet::offline::dataset::Dataset;
 use serde_json::Value;
 

@@ -3,7 +3,10 @@
 
 use isnet::analysis::views;
 use isnet::core::error::AdjustmentError;
-use isnet::core::model::{ControlInput, ControlRole, ModelConfig, TraverseInput};
+use isnet::core::{
+    model::ModelConfig,
+    survey::{ControlInput, ControlRole, TraverseInput},
+};
 use isnet::network::Network;
 use isnet::offline::dataset::{Dataset, DatasetError};
 

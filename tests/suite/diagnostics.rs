@@ -4,8 +4,11 @@
 use isnet::analysis::diagnostics::{check_fit_points, single_traverse_smoothing};
 use isnet::analysis::views;
 use isnet::core::geodesy::metres_per_arcsec;
-use isnet::core::model::{ControlInput, ControlRole, ModelConfig, TraverseInput};
 use isnet::core::params::Component;
+use isnet::core::{
+    model::ModelConfig,
+    survey::{ControlInput, ControlRole, TraverseInput},
+};
 use isnet::network::Network;
 use isnet::offline::dataset::Dataset;
 use isnet::offline::simulate::{Blunder, SurveyPlan, simulate};

@@ -3,7 +3,7 @@
 //! equals a network that never had the removed item.
 
 use isnet::analysis::views;
-use isnet::core::model::{ControlRole, Origin};
+use isnet::core::{model::Origin, survey::ControlRole};
 use isnet::network::{Change, Network};
 use isnet::offline::dataset::Dataset;
 

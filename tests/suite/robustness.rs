@@ -24,7 +24,7 @@ fn readers_never_see_a_half_applied_traverse() {
     let constraints = ds
         .control
         .iter()
-        .filter(|c| c.role == isnet::core::model::ControlRole::Constraint)
+        .filter(|c| c.role == isnet::core::survey::ControlRole::Constraint)
         .count() as u64;
     let done = Arc::new(AtomicBool::new(false));
     let readers: Vec<_> = (0..3)

@@ -189,7 +189,7 @@ fn control_after_the_traverses_equals_control_before() {
     let c = ds
         .control
         .iter()
-        .find(|c| c.role == isnet::core::model::ControlRole::Constraint)
+        .find(|c| c.role == isnet::core::survey::ControlRole::Constraint)
         .unwrap();
     let mut body = serde_json::to_value(c.body()).unwrap();
     body["role"] = json!("check");

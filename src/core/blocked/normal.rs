@@ -11,9 +11,9 @@ use super::{Accumulator, BlockedSolution, Blocks, Group, Place, par_for, ties_st
 use crate::core::dense::DenseSolution;
 use crate::core::error::{AdjustmentError, Result};
 use crate::core::factors::{Estimate, NormalEquations, Observed, weight};
-use crate::core::model::{ModelConfig, Traverse};
 use crate::core::observation::ObservationRow;
 use crate::core::params::{Component, ParamKey, ParameterSet};
+use crate::core::{model::ModelConfig, survey::Traverse};
 use faer::linalg::matmul::matmul;
 use faer::linalg::solvers::{DenseSolveCore, Llt, Solve};
 use faer::{Accum, Mat, MatRef, Par, Side};

@@ -1,4 +1,4 @@
-//! Reads of the solution (stations, covariance, station reliability,
+//! The results of the adjustment (stations, covariance, station reliability,
 //! quality, check points, history) and `POST .../solve`.
 
 use super::{ApiError, AppPath, AppState, tagged};

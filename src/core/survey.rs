@@ -1,0 +1,360 @@
+//! What a survey observes: traverses and control points, as the wire
+//! sends them (`*Input`, exactly the JSON of `shared/API.md`, unknown
+//! fields rejected) and as the adjustment uses them once checked
+//! ([`Traverse`], [`ControlPoint`]); validation fails with an
+//! [`AdjustmentError`] that says what is wrong. The weights they get are
+//! the stochastic model's ([`crate::core::model`]).
+
+use crate::core::error::{AdjustmentError, Result};
+use crate::core::model::{Direction, ModelConfig, Origin};
+use chrono::{DateTime, FixedOffset};
+use serde::{Deserialize, Serialize};
+
+/// Longest accepted station or traverse id, in characters.
+pub const MAX_ID_LEN: usize = 64;
+
+/// Role of a control point in the adjustment.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ControlRole {
+    /// An a priori observation of the station's coordinates (the paper's P2).
+    Constraint,
+    /// Published coordinates only compared with the adjustment, never used in it.
+    Check,
+}
+
+/// Checks a station or traverse id: 1 to [`MAX_ID_LEN`] characters of
+/// `A-Z a-z 0-9 . _ - :`, so that it is safe in URL paths and parameter names.
+pub fn validate_id(id: &str) -> std::result::Result<(), String> {
+    if id.is_empty() {
+        return Err("id must not be empty".into());
+    }
+    if id.chars().count() > MAX_ID_LEN {
+        return Err(format!("id is longer than {MAX_ID_LEN} characters"));
+    }
+    if let Some(c) = id
+        .chars()
+        .find(|c| !(c.is_ascii_alphanumeric() || matches!(c, '.' | '_' | '-' | ':')))
+    {
+        return Err(format!(
+            "id `{id}` contains `{c}`; use letters, digits and . _ - : only"
+        ));
+    }
+    Ok(())
+}
+
+/// A control record as it comes over the wire (`PUT .../control/{station}`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ControlInput {
+    /// Published latitude, decimal degrees.
+    pub lat: f64,
+    /// Published longitude, decimal degrees (east positive).
+    pub lon: f64,
+    /// Sigma of both coordinates, arcseconds.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sigma_arcsec: Option<f64>,
+    /// Sigma of latitude, arcseconds; overrides `sigma_arcsec`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sigma_lat_arcsec: Option<f64>,
+    /// Sigma of longitude, arcseconds; overrides `sigma_arcsec`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sigma_lon_arcsec: Option<f64>,
+    /// Whether the record constrains the adjustment or only checks it.
+    pub role: ControlRole,
+}
+
+/// A validated control point.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ControlPoint {
+    /// Station id.
+    pub station: String,
+    /// Published latitude, decimal degrees.
+    pub lat: f64,
+    /// Published longitude, decimal degrees.
+    pub lon: f64,
+    /// Sigma of the published latitude, arcseconds.
+    pub sigma_lat_arcsec: f64,
+    /// Sigma of the published longitude, arcseconds.
+    pub sigma_lon_arcsec: f64,
+    /// Constraint or check.
+    pub role: ControlRole,
+}
+
+fn check_coordinates(lat: f64, lon: f64) -> std::result::Result<(), String> {
+    if !lat.is_finite() || !(-90.0..=90.0).contains(&lat) {
+        return Err(format!("latitude {lat} is outside -90..90 degrees"));
+    }
+    if !lon.is_finite() || !(-180.0..=180.0).contains(&lon) {
+        return Err(format!("longitude {lon} is outside -180..180 degrees"));
+    }
+    Ok(())
+}
+
+impl ControlPoint {
+    /// Validates a wire control record for `station` under `model`.
+    pub fn from_input(station: &str, input: &ControlInput, model: &ModelConfig) -> Result<Self> {
+        let bad = |reason: String| AdjustmentError::InvalidControl {
+            station: station.into(),
+            reason,
+        };
+        validate_id(station).map_err(bad)?;
+        check_coordinates(input.lat, input.lon).map_err(bad)?;
+        let general = input.sigma_arcsec.unwrap_or(model.control_sigma_arcsec);
+        let sigma_lat = input.sigma_lat_arcsec.unwrap_or(general);
+        let sigma_lon = input.sigma_lon_arcsec.unwrap_or(general);
+        for (name, s) in [
+            ("sigma_lat_arcsec", sigma_lat),
+            ("sigma_lon_arcsec", sigma_lon),
+        ] {
+            if !(s.is_finite() && s > 0.0) {
+                return Err(bad(format!(
+                    "{name} must be a positive finite number, got {s}"
+                )));
+            }
+        }
+        Ok(Self {
+            station: station.into(),
+            lat: input.lat,
+            lon: input.lon,
+            sigma_lat_arcsec: sigma_lat,
+            sigma_lon_arcsec: sigma_lon,
+            role: input.role,
+        })
+    }
+
+    /// The wire form of this record (sigmas written out per coordinate).
+    pub fn to_input(&self) -> ControlInput {
+        ControlInput {
+            lat: self.lat,
+            lon: self.lon,
+            sigma_arcsec: None,
+            sigma_lat_arcsec: Some(self.sigma_lat_arcsec),
+            sigma_lon_arcsec: Some(self.sigma_lon_arcsec),
+            role: self.role,
+        }
+    }
+}
+
+/// One observed point of a traverse as it comes over the wire.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PointInput {
+    /// Station id.
+    pub station: String,
+    /// RFC 3339 time of the observation.
+    pub time: String,
+    /// Observed latitude, decimal degrees.
+    pub lat: f64,
+    /// Observed longitude, decimal degrees.
+    pub lon: f64,
+}
+
+/// A traverse body as it comes over the wire (`POST .../traverses`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TraverseInput {
+    /// Traverse id, unique in its network.
+    pub id: String,
+    /// Principal heading; derived from the end points when absent.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub direction: Option<Direction>,
+    /// Origin kind; derived from the control records when absent.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub origin: Option<Origin>,
+    /// Observed points; the first is the traverse's initial station.
+    pub points: Vec<PointInput>,
+}
+
+/// A validated observed point.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TraversePoint {
+    /// Station id.
+    pub station: String,
+    /// The RFC 3339 time as posted, kept for the residual listing.
+    pub time: String,
+    /// Seconds since the traverse's initial point.
+    pub elapsed_s: f64,
+    /// Observed latitude, decimal degrees.
+    pub lat: f64,
+    /// Observed longitude, decimal degrees.
+    pub lon: f64,
+}
+
+/// A validated traverse with its direction and origin resolved once and for all.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Traverse {
+    /// Traverse id.
+    pub id: String,
+    /// Principal heading used for the weights.
+    pub direction: Direction,
+    /// Origin kind used for the weights (stored, never re-derived).
+    pub origin: Origin,
+    /// Observed points in time order; `points[0]` is the initial station.
+    pub points: Vec<TraversePoint>,
+    /// The factors of its covariances under the correlated model (DESIGN.md
+    /// section 8), once computed: they depend on its times and the model
+    /// alone, and every relinearization step and every write's w-tests
+    /// need them.
+    #[serde(skip)]
+    pub covariance_factors: CovarianceCache,
+}
+
+/// A traverse's correlated covariance factors, kept with the model terms
+/// they were computed for (`crate::core::correlation` fills it). Never stored,
+/// and never part of what makes two traverses equal.
+#[derive(Clone, Default)]
+pub struct CovarianceCache(std::sync::OnceLock<(CovarianceKey, std::sync::Arc<CovarianceFactors>)>);
+
+/// The factors of a traverse's two covariances (latitude, longitude), each
+/// n x n over its points.
+#[derive(Debug)]
+pub struct CovarianceFactors {
+    /// The lower Cholesky factor `L` of `Sigma`: whitening and `P e`.
+    pub lower: [faer::Mat<f64>; 2],
+    /// The weight matrix `P = Sigma^-1`: the correlated w-tests, at every
+    /// write.
+    pub weight: [faer::Mat<f64>; 2],
+}
+
+/// The model terms a traverse's covariance follows from: the bits of tau
+/// (hours), sigma_o and the two drift rates.
+pub type CovarianceKey = [u64; 4];
+
+impl CovarianceCache {
+    /// The factors computed for `key`, if they are here.
+    pub fn get(&self, key: CovarianceKey) -> Option<std::sync::Arc<CovarianceFactors>> {
+        self.0
+            .get()
+            .filter(|(k, _)| *k == key)
+            .map(|(_, f)| std::sync::Arc::clone(f))
+    }
+
+    /// Keeps `factors` for `key` (a cache that already holds some keeps
+    /// those).
+    pub fn keep(&self, key: CovarianceKey, factors: std::sync::Arc<CovarianceFactors>) {
+        let _ = self.0.set((key, factors));
+    }
+}
+
+impl PartialEq for CovarianceCache {
+    fn eq(&self, _: &Self) -> bool {
+        true
+    }
+}
+
+impl std::fmt::Debug for CovarianceCache {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(if self.0.get().is_some() {
+            "CovarianceCache(filled)"
+        } else {
+            "CovarianceCache(empty)"
+        })
+    }
+}
+
+fn parse_time(s: &str) -> std::result::Result<DateTime<FixedOffset>, String> {
+    DateTime::parse_from_rfc3339(s).map_err(|e| format!("time `{s}` is not RFC 3339: {e}"))
+}
+
+impl Traverse {
+    /// Validates a wire traverse. `has_control` tells whether a station has a
+    /// control record now; it resolves an absent `origin`.
+    ///
+    /// ```
+    /// use isnet::core::{model::{Direction, Origin}, survey::{Traverse, TraverseInput}};
+    /// let input: TraverseInput = serde_json::from_str(r#"{"id": "R1", "points": [
+    ///   {"station": "A", "time": "1980-06-10T14:00:00Z", "lat": 49.0, "lon": -98.0},
+    ///   {"station": "B", "time": "1980-06-10T14:15:00Z", "lat": 49.2, "lon": -98.0}]}"#).unwrap();
+    /// let t = Traverse::from_input(&input, |s| s == "A").unwrap();
+    /// assert_eq!(t.direction, Direction::NS);
+    /// assert_eq!(t.origin, Origin::Control);
+    /// assert_eq!(t.points[1].elapsed_s, 900.0);
+    /// ```
+    pub fn from_input(input: &TraverseInput, has_control: impl Fn(&str) -> bool) -> Result<Self> {
+        let bad = |reason: String| AdjustmentError::InvalidTraverse {
+            traverse: input.id.clone(),
+            reason,
+        };
+        validate_id(&input.id).map_err(|r| bad(format!("traverse {r}")))?;
+        if input.points.len() < 2 {
+            return Err(bad(format!(
+                "a traverse needs at least two points, got {}",
+                input.points.len()
+            )));
+        }
+        let t0 = parse_time(&input.points[0].time).map_err(|r| bad(format!("point 0: {r}")))?;
+        let mut points = Vec::with_capacity(input.points.len());
+        let mut previous = None;
+        for (i, p) in input.points.iter().enumerate() {
+            validate_id(&p.station).map_err(|r| bad(format!("point {i}: station {r}")))?;
+            check_coordinates(p.lat, p.lon).map_err(|r| bad(format!("point {i}: {r}")))?;
+            let t = parse_time(&p.time).map_err(|r| bad(format!("point {i}: {r}")))?;
+            if previous.is_some_and(|prev| t <= prev) {
+                return Err(bad(format!(
+                    "point {i}: time {} does not come after the previous point's",
+                    p.time
+                )));
+            }
+            previous = Some(t);
+            let elapsed = (t - t0)
+                .num_microseconds()
+                .ok_or_else(|| bad(format!("point {i}: time span too large")))?
+                as f64
+                * 1e-6;
+            points.push(TraversePoint {
+                station: p.station.clone(),
+                time: p.time.clone(),
+                elapsed_s: elapsed,
+                lat: p.lat,
+                lon: p.lon,
+            });
+        }
+        let direction = input.direction.unwrap_or_else(|| {
+            let first = &points[0];
+            let last = &points[points.len() - 1];
+            let (north, east) =
+                crate::core::geodesy::metres_per_arcsec(0.5 * (first.lat + last.lat));
+            let dn = (last.lat - first.lat).abs() * 3600.0 * north;
+            let de = (last.lon - first.lon).abs() * 3600.0 * east;
+            if dn >= de {
+                Direction::NS
+            } else {
+                Direction::EW
+            }
+        });
+        let origin = input.origin.unwrap_or_else(|| {
+            if has_control(&points[0].station) {
+                Origin::Control
+            } else {
+                Origin::Smoothed
+            }
+        });
+        Ok(Self {
+            id: input.id.clone(),
+            direction,
+            origin,
+            points,
+            covariance_factors: CovarianceCache::default(),
+        })
+    }
+
+    /// The wire form of this traverse, with direction and origin written out.
+    pub fn to_input(&self) -> TraverseInput {
+        TraverseInput {
+            id: self.id.clone(),
+            direction: Some(self.direction),
+            origin: Some(self.origin),
+            points: self
+                .points
+                .iter()
+                .map(|p| PointInput {
+                    station: p.station.clone(),
+                    time: p.time.clone(),
+                    lat: p.lat,
+                    lon: p.lon,
+                })
+                .collect(),
+        }
+    }
+}
