@@ -6,7 +6,7 @@
 //! the stochastic model's ([`crate::core::model`]).
 
 use crate::core::error::{AdjustmentError, Result};
-use crate::core::model::{Direction, ModelConfig, Origin};
+use crate::core::model::{Direction, ModelConfig, Origin, SIGMA_ARCSEC_RANGE};
 use chrono::{DateTime, FixedOffset};
 use serde::{Deserialize, Serialize};
 
@@ -89,6 +89,33 @@ fn check_coordinates(lat: f64, lon: f64) -> std::result::Result<(), String> {
         return Err(format!("longitude {lon} is outside -180..180 degrees"));
     }
     Ok(())
+}
+
+impl ControlInput {
+    /// Checks the sigmas a new control record gives against the range the
+    /// wire contract documents ([`SIGMA_ARCSEC_RANGE`], as for the model's
+    /// sigmas): beyond it the cofactor `sigma^2` or the weight `sigma^-2`
+    /// leaves the range of `f64`, and the record's sigmas would be answered
+    /// as null. [`ControlPoint::from_input`] does not check it, so that a
+    /// journal written before this check still replays.
+    pub fn check_sigmas(&self, station: &str) -> Result<()> {
+        let (lo, hi) = SIGMA_ARCSEC_RANGE;
+        for (name, value) in [
+            ("sigma_arcsec", self.sigma_arcsec),
+            ("sigma_lat_arcsec", self.sigma_lat_arcsec),
+            ("sigma_lon_arcsec", self.sigma_lon_arcsec),
+        ] {
+            if let Some(s) = value
+                && !(s.is_finite() && (lo..=hi).contains(&s))
+            {
+                return Err(AdjustmentError::InvalidControl {
+                    station: station.into(),
+                    reason: format!("{name} must lie between {lo:e} and {hi:e}, got {s}"),
+                });
+            }
+        }
+        Ok(())
+    }
 }
 
 impl ControlPoint {

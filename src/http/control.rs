@@ -42,6 +42,7 @@ async fn put(
     check_path_id("station", &station)?;
     let (status, answer) = state
         .write(&network, move |s| {
+            body.check_sigmas(&station)?;
             let existed = s.network.controls().contains_key(&station);
             let entry = JournalEntry::PutControl {
                 station: station.clone(),

@@ -109,6 +109,12 @@ fn bad_writes(good: &serde_json::Value) -> Vec<BadWrite> {
         ("POST", traverses.into(), huge, 413, "payload_too_large"),
         ("POST", "/v1/networks/nope/traverses".into(), good.to_string(), 404, "network_not_found"),
         ("PUT", "/v1/networks/t/control/A".into(), r#"{"lat": 49.0, "lon": -98.0, "sigma_arcsec": -0.01, "role": "constraint"}"#.into(), 422, "invalid_control"),
+        // Sigmas outside the documented 1e-6 to 1e4 arcsec: sigma^2 (1e600)
+        // or sigma^-2 would leave f64, and the station's sigmas read null
+        // (schemathesis found the first).
+        ("PUT", "/v1/networks/t/control/A".into(), r#"{"lat": 49.0, "lon": -98.0, "sigma_lat_arcsec": 1e300, "role": "constraint"}"#.into(), 422, "invalid_control"),
+        ("PUT", "/v1/networks/t/control/A".into(), r#"{"lat": 49.0, "lon": -98.0, "sigma_arcsec": 1e-300, "role": "constraint"}"#.into(), 422, "invalid_control"),
+        ("PUT", "/v1/networks/t/control/A".into(), r#"{"lat": 49.0, "lon": -98.0, "sigma_lon_arcsec": 10000.5, "role": "check"}"#.into(), 422, "invalid_control"),
         ("PUT", "/v1/networks/t/control/A".into(), r#"{"lat": 49.0, "lon": -98.0, "role": "fixed"}"#.into(), 400, "invalid_body"),
         ("PUT", "/v1/networks/t/control/A".into(), r#"{"lat": 49.0, "role": "check"}"#.into(), 400, "invalid_body"),
         ("PUT", "/v1/networks/t/control/A".into(), r#"{"lat": 490.0, "lon": -98.0, "role": "check"}"#.into(), 422, "invalid_control"),
