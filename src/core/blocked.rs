@@ -142,6 +142,13 @@ struct Group {
     gain: Vec<f64>,
 }
 
+/// `a b`, in parallel as `par` says, as a new matrix.
+fn product(a: MatRef<'_, f64>, b: MatRef<'_, f64>, par: Par) -> Mat<f64> {
+    let mut c = Mat::<f64>::zeros(a.nrows(), b.ncols());
+    matmul(c.as_mut(), Accum::Replace, a, b, 1.0, par);
+    c
+}
+
 /// The not-positive-definite error of a group's information.
 fn not_positive_definite(name: &str) -> AdjustmentError {
     AdjustmentError::NotPositiveDefinite {
@@ -354,15 +361,7 @@ impl Accumulator {
             }
         }
         let par = par_for(2.0 * (m * k * (k + nc)) as f64);
-        let mut info = Mat::<f64>::zeros(k, k);
-        matmul(
-            info.as_mut(),
-            Accum::Replace,
-            a.transpose(),
-            a.as_ref(),
-            1.0,
-            par,
-        );
+        let info = product(a.transpose(), a.as_ref(), par);
         for b in 0..k {
             for (e, v) in self.info[b * k..(b + 1) * k]
                 .iter_mut()
@@ -371,15 +370,7 @@ impl Accumulator {
                 *e += v;
             }
         }
-        let mut coupling = Mat::<f64>::zeros(k, nc);
-        matmul(
-            coupling.as_mut(),
-            Accum::Replace,
-            a.transpose(),
-            aj.as_ref(),
-            1.0,
-            par,
-        );
+        let coupling = product(a.transpose(), aj.as_ref(), par);
         let mut column = vec![0.0; k];
         for (c, &j) in cols.iter().enumerate() {
             for (e, v) in column.iter_mut().zip(coupling.col(c).iter()) {
@@ -531,24 +522,8 @@ impl Blocks {
         }
         let qc = Mat::from_fn(nc, nc, |a, b| self.q(cols[a], cols[b]));
         let par = par_for(2.0 * (s * nc * (s + nc)) as f64);
-        let mut zq = Mat::<f64>::zeros(s, nc);
-        matmul(
-            zq.as_mut(),
-            Accum::Replace,
-            z.as_ref(),
-            qc.as_ref(),
-            1.0,
-            par,
-        );
-        let mut out = Mat::<f64>::zeros(s, s);
-        matmul(
-            out.as_mut(),
-            Accum::Replace,
-            zq.as_ref(),
-            z.transpose(),
-            1.0,
-            par,
-        );
+        let zq = product(z.as_ref(), qc.as_ref(), par);
+        let mut out = product(zq.as_ref(), z.transpose(), par);
         for (r, &i) in idx.iter().enumerate() {
             let Place::Inner {
                 group: gi,
@@ -1571,24 +1546,16 @@ impl Blocks {
             .enumerate()
             .map(|(a, &c)| small.x[a] - self.junctions.x[c])
             .collect();
-        let mut db = Mat::<f64>::zeros(nc, n);
-        matmul(
-            db.as_mut(),
-            Accum::Replace,
+        let db = product(
             delta.as_ref(),
             b.as_ref(),
-            1.0,
             par_for(2.0 * (nc * nc * n) as f64),
         );
         // The appended parameters' rows: Q'_ac B.
         let qac = Mat::from_fn(appended, nc, |i, a| small.q[(nc + i, a)]);
-        let mut qaj = Mat::<f64>::zeros(appended, n);
-        matmul(
-            qaj.as_mut(),
-            Accum::Replace,
+        let qaj = product(
             qac.as_ref(),
             b.as_ref(),
-            1.0,
             par_for(2.0 * (appended * nc * n) as f64),
         );
         let jn = &mut self.junctions;
@@ -1744,15 +1711,7 @@ fn split_block(
         for j in 0..=i {
             // G_i Q(cols_i, cols_j) G_j' = G_i (P_j at the columns cols_i)'.
             let pj = Mat::from_fn(gi.ncols(), p[j].nrows(), |c, b| p[j][(b, g.cols[c])]);
-            let mut qij = Mat::<f64>::zeros(gi.nrows(), p[j].nrows());
-            matmul(
-                qij.as_mut(),
-                Accum::Replace,
-                gi.as_ref(),
-                pj.as_ref(),
-                1.0,
-                Par::Seq,
-            );
+            let qij = product(gi.as_ref(), pj.as_ref(), Par::Seq);
             for b in 0..qij.ncols() {
                 for a in 0..qij.nrows() {
                     let v = if i == j {

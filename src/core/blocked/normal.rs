@@ -7,7 +7,7 @@
 //! conditional the one of the last step.
 
 use super::ties::Ties;
-use super::{Accumulator, BlockedSolution, Blocks, Group, Place, par_for, ties_stations};
+use super::{Accumulator, BlockedSolution, Blocks, Group, Place, par_for, product, ties_stations};
 use crate::core::dense::DenseSolution;
 use crate::core::error::{AdjustmentError, Result};
 use crate::core::factors::{Estimate, NormalEquations, Observed, weight};
@@ -298,13 +298,6 @@ fn places(
     (place, global_of)
 }
 
-/// `a' b`, in parallel as `par` says.
-fn transpose_times(a: MatRef<'_, f64>, b: MatRef<'_, f64>, par: Par) -> Mat<f64> {
-    let mut c = Mat::<f64>::zeros(a.ncols(), b.ncols());
-    matmul(c.as_mut(), Accum::Replace, a.transpose(), b, 1.0, par);
-    c
-}
-
 /// Normal equations split by group and junction.
 struct Normal {
     /// `N_JJ`, lower triangle.
@@ -433,12 +426,12 @@ impl Normal {
         let wa = Mat::from_fn(m, k, |r, c| w[r] * a[(r, c)]);
         let wl = Mat::from_fn(m, 1, |r, _| w[r] * rows[r].misclosure);
         let par = par_for(2.0 * (m * (k + nc) * (k + nc)) as f64);
-        let info = transpose_times(a.as_ref(), wa.as_ref(), par);
-        let coupling = transpose_times(wa.as_ref(), aj.as_ref(), par);
-        let rg = transpose_times(a.as_ref(), wl.as_ref(), Par::Seq);
+        let info = product(a.transpose(), wa.as_ref(), par);
+        let coupling = product(wa.transpose(), aj.as_ref(), par);
+        let rg = product(a.transpose(), wl.as_ref(), Par::Seq);
         let waj = Mat::from_fn(m, nc, |r, c| w[r] * aj[(r, c)]);
-        let jj = transpose_times(aj.as_ref(), waj.as_ref(), par);
-        let rj = transpose_times(aj.as_ref(), wl.as_ref(), Par::Seq);
+        let jj = product(aj.transpose(), waj.as_ref(), par);
+        let rj = product(aj.transpose(), wl.as_ref(), Par::Seq);
         let (acc, r) = self
             .groups
             .entry(key)
