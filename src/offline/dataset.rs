@@ -125,7 +125,9 @@ impl Dataset {
             if !seen.insert(c.station.as_str()) {
                 return Err(AdjustmentError::DuplicateControl(c.station.clone()).into());
             }
-            net.put_control(&c.station, &c.body())?;
+            let body = c.body();
+            body.check_sigmas(&c.station)?;
+            net.put_control(&c.station, &body)?;
         }
         let total = self.traverses.len();
         for (k, t) in self.traverses.iter().enumerate() {

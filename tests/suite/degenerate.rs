@@ -165,6 +165,17 @@ fn duplicates_in_a_data_set_are_typed_errors() {
         matches!(e, DatasetError::Adjustment(AdjustmentError::DuplicateControl(ref s)) if s == "A"),
         "{e}"
     );
+    // A control sigma beyond the documented range, as over HTTP.
+    let text = r#"{"network": "d", "control": [
+        {"station": "A", "lat": 49.0, "lon": -98.0, "sigma_lat_arcsec": 1e300, "role": "constraint"}], "traverses": []}"#;
+    let e = Dataset::from_json(text)
+        .unwrap()
+        .to_network(|_, _| {})
+        .unwrap_err();
+    assert!(
+        matches!(e, DatasetError::Adjustment(AdjustmentError::InvalidControl { ref station, .. }) if station == "A"),
+        "{e}"
+    );
     let e = Dataset::from_json(r#"{"network": "d", "traverses": [], "extra": 1}"#).unwrap_err();
     assert!(e.to_string().contains("unknown field"), "{e}");
 }
