@@ -40,9 +40,9 @@ async fn put(
     AppJson(body): AppJson<ControlInput>,
 ) -> Result<Response, ApiError> {
     check_path_id("station", &station)?;
+    body.check_sigmas(&station)?;
     let (status, answer) = state
         .write(&network, move |s| {
-            body.check_sigmas(&station)?;
             let existed = s.network.controls().contains_key(&station);
             let entry = JournalEntry::PutControl {
                 station: station.clone(),
