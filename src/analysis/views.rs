@@ -21,7 +21,6 @@ use crate::core::stats::{
     GlobalTest, Innovation, MIN_REDUNDANCY, W_CRITICAL, minimal_detectable_bias,
     minimal_detectable_bias_correlated,
 };
-use faer::Mat;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::collections::HashMap;
@@ -404,9 +403,7 @@ fn tested_rows(net: &Network, t: &Traverse) -> Vec<TestedRow> {
     if !net.model().correlation.is_off() {
         return correlated_tested_rows(net.model(), s, t, &rows);
     }
-    let coefficients: Vec<&[(usize, f64)]> =
-        rows.iter().map(|r| r.coefficients.as_slice()).collect();
-    let aqa = s.quadratic_forms(&coefficients);
+    let aqa = s.tested_quadratic_forms(net.model(), t, &rows);
     rows.iter()
         .zip(aqa)
         .map(|(row, aqa)| TestedRow::new(row, aqa))
@@ -414,57 +411,25 @@ fn tested_rows(net: &Network, t: &Traverse) -> Vec<TestedRow> {
 }
 
 /// [`tested_rows`] under the correlated model: per component, `A Q A'` of
-/// the traverse's rows from the cofactors of the parameters they touch, and
-/// the tests of [`correlation::block_test`]. The rows are sparse (seven
-/// coefficients at most), so `A Q A'` is formed from the touched block of
-/// `Q` in n (7k + 7n) products instead of the n k^2 of a dense product (k,
-/// the touched parameters, is about 2n + 7).
+/// the traverse's rows ([`Solution::tested_cofactor_blocks`]) and the tests
+/// of [`correlation::block_test`].
 fn correlated_tested_rows(
     model: &ModelConfig,
     s: &Solution,
     t: &Traverse,
     rows: &[ObservationRow],
 ) -> Vec<TestedRow> {
-    let mut touched: Vec<usize> = rows
-        .iter()
-        .flat_map(|r| r.coefficients.iter().map(|&(i, _)| i))
-        .collect();
-    touched.sort_unstable();
-    touched.dedup();
-    let k = touched.len();
-    let q = s.cofactor_block(&touched);
-    let local: Vec<Vec<(usize, f64)>> = rows
-        .iter()
-        .map(|r| {
-            r.coefficients
-                .iter()
-                .map(|&(i, a)| (touched.binary_search(&i).expect("touched"), a))
-                .collect()
-        })
-        .collect();
+    // The covariance was factored when the traverse was absorbed, from its
+    // times alone; were it to fail now, its rows would show as uncontrolled
+    // rather than with numbers from another model.
+    let blocks = s.tested_cofactor_blocks(model, t, rows).ok();
     let mut tested: Vec<TestedRow> = rows.iter().map(|row| TestedRow::new(row, 0.0)).collect();
     for (c, component) in [Component::Lat, Component::Lon].into_iter().enumerate() {
         let block: Vec<usize> = (c..rows.len()).step_by(2).collect();
-        // y_i = Q a_i' from the seven columns a_i touches, then
-        // (A Q A')_ij = a_j y_i: n (7k + 7n) products.
-        let n = block.len();
-        let mut y = vec![0.0; k * n];
-        for (col, &i) in y.chunks_exact_mut(k).zip(&block) {
-            for &(p, a) in &local[i] {
-                for (yc, qc) in col.iter_mut().zip(q.col_as_slice(p)) {
-                    *yc += a * qc;
-                }
-            }
-        }
-        let aqa = Mat::from_fn(n, n, |i, j| {
-            let yi = &y[i * k..(i + 1) * k];
-            local[block[j]].iter().map(|&(r, b)| b * yi[r]).sum()
-        });
         let v: Vec<f64> = block.iter().map(|&i| rows[i].misclosure).collect();
-        // The covariance was factored when the traverse was absorbed, from
-        // its times alone; were it to fail now, its rows would show as
-        // uncontrolled rather than with numbers from another model.
-        let test = correlation::block_test(model, t, component, &v, &aqa).ok();
+        let test = blocks
+            .as_ref()
+            .and_then(|b| correlation::block_test(model, t, component, &v, &b[c]).ok());
         for (j, &i) in block.iter().enumerate() {
             let row = &rows[i];
             tested[i] = match &test {

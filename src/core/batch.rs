@@ -22,7 +22,7 @@ use crate::core::factors::{
 };
 use crate::core::model::ModelConfig;
 use crate::core::params::ParameterSet;
-use crate::core::solution::Solution;
+use crate::core::solution::{Form, Solution};
 use faer::linalg::solvers::Solve;
 use faer::{Mat, Side};
 
@@ -88,7 +88,7 @@ pub fn adjust(
 ) -> Result<(Solution, BatchReport)> {
     let (params, x) = start_point(items, start);
     let (solution, report) = gauss_newton(model, items, params, x, DenseNormal)?;
-    Ok((Solution::Dense(solution), report))
+    Ok((at_estimate(Form::Dense(solution), items), report))
 }
 
 /// [`adjust`] in blocked form (Helmert blocking, [`crate::core::blocked`]): the
@@ -106,7 +106,21 @@ pub fn adjust_blocked(
     let (params, x) = start_point(items, start);
     let normal = BlockedNormal::new(model, items, &params);
     let (solution, report) = gauss_newton(model, items, params, x, normal)?;
-    Ok((Solution::Blocked(solution), report))
+    Ok((at_estimate(Form::Blocked(solution), items), report))
+}
+
+/// The batch solution of `form` with every traverse of `items` linearized
+/// at its estimate: the cofactors are those of the last solve, whose
+/// linearization point differs from it by the last correction (below 1e-7",
+/// 3 micrometres).
+fn at_estimate(form: Form, items: &[Observed<'_>]) -> Solution {
+    let mut solution = Solution::from_form(form);
+    for item in items {
+        if let Observed::Traverse(t) = item {
+            solution.record_linearization(t);
+        }
+    }
+    solution
 }
 
 /// The parameters and estimate of `start`, or the initial parameters of

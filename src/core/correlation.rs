@@ -146,6 +146,20 @@ pub fn weighted_misclosures(
 /// The factors of the traverse's latitude and longitude covariances at
 /// correlation time `tau` hours (`L` and `P = Sigma^-1`), from its cache
 /// when they were computed before for the same model terms.
+/// The factors of `traverse`'s two covariances under the correlated
+/// `model` (cached on the traverse): the weight matrices `P = Sigma^-1` of
+/// its latitude and longitude blocks are `weight[0]` and `weight[1]`.
+pub(crate) fn component_factors(
+    model: &ModelConfig,
+    traverse: &Traverse,
+) -> Result<Arc<CovarianceFactors>> {
+    let tau = model
+        .correlation
+        .tau_hours()
+        .expect("component factors are for the correlated model");
+    factors(model, traverse, tau)
+}
+
 fn factors(model: &ModelConfig, traverse: &Traverse, tau: f64) -> Result<Arc<CovarianceFactors>> {
     let (sigma_o, omega) = model.error_terms(traverse.direction, traverse.origin);
     let key = [

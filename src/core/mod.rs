@@ -28,8 +28,11 @@
 //! - [`blocked`]: Helmert blocking for large networks: the blocked form (a
 //!   dense solution over the junctions, inner groups' conditionals), its
 //!   sequential update and its batch normal equations.
-//! - [`solution`]: [`solution::Solution`], the dense or the blocked form,
-//!   and what the views read of it (estimate, cofactors, v'Pv).
+//! - [`linearization`]: where each traverse's rows in a solution's
+//!   cofactors were linearized, and why the tests of its rows need it.
+//! - [`solution`]: [`solution::Solution`], the dense or the blocked form
+//!   with its linearization points, and what the views read of it
+//!   (estimate, cofactors, v'Pv, the cofactors a row's test uses).
 //! - [`batch`]: the batch Gauss-Newton adjustment, one driver over both
 //!   forms, each giving its solve of the normal equations.
 //! - [`relinearization`]: after each update, Gauss-Newton steps with the
@@ -45,6 +48,7 @@ pub mod dense;
 pub mod error;
 pub mod factors;
 pub mod geodesy;
+pub mod linearization;
 pub mod model;
 pub mod observation;
 pub mod params;

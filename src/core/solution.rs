@@ -5,12 +5,12 @@
 //! ([`crate::core::batch`]) computes it from every observation at once. Views and
 //! statistics ([`crate::analysis::views`]) only read it.
 //!
-//! A solution keeps its cofactors in one of two forms ([`Engine`]):
+//! A solution keeps its cofactors in one of two forms ([`Engine`], [`Form`]):
 //!
-//! - [`Solution::Dense`] ([`crate::core::dense`]): the whole cofactor matrix `Q`,
+//! - [`Form::Dense`] ([`crate::core::dense`]): the whole cofactor matrix `Q`,
 //!   of which only the lower triangle is kept current, and the sequential
 //!   (Uotila) update on it;
-//! - [`Solution::Blocked`] ([`crate::core::blocked`]): Helmert blocking, a dense
+//! - [`Form::Blocked`] ([`crate::core::blocked`]): Helmert blocking, a dense
 //!   solution over the junction parameters and each inner group's
 //!   conditional given them.
 //!
@@ -21,10 +21,14 @@
 //! the ones before it.
 
 mod codec;
+mod tested;
+
+pub use tested::relinearized_form;
 
 use crate::core::blocked::BlockedSolution;
 use crate::core::dense::{Absorbed, DenseSolution, TraverseUpdate};
 use crate::core::error::Result;
+use crate::core::linearization::Linearizations;
 use crate::core::params::ParameterSet;
 use crate::core::{
     model::ModelConfig,
@@ -63,26 +67,47 @@ impl std::str::FromStr for Engine {
 }
 
 /// Estimate, cofactors and the v'Pv bookkeeping of one network, in the
-/// dense or the blocked form.
+/// dense or the blocked form, with where each traverse's rows in the
+/// cofactors were linearized.
+#[derive(Debug, Clone, Default)]
+pub struct Solution {
+    /// The form the cofactors are kept in.
+    pub(crate) form: Form,
+    /// Each traverse's linearization point in the cofactors: the estimate
+    /// just after its update, or the batch estimate after a re-solve
+    /// ([`crate::core::linearization`]). The tests of its rows correct `Q`
+    /// for the change since.
+    pub(crate) linearized: Linearizations,
+}
+
+/// The form of a solution's cofactors.
 #[derive(Debug, Clone)]
-pub enum Solution {
+pub(crate) enum Form {
     /// The whole cofactor matrix ([`crate::core::dense`]).
     Dense(DenseSolution),
     /// Helmert blocking ([`crate::core::blocked`]).
     Blocked(BlockedSolution),
 }
 
-impl Default for Solution {
+impl Default for Form {
     /// An empty dense solution.
     fn default() -> Self {
-        Solution::Dense(DenseSolution::default())
+        Form::Dense(DenseSolution::default())
     }
 }
 
 impl Solution {
     /// An empty solution that keeps its cofactors in Helmert blocks.
     pub fn blocked() -> Self {
-        Solution::Blocked(BlockedSolution::default())
+        Self::from_form(Form::Blocked(BlockedSolution::default()))
+    }
+
+    /// A solution of `form` with no traverse's linearization recorded.
+    pub(crate) fn from_form(form: Form) -> Self {
+        Self {
+            form,
+            linearized: Linearizations::default(),
+        }
     }
 
     /// An empty solution of the form `engine` starts in.
@@ -95,31 +120,31 @@ impl Solution {
 
     /// Whether the cofactors are kept in Helmert blocks.
     pub fn is_blocked(&self) -> bool {
-        matches!(self, Solution::Blocked(_))
+        matches!(self.form, Form::Blocked(_))
     }
 
     /// Number of junction parameters of a blocked solution (all of them
     /// when dense).
     pub fn junction_count(&self) -> usize {
-        match self {
-            Solution::Dense(d) => d.params.len(),
-            Solution::Blocked(b) => b.junction_count(),
+        match &self.form {
+            Form::Dense(d) => d.params.len(),
+            Form::Blocked(b) => b.junction_count(),
         }
     }
 
     /// The parameters in index order.
     pub fn params(&self) -> &ParameterSet {
-        match self {
-            Solution::Dense(d) => &d.params,
-            Solution::Blocked(b) => &b.params,
+        match &self.form {
+            Form::Dense(d) => &d.params,
+            Form::Blocked(b) => &b.params,
         }
     }
 
     /// The corrections x to X0 (internal units), so the estimate is X0 + x.
     pub(crate) fn x(&self) -> &[f64] {
-        match self {
-            Solution::Dense(d) => &d.x,
-            Solution::Blocked(b) => &b.x,
+        match &self.form {
+            Form::Dense(d) => &d.x,
+            Form::Blocked(b) => &b.x,
         }
     }
 
@@ -135,9 +160,9 @@ impl Solution {
 
     /// Element (i, j) of the cofactor matrix.
     pub fn cofactor(&self, i: usize, j: usize) -> f64 {
-        match self {
-            Solution::Dense(d) => d.cofactor(i, j),
-            Solution::Blocked(b) => b.blocks.cofactor(i, j),
+        match &self.form {
+            Form::Dense(d) => d.cofactor(i, j),
+            Form::Blocked(b) => b.blocks.cofactor(i, j),
         }
     }
 
@@ -167,9 +192,9 @@ impl Solution {
     /// }
     /// ```
     pub fn cofactor_block(&self, indices: &[usize]) -> faer::Mat<f64> {
-        match self {
-            Solution::Dense(d) => d.cofactor_block(indices),
-            Solution::Blocked(b) => b.blocks.cofactor_block(indices),
+        match &self.form {
+            Form::Dense(d) => d.cofactor_block(indices),
+            Form::Blocked(b) => b.blocks.cofactor_block(indices),
         }
     }
 
@@ -180,25 +205,25 @@ impl Solution {
 
     /// Weighted sum of squared residuals.
     pub fn vtpv(&self) -> f64 {
-        match self {
-            Solution::Dense(d) => d.vtpv,
-            Solution::Blocked(b) => b.vtpv,
+        match &self.form {
+            Form::Dense(d) => d.vtpv,
+            Form::Blocked(b) => b.vtpv,
         }
     }
 
     /// Number of traverse observations n1.
     pub fn n1(&self) -> usize {
-        match self {
-            Solution::Dense(d) => d.n1,
-            Solution::Blocked(b) => b.n1,
+        match &self.form {
+            Form::Dense(d) => d.n1,
+            Form::Blocked(b) => b.n1,
         }
     }
 
     /// Number of prior observations n2.
     pub fn n2(&self) -> usize {
-        match self {
-            Solution::Dense(d) => d.n2,
-            Solution::Blocked(b) => b.n2,
+        match &self.form {
+            Form::Dense(d) => d.n2,
+            Form::Blocked(b) => b.n2,
         }
     }
 
@@ -215,26 +240,26 @@ impl Solution {
 
     /// The 2 x 2 cofactor block of the station whose latitude is index `i`.
     pub fn station_cofactor(&self, i: usize) -> [[f64; 2]; 2] {
-        match self {
-            Solution::Dense(d) => d.station_cofactor(i),
-            Solution::Blocked(b) => b.blocks.station_cofactor(i),
+        match &self.form {
+            Form::Dense(d) => d.station_cofactor(i),
+            Form::Blocked(b) => b.blocks.station_cofactor(i),
         }
     }
 
     /// Quadratic forms a Q a' of sparse rows, one per row: faster than
     /// [`Solution::quadratic_form`] row by row for a blocked solution.
     pub fn quadratic_forms(&self, rows: &[&[(usize, f64)]]) -> Vec<f64> {
-        match self {
-            Solution::Dense(d) => rows.iter().map(|r| d.quadratic_form(r)).collect(),
-            Solution::Blocked(b) => b.blocks.quadratic_forms(rows),
+        match &self.form {
+            Form::Dense(d) => rows.iter().map(|r| d.quadratic_form(r)).collect(),
+            Form::Blocked(b) => b.blocks.quadratic_forms(rows),
         }
     }
 
     /// Quadratic form a Q a' of a sparse row.
     pub fn quadratic_form(&self, row: &[(usize, f64)]) -> f64 {
-        match self {
-            Solution::Dense(d) => d.quadratic_form(row),
-            Solution::Blocked(b) => b.blocks.quadratic_forms(&[row])[0],
+        match &self.form {
+            Form::Dense(d) => d.quadratic_form(row),
+            Form::Blocked(b) => b.blocks.quadratic_forms(&[row])[0],
         }
     }
 
@@ -260,21 +285,21 @@ impl Solution {
     /// }
     /// ```
     pub fn cofactor_product(&self, g: &[f64]) -> Vec<f64> {
-        match self {
-            Solution::Dense(d) => d.cofactor_product(g),
-            Solution::Blocked(b) => b.blocks.cofactor_product(g),
+        match &self.form {
+            Form::Dense(d) => d.cofactor_product(g),
+            Form::Blocked(b) => b.blocks.cofactor_product(g),
         }
     }
 
     /// Replaces the corrections x (to the same X0), keeping every form's
     /// copy of the estimate in step, and v'Pv.
     pub(crate) fn set_estimate(&mut self, x: Vec<f64>, vtpv: f64) {
-        match self {
-            Solution::Dense(d) => {
+        match &mut self.form {
+            Form::Dense(d) => {
                 d.x = x;
                 d.vtpv = vtpv;
             }
-            Solution::Blocked(b) => {
+            Form::Blocked(b) => {
                 b.blocks.set_estimate(&x);
                 b.x = x;
                 b.vtpv = vtpv;
@@ -304,10 +329,23 @@ impl Solution {
         model: &ModelConfig,
         traverse: &Traverse,
     ) -> Result<TraverseUpdate> {
-        match self {
-            Solution::Dense(d) => d.add_traverse_dense(model, traverse).map(|(up, _)| up),
-            Solution::Blocked(b) => b.add_traverse(model, traverse),
-        }
+        let update = match &mut self.form {
+            Form::Dense(d) => d.add_traverse_dense(model, traverse).map(|(up, _)| up),
+            Form::Blocked(b) => b.add_traverse(model, traverse),
+        }?;
+        // The rows entered the cofactors at the traverse's local solution,
+        // which the update's estimate equals to the local iteration's
+        // tolerance (1e-7", 3 micrometres).
+        self.record_linearization(traverse);
+        Ok(update)
+    }
+
+    /// Records `traverse`'s rows in the cofactors as linearized at the
+    /// current estimate.
+    pub(crate) fn record_linearization(&mut self, traverse: &Traverse) {
+        let mut linearized = std::mem::take(&mut self.linearized);
+        linearized.record(traverse, self.params(), |i| self.value(i));
+        self.linearized = linearized;
     }
 
     /// Adds a constraint (a priori observation of a control point). A station
@@ -315,9 +353,9 @@ impl Solution {
     /// traverse has reached yet enters as a parameter carrying the constraint
     /// as its prior. On error the solution is unchanged.
     pub fn add_constraint(&mut self, control: &ControlPoint) -> Result<Absorbed> {
-        match self {
-            Solution::Dense(d) => d.add_constraint(control),
-            Solution::Blocked(b) => b.add_constraint(control),
+        match &mut self.form {
+            Form::Dense(d) => d.add_constraint(control),
+            Form::Blocked(b) => b.add_constraint(control),
         }
     }
 }

@@ -60,7 +60,7 @@ pub const SNAPSHOT_FILE: &str = "snapshots.sqlite3";
 /// The snapshot format. Raise it whenever the encoding of any type in a
 /// snapshot changes (a field added to an engine type is one): snapshots of
 /// another format are ignored, never misread.
-pub const FORMAT_VERSION: u32 = 2;
+pub const FORMAT_VERSION: u32 = 3;
 
 /// First bytes of every snapshot.
 const MAGIC: &[u8; 8] = b"ISNETSNP";

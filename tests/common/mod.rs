@@ -89,6 +89,91 @@ pub fn assert_sequential_matches_batch(seq: &Solution, batch: &Solution, what: &
     }
 }
 
+/// Redundancy below which an observation's test is too weak to compare:
+/// `r = 1 - (H P)_ii` is then a difference of numbers near 1 whose error
+/// is that of `H = A Q A'` times the condition of the traverse's covariance
+/// (correlated rows near r = 1e-6 came out 2.3e-6 against below 1e-6),
+/// and DESIGN.md's 1e-6 boundary of "uncontrolled" may fall either side.
+pub const WEAKLY_CONTROLLED: f64 = 1e-4;
+
+/// The largest differences of the w-tests and redundancy numbers of every
+/// traverse of `live` from those of `solved` (the same network after `POST
+/// .../solve`): `(|w - w_batch| / max(1, |w_batch|), |r - r_batch|)` over
+/// the observations both control with r of at least [`WEAKLY_CONTROLLED`].
+/// Panics if one side controls an observation the other does not, unless
+/// its r is below that.
+pub fn test_differences(live: &Network, solved: &Network, what: &str) -> TestDifferences {
+    let (mut dw, mut dr, mut low) = (0.0f64, 0.0f64, 0);
+    for t in live.traverses() {
+        let a = isnet::analysis::views::residuals(live, &t.id).unwrap();
+        let b = isnet::analysis::views::residuals(solved, &t.id).unwrap();
+        for (x, y) in a.iter().zip(&b) {
+            for (w1, w2, r1, r2) in [
+                (x.w_lat, y.w_lat, x.r_lat, y.r_lat),
+                (x.w_lon, y.w_lon, x.r_lon, y.r_lon),
+            ] {
+                match (r1, r2) {
+                    (Some(a), Some(b)) if a.min(b) >= WEAKLY_CONTROLLED => {
+                        let (w1, w2) = (w1.expect("w where r is"), w2.expect("w where r is"));
+                        dw = dw.max((w1 - w2).abs() / w2.abs().max(1.0));
+                        dr = dr.max((a - b).abs());
+                        low += usize::from(b < 1e-2);
+                    }
+                    (Some(_), Some(_)) | (None, None) => {}
+                    (Some(r), None) | (None, Some(r)) => assert!(
+                        r < WEAKLY_CONTROLLED,
+                        "{what}: {} at {} controlled on one side only: r {r1:?} against {r2:?}",
+                        t.id,
+                        x.station
+                    ),
+                }
+            }
+        }
+    }
+    TestDifferences { w: dw, r: dr, low }
+}
+
+/// What [`test_differences`] found.
+#[derive(Debug, Clone, Copy)]
+pub struct TestDifferences {
+    /// Largest |w - w_batch| / max(1, |w_batch|).
+    pub w: f64,
+    /// Largest |r - r_batch|.
+    pub r: f64,
+    /// Observations compared whose r after the solve is below 1e-2 (where a
+    /// relative error e of `a Q a'` is an error above 100 e in `q_vv`).
+    pub low: usize,
+}
+
+/// Asserts that the tests of every observation of `live` (w, r; DESIGN.md
+/// section 6 and 8) equal those after `POST .../solve` (`solved`). The
+/// bounds:
+///
+/// - r within 2e-3: the cofactors other traverses' rows give an
+///   observation are those DESIGN.md section 5 allows to differ by 0.1 % in
+///   sigma, 0.2 % in variance, and they enter `r = 1 - a Q a' / sigma^2`
+///   with at most that.
+/// - w within 0.5 % of max(1, |w|) with the diagonal model: the same 0.2 %
+///   in `q_vv` is 0.1 % in w, and what the row's own relinearization leaves
+///   is rounding (measured: 1.0e-3 at worst over 1,300 random surveys).
+/// - w within 2 % with the correlated model, whose traverse correction is
+///   first order: its remainder is second order in the traverse's change
+///   relative to `Q`, divided by r (measured: 5.3e-3 at worst over 640
+///   random surveys, 2.4e-1 without the correction).
+pub fn assert_tests_match_batch(live: &Network, solved: &Network, what: &str) {
+    let TestDifferences { w: dw, r: dr, .. } = test_differences(live, solved, what);
+    let w_bound = if live.model().correlation.is_off() {
+        5e-3
+    } else {
+        2e-2
+    };
+    assert!(
+        dw <= w_bound,
+        "{what}: w differs by {dw:.3e} of max(1, |w|)"
+    );
+    assert!(dr <= 2e-3, "{what}: r differs by {dr:.3e}");
+}
+
 /// Asserts agreement after a re-solve: both are converged batch solutions of
 /// the same data from different starting points, so coordinates agree to
 /// 0.01 mm (DESIGN.md), far above the 1e-9" convergence threshold.

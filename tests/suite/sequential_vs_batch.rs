@@ -73,11 +73,11 @@ fn check_every_revision_of(
     order.sort_by_key(|&k| shuffle[k % shuffle.len()]);
     let check = |net: &Network, change: &str| {
         let batch = net.batch_reference().unwrap();
-        assert_sequential_matches_batch(
-            net.solution(),
-            &batch,
-            &format!("{shape:?}, {engine:?}, after {change}"),
-        );
+        let what = format!("{shape:?}, {engine:?}, after {change}");
+        assert_sequential_matches_batch(net.solution(), &batch, &what);
+        let mut solved = net.clone();
+        solved.solve().unwrap();
+        common::assert_tests_match_batch(net, &solved, &what);
     };
     let mut net = common::build_checked(&ds, engine, &order, late, check);
     for &k in deletes {
@@ -96,6 +96,37 @@ fn check_every_revision_of(
     let batch = net.batch_reference().unwrap();
     net.solve().unwrap();
     assert_resolved_matches_batch(net.solution(), &batch, "after solve");
+}
+
+/// The tests of observations of low redundancy on a live network equal
+/// those after the solve on both engines: a 12 x 12 route survey (3,840
+/// tested observations, 30 of them with r below 1e-2), where w differed by
+/// up to 0.085 (r = 3.8e-3) while the tests used the cofactors as they
+/// were (issue 11; 0.46 on 30 x 30 routes, r = 9e-4).
+#[test]
+fn low_redundancy_tests_equal_batch_on_a_route_survey() {
+    let plan = SurveyPlan {
+        ns_routes: 12,
+        ew_routes: 12,
+        between: 2,
+        lat_range: (49.0, 50.0),
+        lon_range: (-100.0, -97.0),
+        ..SurveyPlan::default()
+    };
+    let (ds, _) = simulate(&plan);
+    for engine in [Engine::Dense, Engine::Blocked] {
+        let net = ds.to_network_with(engine, |_, _| {}).unwrap();
+        let mut solved = net.clone();
+        solved.solve().unwrap();
+        let what = format!("12 x 12 routes, {engine:?}");
+        let found = common::test_differences(&net, &solved, &what);
+        assert!(
+            found.low >= 10,
+            "{what}: only {} observations below r = 1e-2",
+            found.low
+        );
+        common::assert_tests_match_batch(&net, &solved, &what);
+    }
 }
 
 fn engine(blocked: bool) -> Engine {

@@ -3,23 +3,25 @@
 //! reserved capacity, v'Pv, n1, n2), then the blocked form as an option.
 //! A blocked solution writes its global parameters, estimate and counts in
 //! those fields with an empty `Q`, then its blocks; a dense one writes no
-//! blocked form. (The bytes are those of the solution before its forms
-//! became an enum, when it held an optional blocked form.)
+//! blocked form. (Those bytes are those of the solution before its forms
+//! became an enum, when it held an optional blocked form.) Then each
+//! traverse's linearization point, by id in order (snapshot format 3).
 
-use super::Solution;
+use super::{Form, Solution};
 use crate::core::blocked::{BlockedSolution, Blocks};
 use crate::core::codec::{Decode, DecodeResult, Encode, Reader, Writer};
 use crate::core::dense::DenseSolution;
+use crate::core::linearization::Linearizations;
 use faer::Mat;
 
 impl Encode for Solution {
     fn encode(&self, w: &mut Writer) {
-        match self {
-            Solution::Dense(d) => {
+        match &self.form {
+            Form::Dense(d) => {
                 w.put(d);
                 w.put(&None::<Blocks>);
             }
-            Solution::Blocked(b) => {
+            Form::Blocked(b) => {
                 let BlockedSolution {
                     params,
                     x,
@@ -38,6 +40,7 @@ impl Encode for Solution {
                 w.put(blocks);
             }
         }
+        w.put(&self.linearized);
     }
 }
 
@@ -49,9 +52,9 @@ impl Decode for Solution {
         if d.x.len() != d.params.len() || d.q.nrows() != dense {
             return Err(r.invalid("solution sizes"));
         }
-        Ok(match blocks {
-            None => Solution::Dense(d),
-            Some(blocks) => Solution::Blocked(BlockedSolution {
+        let form = match blocks {
+            None => Form::Dense(d),
+            Some(blocks) => Form::Blocked(BlockedSolution {
                 params: d.params,
                 x: d.x,
                 vtpv: d.vtpv,
@@ -59,6 +62,34 @@ impl Decode for Solution {
                 n2: d.n2,
                 blocks: Box::new(blocks),
             }),
-        })
+        };
+        let linearized = r.get()?;
+        Ok(Solution { form, linearized })
+    }
+}
+
+impl Encode for Linearizations {
+    fn encode(&self, w: &mut Writer) {
+        w.usize(self.points.len());
+        for (id, values) in &self.points {
+            w.str(id);
+            w.f64s(values);
+        }
+    }
+}
+
+impl Decode for Linearizations {
+    fn decode(r: &mut Reader<'_>) -> DecodeResult<Self> {
+        // An entry is at least a length and an empty slice's length.
+        let n = r.len(16)?;
+        let mut points = std::collections::BTreeMap::new();
+        for _ in 0..n {
+            let id = r.str()?.to_owned();
+            let values = r.f64s()?;
+            if points.insert(id, values.into()).is_some() {
+                return Err(r.invalid("linearization points"));
+            }
+        }
+        Ok(Linearizations { points })
     }
 }

@@ -1,0 +1,101 @@
+//! Where each traverse's rows in a solution's cofactors were linearized.
+//!
+//! The relinearization after every change ([`crate::core::relinearization`])
+//! moves the estimate onto the batch solution exactly, but keeps the
+//! cofactor matrix `Q`: the inverse of a normal matrix in which each
+//! traverse's rows sit as they were linearized when it arrived. The model
+//! is bilinear, so those rows differ from the rows at the current estimate
+//! by the change of the traverse's scale and misalignment (station
+//! coefficients `1 + S`, `theta`) and of its position differences (system
+//! coefficients `phi_j - phi_s`). The misalignments are weakly determined
+//! (sigmas near their prior) and move by ppm with every crossing route, so
+//! on a 12 x 12 route survey ten or more traverses a post changed their
+//! normal-matrix contribution by more than 1e-4 relative to `Q`: replacing
+//! their rows (DESIGN.md 5a) would cost about ten updates per post.
+//!
+//! What the staleness does is small and bounded everywhere but in one
+//! place. Sigmas and every cofactor are off by at most 3.7e-4 relative on
+//! 300 random surveys, inside DESIGN.md's 0.1 %. But `q_vv = sigma^2 - a Q
+//! a'` of an observation with a small redundancy r is `r sigma^2`, so a
+//! relative error e in `a Q a'` is an error e / r in `q_vv`: w differed
+//! from its batch value by up to 0.46 at r = 9e-4 on 30 x 30 routes. That
+//! amplified part comes from the observation's own row alone (the other
+//! rows' staleness enters `a Q a'` scaled by r^2, so `q_vv` only by e):
+//! the tests of a row therefore use `Q` with that row relinearized, a rank-2
+//! correction exact in the row's own terms
+//! ([`crate::core::solution::Solution::tested_cofactors`]). This module keeps
+//! what the correction needs: for each traverse the values its rows were
+//! linearized at.
+
+use crate::core::params::{ParameterSet, SystemParameter};
+use crate::core::survey::Traverse;
+use std::collections::{BTreeMap, HashMap};
+use std::sync::Arc;
+
+/// The linearization point of every traverse a solution holds, by id: its
+/// five system parameters, then the latitude and longitude of each point's
+/// station (arcseconds and ppm, the internal units), as absolute values.
+/// Shared slices, so that a solution's clone (the service clones one per
+/// write) copies no point.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Linearizations {
+    pub(crate) points: BTreeMap<String, Arc<[f64]>>,
+}
+
+impl Linearizations {
+    /// Records `traverse` as linearized at `value` (absolute values by
+    /// parameter index of `params`, which holds the traverse).
+    pub(crate) fn record(
+        &mut self,
+        traverse: &Traverse,
+        params: &ParameterSet,
+        value: impl Fn(usize) -> f64,
+    ) {
+        let sys = params.traverse(&traverse.id).expect("traverse");
+        let mut v: Vec<f64> = SystemParameter::ALL
+            .iter()
+            .map(|p| value(sys + p.offset()))
+            .collect();
+        for p in &traverse.points {
+            let i = params.station(&p.station).expect("traverse station");
+            v.push(value(i));
+            v.push(value(i + 1));
+        }
+        self.points.insert(traverse.id.clone(), v.into());
+    }
+
+    /// The values of `traverse`'s parameters (indices of `params`) where
+    /// its rows were linearized, if recorded.
+    pub(crate) fn values(
+        &self,
+        traverse: &Traverse,
+        params: &ParameterSet,
+    ) -> Option<HashMap<usize, f64>> {
+        let v = self.points.get(&traverse.id)?;
+        if v.len() != 5 + 2 * traverse.points.len() {
+            return None;
+        }
+        let sys = params.traverse(&traverse.id)?;
+        let mut map: HashMap<usize, f64> = SystemParameter::ALL
+            .iter()
+            .zip(v.iter())
+            .map(|(p, &value)| (sys + p.offset(), value))
+            .collect();
+        for (k, p) in traverse.points.iter().enumerate() {
+            let i = params.station(&p.station)?;
+            map.insert(i, v[5 + 2 * k]);
+            map.insert(i + 1, v[6 + 2 * k]);
+        }
+        Some(map)
+    }
+
+    /// Number of traverses recorded.
+    pub fn len(&self) -> usize {
+        self.points.len()
+    }
+
+    /// Whether no traverse is recorded.
+    pub fn is_empty(&self) -> bool {
+        self.points.is_empty()
+    }
+}
