@@ -214,7 +214,11 @@ fn check(case: &Case<'_>) {
     let what = format!("seed {seed}, {ns} x {ew} / {between}, reverse {reverse}, tau {tau}");
     let at_every_change = |net: &Network, change: &str| {
         let batch = net.batch_reference().unwrap();
-        assert_sequential_matches_batch(net.solution(), &batch, &format!("{what}, after {change}"));
+        let what = format!("{what}, after {change}");
+        assert_sequential_matches_batch(net.solution(), &batch, &what);
+        let mut solved = net.clone();
+        solved.solve().unwrap();
+        common::assert_tests_match_batch(net, &solved, &what);
     };
     let mut blocked = common::build_checked(&ds, Engine::Blocked, &order, late, at_every_change);
     let mut dense = common::build(&ds, Engine::Dense, &order, late);
