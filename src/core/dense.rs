@@ -171,10 +171,12 @@ impl Clone for DenseSolution {
     /// element into an exact fit, so the next growth would reallocate and
     /// copy the whole matrix again: that cost a service, which clones the
     /// solution on every write, a full copy of `Q` per promoted station.)
+    /// A large matrix goes into the buffer a dropped solution left
+    /// ([`SpareBuffer`]) when there is one.
     fn clone(&self) -> Self {
         let n = self.q.nrows();
         let cap = self.capacity.max(n);
-        let mut q = Mat::<f64>::zeros(0, 0);
+        let mut q = SpareBuffer::take(cap).unwrap_or_else(|| Mat::<f64>::zeros(0, 0));
         q.reserve(cap, cap);
         q.resize_with(n, n, |_, _| 0.0);
         for j in 0..n {
@@ -190,6 +192,70 @@ impl Clone for DenseSolution {
             vtpv: self.vtpv,
             n1: self.n1,
             n2: self.n2,
+        }
+    }
+}
+
+impl Drop for DenseSolution {
+    /// Leaves a large cofactor matrix's buffer for the next clone.
+    fn drop(&mut self) {
+        if self.capacity >= SpareBuffer::MIN_CAPACITY {
+            SpareBuffer::give(
+                std::mem::replace(&mut self.q, Mat::zeros(0, 0)),
+                self.capacity,
+            );
+        }
+    }
+}
+
+/// The buffer of the last large cofactor matrix dropped, kept for the next
+/// clone to copy into.
+///
+/// The service clones a network's solution for every write and drops the
+/// revision two back once no reader holds it: at 21,620 parameters with
+/// correlated rows that is a 221 MB `Q_JJ` allocated and freed per write.
+/// glibc maps such a block afresh each time ([`crate::heap`] keeps it from
+/// recycling them on its heap, where they fragment), so every page of the
+/// copy faulted in anew: the clone and drop took 118 ms of a 738 ms write.
+/// Copying into the pages of the dropped matrix instead costs the copy
+/// alone. One buffer is kept, so an idle server holds one matrix more than
+/// its networks' (the peak, during a write, is what it was: the clone's
+/// buffer comes out of here).
+struct SpareBuffer;
+
+/// The kept buffer and the capacity (rows and columns) it was reserved
+/// with.
+static SPARE: std::sync::Mutex<Option<(Mat<f64>, usize)>> = std::sync::Mutex::new(None);
+
+impl SpareBuffer {
+    /// Capacity (rows) below which a matrix is not worth keeping: 1,024
+    /// squared is 8 MiB, a few milliseconds to fault in.
+    const MIN_CAPACITY: usize = 1024;
+
+    /// The kept buffer, emptied, if it was reserved for at least `cap`.
+    fn take(cap: usize) -> Option<Mat<f64>> {
+        if cap < Self::MIN_CAPACITY {
+            return None;
+        }
+        let mut spare = SPARE
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner);
+        if spare.as_ref().is_some_and(|(_, c)| *c >= cap) {
+            let (mut q, _) = spare.take()?;
+            q.truncate(0, 0);
+            Some(q)
+        } else {
+            None
+        }
+    }
+
+    /// Keeps `q` (reserved for `cap`), unless the kept one is larger.
+    fn give(q: Mat<f64>, cap: usize) {
+        let mut spare = SPARE
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner);
+        if spare.as_ref().is_none_or(|(_, c)| *c <= cap) {
+            *spare = Some((q, cap));
         }
     }
 }
@@ -873,4 +939,43 @@ fn new_corrections(r_n: &Mat<f64>, top: &Mat<f64>, d_t: &[f64]) -> Vec<f64> {
 
 fn all_finite(m: faer::MatRef<'_, f64>) -> bool {
     (0..m.ncols()).all(|j| m.col(j).iter().all(|v| v.is_finite()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A solution whose `Q` is `n x n` with entries from `f` in both
+    /// triangles, reserved for `cap`.
+    fn solution(n: usize, cap: usize, f: impl Fn(usize, usize) -> f64) -> DenseSolution {
+        let mut d = DenseSolution::default();
+        d.grow(cap);
+        d.q.truncate(n, n);
+        d.x.truncate(n);
+        for j in 0..n {
+            for i in 0..n {
+                d.q[(i, j)] = f(i, j);
+            }
+        }
+        d
+    }
+
+    /// A clone into the buffer a dropped solution left copies the lower
+    /// triangle exactly and leaves zeros above it, whatever the buffer held.
+    #[test]
+    fn a_clone_into_a_recycled_buffer_is_exact() {
+        let n = SpareBuffer::MIN_CAPACITY + 3;
+        drop(solution(n + 40, n + 40, |_, _| f64::NAN));
+        let original = solution(n, n, |i, j| (i * 7 + j) as f64 * 0.5);
+        for _ in 0..2 {
+            let copy = original.clone();
+            assert_eq!(copy.q.nrows(), n);
+            for j in 0..n {
+                for i in 0..n {
+                    let want = if i >= j { original.q[(i, j)] } else { 0.0 };
+                    assert_eq!(copy.q[(i, j)].to_bits(), want.to_bits(), "({i}, {j})");
+                }
+            }
+        }
+    }
 }

@@ -46,7 +46,7 @@ impl Encode for Solution {
 
 impl Decode for Solution {
     fn decode(r: &mut Reader<'_>) -> DecodeResult<Self> {
-        let d = DenseSolution::decode_fields(r)?;
+        let mut d = DenseSolution::decode_fields(r)?;
         let blocks: Option<Blocks> = r.get()?;
         let dense = if blocks.is_some() { 0 } else { d.params.len() };
         if d.x.len() != d.params.len() || d.q.nrows() != dense {
@@ -55,8 +55,8 @@ impl Decode for Solution {
         let form = match blocks {
             None => Form::Dense(d),
             Some(blocks) => Form::Blocked(BlockedSolution {
-                params: d.params,
-                x: d.x,
+                params: std::mem::take(&mut d.params),
+                x: std::mem::take(&mut d.x),
                 vtpv: d.vtpv,
                 n1: d.n1,
                 n2: d.n2,
