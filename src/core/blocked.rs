@@ -1392,6 +1392,45 @@ struct Local {
     llt: faer::linalg::solvers::Llt<f64>,
 }
 
+/// The sizes that decide between [`Blocks::absorb_local`] and
+/// [`Blocks::absorb_promoted`] for a traverse, and the flops each path
+/// costs in them (leading terms).
+struct LocalCost {
+    /// Junction parameters n.
+    junctions: f64,
+    /// Junctions c the rows and the visited groups' conditionals reach.
+    reached: f64,
+    /// Parameters of the visited groups, k_g.
+    group_params: f64,
+    /// The traverse's rows m.
+    rows: f64,
+    /// Its new parameters (system parameters and new stations).
+    new_params: f64,
+}
+
+impl LocalCost {
+    /// The local path: the regression `B = Q_cc^-1 Q_cJ` (c^2 n, and c^3 / 3
+    /// for the factor), the small dense update over c, the groups and the
+    /// new parameters ((c + k_g + new)^2 m), `Q_JJ`'s rank-c update (c n^2)
+    /// and the appended rows `Q'_aJ = Q'_ac B` ((k_g + new) c n). Counting
+    /// only the rank-c update (as this rule once did) chose the local path
+    /// for the reverse runs of the 5k diagonal survey at c = 357, where it
+    /// took 23 to 27 ms against the promoted path's 9 to 10.
+    fn local(&self) -> f64 {
+        let (n, c, kg, m) = (self.junctions, self.reached, self.group_params, self.rows);
+        let small = c + kg + self.new_params;
+        c * c * n + c * c * c / 3.0 + small * small * m + c * n * n + (kg + self.new_params) * c * n
+    }
+
+    /// The promoted path: the rank-r update (r the redundant rows) of `Q_JJ`
+    /// grown by the groups, and as much again half for gathering the
+    /// touched rows twice and appending every new parameter's row.
+    fn promoted(&self) -> f64 {
+        let redundant = (self.rows - self.new_params).max(0.0);
+        1.5 * redundant * (self.junctions + self.group_params).powi(2)
+    }
+}
+
 impl Blocks {
     /// The plan of [`Blocks::absorb_local`] for a traverse that visits the
     /// groups `whole` whole, or `None` when the update through the whole
@@ -1444,12 +1483,17 @@ impl Blocks {
         }
         cols.sort_unstable();
         cols.dedup();
-        let (n, nc) = (jn.params.len() as f64, cols.len() as f64);
-        let kg: usize = groups.iter().map(|g| g.k()).sum();
-        let redundant = (2 * traverse.points.len()).saturating_sub(5 + 2 * new_stations.len());
-        // The promoted path also gathers the touched rows of `Q` twice and
-        // appends every new parameter's row to it: half again its update.
-        if cols.is_empty() || nc * n * n >= 1.5 * redundant as f64 * (n + kg as f64).powi(2) {
+        if cols.is_empty() {
+            return None;
+        }
+        let cost = LocalCost {
+            junctions: jn.params.len() as f64,
+            reached: cols.len() as f64,
+            group_params: groups.iter().map(|g| g.k()).sum::<usize>() as f64,
+            rows: 2.0 * traverse.points.len() as f64,
+            new_params: 5.0 + 2.0 * new_stations.len() as f64,
+        };
+        if cost.local() >= cost.promoted() {
             return None;
         }
         let qcc = Mat::from_fn(cols.len(), cols.len(), |a, b| self.q(cols[a], cols[b]));
