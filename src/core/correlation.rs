@@ -26,7 +26,7 @@
 //! `Q_vv = Sigma - A Q A'`.
 
 use crate::core::error::{AdjustmentError, Result};
-use crate::core::observation::{ObservationRow, traverse_rows};
+use crate::core::observation::{ObservationRow, touched_parameters, traverse_rows};
 use crate::core::params::{Component, ParameterSet};
 use crate::core::{
     model::ModelConfig,
@@ -232,12 +232,7 @@ pub fn whiten(
 /// sigma `sqrt(Sigma_kk)` (the norm of row k of `L`).
 fn whiten_block(block: &[&ObservationRow], l: &Mat<f64>) -> Vec<ObservationRow> {
     let n = block.len();
-    let mut columns: Vec<usize> = block
-        .iter()
-        .flat_map(|r| r.coefficients.iter().map(|&(i, _)| i))
-        .collect();
-    columns.sort_unstable();
-    columns.dedup();
+    let columns = touched_parameters(block.iter().copied());
     let k = columns.len();
     let column = |i: usize| columns.binary_search(&i).expect("collected column");
     let mut ae = Mat::<f64>::zeros(n, k + 1);

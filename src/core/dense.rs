@@ -172,7 +172,7 @@ impl Clone for DenseSolution {
     /// copy the whole matrix again: that cost a service, which clones the
     /// solution on every write, a full copy of `Q` per promoted station.)
     /// A large matrix goes into the buffer a dropped solution left
-    /// ([`SpareBuffer`]) when there is one.
+    /// (`SpareBuffer`) when there is one.
     fn clone(&self) -> Self {
         let n = self.q.nrows();
         let cap = self.capacity.max(n);

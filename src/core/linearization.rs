@@ -21,11 +21,14 @@
 //! from its batch value by up to 0.46 at r = 9e-4 on 30 x 30 routes. That
 //! amplified part comes from the observation's own row alone (the other
 //! rows' staleness enters `a Q a'` scaled by r^2, so `q_vv` only by e):
-//! the tests of a row therefore use `Q` with that row relinearized, a rank-2
-//! correction exact in the row's own terms
-//! ([`crate::core::solution::Solution::tested_cofactors`]). This module keeps
-//! what the correction needs: for each traverse the values its rows were
-//! linearized at.
+//! the tests of a row therefore use `Q` with that row relinearized: a
+//! rank-2 correction exact in the row's own terms with the diagonal model
+//! ([`crate::core::solution::Solution::tested_quadratic_forms`]), and with
+//! the correlated one, where a row's weight ties it to its component block,
+//! the block's rows replaced to first order
+//! ([`crate::core::solution::Solution::tested_cofactor_blocks`]). This
+//! module keeps what the correction needs: for each traverse the values its
+//! rows were linearized at.
 
 use crate::core::params::{ParameterSet, SystemParameter};
 use crate::core::survey::Traverse;

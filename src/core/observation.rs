@@ -44,6 +44,17 @@ impl ObservationRow {
     }
 }
 
+/// The parameters `rows` touch, ascending, each once.
+pub fn touched_parameters<'a>(rows: impl IntoIterator<Item = &'a ObservationRow>) -> Vec<usize> {
+    let mut touched: Vec<usize> = rows
+        .into_iter()
+        .flat_map(|r| r.coefficients.iter().map(|&(i, _)| i))
+        .collect();
+    touched.sort_unstable();
+    touched.dedup();
+    touched
+}
+
 /// Builds the 2 rows per point of `traverse`, at the values `value(i)` of the
 /// parameters (internal units, absolute). Every station of the traverse and its
 /// system parameters must already be in `params`.

@@ -5,12 +5,13 @@
 //! ([`crate::core::batch`]) computes it from every observation at once. Views and
 //! statistics ([`crate::analysis::views`]) only read it.
 //!
-//! A solution keeps its cofactors in one of two forms ([`Engine`], [`Form`]):
+//! A solution keeps its cofactors in one of two forms ([`Engine`]; the enum
+//! `Form` inside it):
 //!
-//! - [`Form::Dense`] ([`crate::core::dense`]): the whole cofactor matrix `Q`,
+//! - `Form::Dense` ([`crate::core::dense`]): the whole cofactor matrix `Q`,
 //!   of which only the lower triangle is kept current, and the sequential
 //!   (Uotila) update on it;
-//! - [`Form::Blocked`] ([`crate::core::blocked`]): Helmert blocking, a dense
+//! - `Form::Blocked` ([`crate::core::blocked`]): Helmert blocking, a dense
 //!   solution over the junction parameters and each inner group's
 //!   conditional given them.
 //!

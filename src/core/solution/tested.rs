@@ -34,7 +34,7 @@ use super::Solution;
 use crate::core::correlation::component_factors;
 use crate::core::error::Result;
 use crate::core::model::ModelConfig;
-use crate::core::observation::{ObservationRow, traverse_rows};
+use crate::core::observation::{ObservationRow, touched_parameters, traverse_rows};
 use crate::core::survey::Traverse;
 use faer::Mat;
 
@@ -100,12 +100,7 @@ impl Solution {
         traverse: &Traverse,
         rows: &[ObservationRow],
     ) -> Result<[Mat<f64>; 2]> {
-        let mut touched: Vec<usize> = rows
-            .iter()
-            .flat_map(|r| r.coefficients.iter().map(|&(i, _)| i))
-            .collect();
-        touched.sort_unstable();
-        touched.dedup();
+        let touched = touched_parameters(rows);
         let q = self.cofactor_block(&touched);
         let local = |rows: &[ObservationRow]| -> Vec<Vec<(usize, f64)>> {
             rows.iter()
