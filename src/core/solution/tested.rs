@@ -28,7 +28,11 @@
 //! 2.8e-3 (without any correction, 0.24), and they cost as much again (at
 //! 21,620 parameters, tau 30 min, the quality summary took 295 ms
 //! uncorrected, 389 ms with the blocks' own correction and 521 ms with
-//! both components').
+//! both components'). The diagonal model's own-row replacement, applied to
+//! each correlated row with its weight `P_ii`, costs O(n) a row but left w
+//! up to 0.25 from the batch: with tau = 30 min and points 5 min apart,
+//! `P_i,i+1` is about half of `P_ii`, so a row's neighbours carry as much
+//! of its information as it does.
 
 use super::Solution;
 use crate::core::correlation::component_factors;
