@@ -407,8 +407,7 @@ impl Network {
     fn relinearize(&mut self) -> Relinearization {
         // The fields, not `observed_items`: the solution is borrowed mutably.
         let items = observed_items(&self.entries, &self.controls, &self.traverses);
-        self.solution
-            .relinearize(&self.model, &items, self.tolerance_m)
+        relinearize(&self.model, &mut self.solution, &items, self.tolerance_m)
     }
 
     fn entries_without(&self, entry: &Entry) -> Vec<Entry> {
@@ -461,7 +460,7 @@ impl Network {
         for (k, entry) in entries.iter().enumerate() {
             let relinearize = |solution: &mut Solution| {
                 let items = observed_items(&entries[..=k], &controls, &traverses);
-                solution.relinearize(&self.model, &items, self.tolerance_m)
+                relinearize(&self.model, solution, &items, self.tolerance_m)
             };
             match entry {
                 Entry::Constraint(station) => {
@@ -507,6 +506,46 @@ fn warn_unconverged(network: &str, change: &str, r: &Relinearization) {
             "relinearization stopped at its step limit"
         );
     }
+}
+
+/// Largest relative change of a row coefficient since its traverse
+/// entered the cofactors ([`Solution::linearization_change`]) beyond which
+/// the cofactors are refreshed by a batch re-solve. The sigmas of the
+/// cofactors as they stand differ from the batch's by up to about that
+/// change (0.83 to 1.09 times it at the largest, over 2,581 revisions of
+/// random surveys), so this keeps them within about 8.7e-4, inside
+/// DESIGN.md's 0.1 %; a random correlated survey of direct runs once
+/// reached 1.07e-3 (sigmas 1.03e-3 off) without it. The area surveys of the
+/// benchmark reach 8.2e-4 (20k diagonal) and 7.4e-4 (20k, tau 30 min), so
+/// they refresh a few times or never; at 5e-4 they refreshed 29 and 9
+/// times in 180 posts, a blocked batch each.
+pub const REFRESH_CHANGE: f64 = 8e-4;
+
+/// Relinearizes `solution` over `items` (DESIGN.md 5a): the estimate onto
+/// the batch solution ([`Solution::relinearize`]), and the cofactors too
+/// by a batch re-solve when their linearization has drifted past
+/// [`REFRESH_CHANGE`]. The one path of a live change and of its replay,
+/// so that both reach the same bits.
+fn relinearize(
+    model: &ModelConfig,
+    solution: &mut Solution,
+    items: &[Observed<'_>],
+    tolerance_m: f64,
+) -> Relinearization {
+    let report = solution.relinearize(model, items, tolerance_m);
+    let change = solution.linearization_change(items);
+    if change > REFRESH_CHANGE {
+        match resolve(model, items, solution) {
+            Ok((refreshed, _)) => {
+                tracing::info!(change, "cofactors refreshed by a batch re-solve");
+                *solution = refreshed;
+            }
+            // The sequential solution stands (its estimate is the batch
+            // one; only its cofactors are staler than the bound).
+            Err(e) => tracing::warn!(change, error = %e, "cofactor refresh failed"),
+        }
+    }
+    report
 }
 
 /// The batch re-solve from `start`, in the form `start` keeps.

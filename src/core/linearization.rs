@@ -30,7 +30,7 @@
 //! module keeps what the correction needs: for each traverse the values its
 //! rows were linearized at.
 
-use crate::core::params::{ParameterSet, SystemParameter};
+use crate::core::params::{PPM, ParameterSet, SystemParameter};
 use crate::core::survey::Traverse;
 use std::collections::{BTreeMap, HashMap};
 use std::sync::Arc;
@@ -90,6 +90,49 @@ impl Linearizations {
             map.insert(i + 1, v[6 + 2 * k]);
         }
         Some(map)
+    }
+
+    /// The largest relative change of a coefficient of `traverse`'s rows
+    /// between its linearization point and `value`: the station
+    /// coefficients `1 + S` and `theta` change by the scale factors' and
+    /// misalignments' change (relative to 1), the system coefficients
+    /// `phi_j - phi_s` and `lambda_j - lambda_s` by the change of the
+    /// position differences relative to the largest of them. `None` if no
+    /// point is recorded.
+    pub(crate) fn change(
+        &self,
+        traverse: &Traverse,
+        params: &ParameterSet,
+        value: impl Fn(usize) -> f64,
+    ) -> Option<f64> {
+        let v = self.points.get(&traverse.id)?;
+        if v.len() != 5 + 2 * traverse.points.len() {
+            return None;
+        }
+        let sys = params.traverse(&traverse.id)?;
+        let mut change: f64 = 0.0;
+        for (p, &old) in SystemParameter::ALL.iter().zip(v.iter()) {
+            if *p != SystemParameter::SchulerAmplitude {
+                change = change.max((value(sys + p.offset()) - old).abs() / PPM);
+            }
+        }
+        let origin = params.station(&traverse.points[0].station)?;
+        let (phi_s, lam_s) = (value(origin), value(origin + 1));
+        let (phi_s0, lam_s0) = (v[5], v[6]);
+        let (mut extent, mut moved): (f64, f64) = (0.0, 0.0);
+        for (k, p) in traverse.points.iter().enumerate() {
+            let i = params.station(&p.station)?;
+            let (d_phi, d_lam) = (value(i) - phi_s, value(i + 1) - lam_s);
+            let (d_phi0, d_lam0) = (v[5 + 2 * k] - phi_s0, v[6 + 2 * k] - lam_s0);
+            extent = extent.max(d_phi.abs()).max(d_lam.abs());
+            moved = moved
+                .max((d_phi - d_phi0).abs())
+                .max((d_lam - d_lam0).abs());
+        }
+        if extent > 0.0 {
+            change = change.max(moved / extent);
+        }
+        Some(change)
     }
 
     /// Number of traverses recorded.

@@ -341,6 +341,25 @@ impl Solution {
         Ok(update)
     }
 
+    /// How far the cofactors' linearization is from the current estimate:
+    /// the largest relative change, over the traverses of `items`, of a
+    /// row coefficient since the traverse's rows entered the cofactors
+    /// ([`crate::core::linearization::Linearizations::change`]).
+    pub fn linearization_change(&self, items: &[crate::core::factors::Observed<'_>]) -> f64 {
+        items
+            .iter()
+            .filter_map(|item| match item {
+                crate::core::factors::Observed::Traverse(t) => Some(t),
+                crate::core::factors::Observed::Constraint(_) => None,
+            })
+            .map(|t| {
+                self.linearized
+                    .change(t, self.params(), |i| self.value(i))
+                    .unwrap_or(0.0)
+            })
+            .fold(0.0, f64::max)
+    }
+
     /// Records `traverse`'s rows in the cofactors as linearized at the
     /// current estimate.
     pub(crate) fn record_linearization(&mut self, traverse: &Traverse) {
