@@ -458,18 +458,18 @@ impl Network {
         // rebuilt network is the one that never had the removed item, down
         // to its traverses' innovation tests.
         for (k, entry) in entries.iter().enumerate() {
-            let relinearize = |solution: &mut Solution| {
+            let relinearize_entered = |solution: &mut Solution| {
                 let items = observed_items(&entries[..=k], &controls, &traverses);
                 relinearize(&self.model, solution, &items, self.tolerance_m)
             };
             match entry {
                 Entry::Constraint(station) => {
                     solution.add_constraint(&controls[station])?;
-                    relinearize(&mut solution);
+                    relinearize_entered(&mut solution);
                 }
                 Entry::Traverse(id) => {
                     let update = solution.add_traverse(&self.model, &traverses[id])?;
-                    let relinearization = relinearize(&mut solution);
+                    let relinearization = relinearize_entered(&mut solution);
                     let revision = self
                         .records
                         .get(id)
