@@ -131,30 +131,29 @@ impl Solution {
                 }
             }
         }
-        // (A Q A1')_ij = a_i y_j for the rows `a` (A1 itself, or A0).
-        let with_y = |a: &[Vec<(usize, f64)>]| {
-            Mat::from_fn(m, m, |i, j| a[i].iter().map(|&(p, c)| c * y[(p, j)]).sum())
+        // (A Q A1')_ij = a_i y_j over one component's rows `c`, for the rows
+        // `a` (A1 itself, or A0): only the component's own block is used.
+        let form = |a: &[Vec<(usize, f64)>], c: &[usize]| {
+            Mat::from_fn(c.len(), c.len(), |i, j| {
+                a[c[i]].iter().map(|&(p, v)| v * y[(p, c[j])]).sum()
+            })
         };
-        let b11 = with_y(&current);
         let components: [Vec<usize>; 2] =
             [(0..m).step_by(2).collect(), (1..m).step_by(2).collect()];
-        let sub = |b: &Mat<f64>, r: &[usize], c: &[usize]| {
-            Mat::from_fn(r.len(), c.len(), |i, j| b[(r[i], c[j])])
-        };
-        let mut blocks = components.each_ref().map(|c| sub(&b11, c, c));
+        let mut blocks = components.each_ref().map(|c| form(&current, c));
         let Some(old) = self.rows_as_linearized(model, traverse, rows) else {
             return Ok(blocks);
         };
-        let b01 = with_y(&local(&old));
+        let old = local(&old);
         let factors = component_factors(model, traverse)?;
         for ((block, c), p) in blocks.iter_mut().zip(&components).zip(&factors.weight) {
             // Y' (A1' P A1 - A0' P A0) Y over the component's own rows: with
-            // X1 = A1 Y and X0 = A0 Y there, X1' P X1 - X0' P X0 is the
-            // symmetric part of (X1 - X0)' P (X1 + X0), one product fewer.
-            let x1 = sub(&b11, c, c);
-            let x0 = sub(&b01, c, c);
-            let t = p * (&x1 + &x0);
-            let d = (&x1 - &x0).transpose() * t;
+            // X1 = A1 Y (the block itself) and X0 = A0 Y there, X1' P X1 -
+            // X0' P X0 is the symmetric part of (X1 - X0)' P (X1 + X0), one
+            // product fewer.
+            let x0 = form(&old, c);
+            let t = p * (&*block + &x0);
+            let d = (&*block - &x0).transpose() * t;
             *block -= (&d + d.transpose()) * faer::Scale(0.5);
         }
         Ok(blocks)
