@@ -344,7 +344,7 @@ pub fn stations(net: &Network) -> Vec<StationView> {
 
 /// One observation row tested at the current estimate.
 #[derive(Debug, Clone, Copy)]
-struct TestedRow {
+pub(crate) struct TestedRow {
     /// Index of the point in its traverse.
     point: usize,
     /// Which coordinate the row observes.
@@ -363,7 +363,7 @@ struct TestedRow {
 impl TestedRow {
     /// The test of `row` given its `a Q a'`: the one place
     /// `q_vv = q_ll - a Q a'` is formed.
-    fn new(row: &ObservationRow, aqa: f64) -> Self {
+    pub(crate) fn new(row: &ObservationRow, aqa: f64) -> Self {
         let var = row.sigma * row.sigma;
         let qvv = var - aqa;
         let r = qvv / var;
@@ -398,12 +398,26 @@ impl TestedRow {
 /// The rows of a traverse (2j latitude, 2j+1 longitude of point j) tested
 /// at the current estimate.
 fn tested_rows(net: &Network, t: &Traverse) -> Vec<TestedRow> {
+    tested_rows_of(net, t, &current_rows(net, t))
+}
+
+/// The observation rows of `t` at the current estimate.
+pub(crate) fn current_rows(net: &Network, t: &Traverse) -> Vec<ObservationRow> {
     let s = net.solution();
-    let rows = traverse_rows(net.model(), t, s.params(), |i| s.value(i));
+    traverse_rows(net.model(), t, s.params(), |i| s.value(i))
+}
+
+/// [`tested_rows`] of the rows [`current_rows`] gave.
+pub(crate) fn tested_rows_of(
+    net: &Network,
+    t: &Traverse,
+    rows: &[ObservationRow],
+) -> Vec<TestedRow> {
+    let s = net.solution();
     if !net.model().correlation.is_off() {
-        return correlated_tested_rows(net.model(), s, t, &rows);
+        return correlated_tested_rows(net.model(), s, t, rows);
     }
-    let aqa = s.tested_quadratic_forms(net.model(), t, &rows);
+    let aqa = s.tested_quadratic_forms(net.model(), t, rows);
     rows.iter()
         .zip(aqa)
         .map(|(row, aqa)| TestedRow::new(row, aqa))
@@ -654,27 +668,41 @@ pub fn traverse_summaries(net: &Network) -> Vec<TraverseSummary> {
         .collect()
 }
 
-/// The quality summary.
+/// The quality summary, every traverse's rows tested
+/// ([`crate::analysis::bounds::Bounds::quality`] gives the same summary
+/// from fewer, with what earlier revisions bound).
 pub fn quality(net: &Network) -> Quality {
-    let s = net.solution();
     // Every residual's w needs its cofactor: the traverses are tested in
-    // parallel, and the largest |w| is then taken in entry order, so that a
-    // tie goes to the earlier traverse and row as it would sequentially.
+    // parallel.
     let traverses: Vec<&Traverse> = net.traverses().collect();
     let largest: Vec<Option<(f64, TestedRow)>> = traverses
         .par_iter()
-        .map(|t| {
-            let mut best: Option<(f64, TestedRow)> = None;
-            for row in tested_rows(net, t) {
-                if let Some(w) = row.w
-                    && best.is_none_or(|(m, _)| w.abs() > m)
-                {
-                    best = Some((w.abs(), row));
-                }
-            }
-            best
-        })
+        .map(|t| largest_in(&tested_rows(net, t)))
         .collect();
+    summary(net, largest_in_order(&traverses, largest))
+}
+
+/// The row of `tested` with the largest |w| (the first of equals), with it.
+pub(crate) fn largest_in(tested: &[TestedRow]) -> Option<(f64, TestedRow)> {
+    let mut best: Option<(f64, TestedRow)> = None;
+    for row in tested {
+        if let Some(w) = row.w
+            && best.is_none_or(|(m, _)| w.abs() > m)
+        {
+            best = Some((w.abs(), *row));
+        }
+    }
+    best
+}
+
+/// The largest |w| over `traverses` (in entry order) given each one's
+/// [`largest_in`] (`None` for one with no controlled row, or one that
+/// cannot hold the largest): a tie goes to the earlier traverse, as it
+/// would were they tested one after another.
+pub(crate) fn largest_in_order(
+    traverses: &[&Traverse],
+    largest: impl IntoIterator<Item = Option<(f64, TestedRow)>>,
+) -> Option<MaxAbsW> {
     let mut max_abs_w: Option<MaxAbsW> = None;
     for (t, best) in traverses.iter().zip(largest) {
         let Some((value, row)) = best else { continue };
@@ -687,6 +715,12 @@ pub fn quality(net: &Network) -> Quality {
             });
         }
     }
+    max_abs_w
+}
+
+/// The quality summary of `net` with its largest |w|.
+pub(crate) fn summary(net: &Network, max_abs_w: Option<MaxAbsW>) -> Quality {
+    let s = net.solution();
     Quality {
         network: net.name().into(),
         revision: net.revision(),
@@ -704,6 +738,32 @@ pub fn quality(net: &Network) -> Quality {
             .updated_at()
             .to_rfc3339_opts(chrono::SecondsFormat::Secs, true),
     }
+}
+
+/// The largest station sigma, north or east, metres (the history's
+/// `max_station_sigma_m`), from every station's cofactor block.
+pub fn max_station_sigma_m(net: &Network) -> f64 {
+    let s = net.solution();
+    // Each station's sigma needs its cofactor block: in parallel (the
+    // largest is the same in any order).
+    s.params()
+        .stations()
+        .par_iter()
+        .map(|id| station_sigma_m(s, s.params().station(id).expect("listed station")))
+        .reduce(|| 0.0, f64::max)
+}
+
+/// The larger of the north and east sigma of the station whose latitude is
+/// parameter `i`, metres.
+pub(crate) fn station_sigma_m(s: &Solution, i: usize) -> f64 {
+    sigma_m_from(s, i, s.station_cofactor(i))
+}
+
+/// [`station_sigma_m`] from the station's cofactor block `q` (a bound on it
+/// gives a bound).
+pub(crate) fn sigma_m_from(s: &Solution, i: usize, q: [[f64; 2]; 2]) -> f64 {
+    let (north, east) = metres_per_arcsec(s.value(i) / 3600.0);
+    (q[0][0].max(0.0).sqrt() * north).max(q[1][1].max(0.0).sqrt() * east)
 }
 
 fn rms(v: &[f64]) -> f64 {

@@ -24,7 +24,7 @@
 mod codec;
 mod tested;
 
-pub use tested::relinearized_form;
+pub use tested::{TestedForm, relinearized_form};
 
 use crate::core::blocked::BlockedSolution;
 use crate::core::dense::{Absorbed, DenseSolution, TraverseUpdate};
@@ -70,10 +70,16 @@ impl std::str::FromStr for Engine {
 /// Estimate, cofactors and the v'Pv bookkeeping of one network, in the
 /// dense or the blocked form, with where each traverse's rows in the
 /// cofactors were linearized.
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone)]
 pub struct Solution {
     /// The form the cofactors are kept in.
     pub(crate) form: Form,
+    /// Which cofactors these are: drawn anew whenever the cofactor matrix
+    /// is made afresh (a new or decoded solution, a batch solve), and kept
+    /// while it only gains observations (traverses and constraints), so
+    /// that `Q` can only have decreased since an earlier state of the same
+    /// epoch ([`Solution::cofactor_epoch`]).
+    pub(crate) epoch: u64,
     /// Each traverse's linearization point in the cofactors: the estimate
     /// just after its update, or the batch estimate after a re-solve
     /// ([`crate::core::linearization`]). The tests of its rows correct `Q`
@@ -97,6 +103,19 @@ impl Default for Form {
     }
 }
 
+impl Default for Solution {
+    /// An empty dense solution.
+    fn default() -> Self {
+        Self::from_form(Form::default())
+    }
+}
+
+/// A cofactor epoch not drawn before in this process.
+pub(crate) fn new_epoch() -> u64 {
+    static NEXT: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(1);
+    NEXT.fetch_add(1, std::sync::atomic::Ordering::Relaxed)
+}
+
 impl Solution {
     /// An empty solution that keeps its cofactors in Helmert blocks.
     pub fn blocked() -> Self {
@@ -107,8 +126,19 @@ impl Solution {
     pub(crate) fn from_form(form: Form) -> Self {
         Self {
             form,
+            epoch: new_epoch(),
             linearized: Linearizations::default(),
         }
+    }
+
+    /// The epoch of the cofactors: two states of one epoch hold the same
+    /// observations' rows as they entered, the later with more, so that
+    /// its `Q` is the smaller in the Loewner order (every quadratic form
+    /// `a Q a'` is at most the earlier one's). What the quality summary's
+    /// bounds from earlier revisions rely on
+    /// ([`crate::analysis::bounds`]).
+    pub fn cofactor_epoch(&self) -> u64 {
+        self.epoch
     }
 
     /// An empty solution of the form `engine` starts in.

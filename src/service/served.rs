@@ -10,6 +10,7 @@
 //! change to the clone on a blocking thread, commits the entry to the store
 //! and only then publishes the clone.
 
+use crate::analysis::bounds::Bounds;
 use crate::analysis::views;
 use crate::core::error::AdjustmentError;
 use crate::core::stats::Innovation;
@@ -19,7 +20,6 @@ use crate::core::{
 };
 use crate::network::{Change, Network, SolveReport, Solver};
 use crate::service::journal::{JournalEntry, JournalRow, TraverseAccepted};
-use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::collections::HashMap;
 use std::sync::Arc;
@@ -67,6 +67,11 @@ pub struct ServedNetwork {
     /// write that made it: its largest |w| needs every residual's cofactor,
     /// too much work to repeat for each read.
     pub quality: Arc<views::Quality>,
+    /// What earlier revisions' summaries bound, so that the next needs to
+    /// test only the traverses and stations that could hold its maxima
+    /// ([`Bounds`]); not kept in snapshots (a restored state starts
+    /// without, and its first summary tests everything).
+    pub bounds: Bounds,
     /// The last journal entry this state includes (0: none yet), so that a
     /// snapshot of it says where the replay after it starts.
     pub journal_seq: i64,
@@ -87,6 +92,7 @@ impl ServedNetwork {
         let network = Network::with_solver(name, model, solver)?;
         Ok(Self {
             quality: Arc::new(views::quality(&network)),
+            bounds: Bounds::default(),
             network,
             posted: HashMap::new(),
             history: Vec::new(),
@@ -192,21 +198,9 @@ impl ServedNetwork {
     }
 
     fn record(&mut self, traverse: Option<String>, innovation: Option<Innovation>) {
+        let max_sigma = self.bounds.max_station_sigma_m(&self.network);
+        self.quality = Arc::new(self.bounds.quality(&self.network));
         let s = self.network.solution();
-        // Each station's sigma needs its cofactor block: in parallel (the
-        // largest is the same in any order).
-        let max_sigma = s
-            .params()
-            .stations()
-            .par_iter()
-            .map(|id| {
-                let i = s.params().station(id).expect("listed station");
-                let (north, east) = crate::core::geodesy::metres_per_arcsec(s.value(i) / 3600.0);
-                let q = s.station_cofactor(i);
-                (q[0][0].max(0.0).sqrt() * north).max(q[1][1].max(0.0).sqrt() * east)
-            })
-            .reduce(|| 0.0, f64::max);
-        self.quality = Arc::new(views::quality(&self.network));
         self.history.push(HistoryEntry {
             revision: self.network.revision(),
             traverse,

@@ -533,6 +533,7 @@ impl Encode for ServedNetwork {
             posted,
             history,
             quality,
+            bounds: _,
             journal_seq,
         } = self;
         w.put(network);
@@ -550,6 +551,7 @@ impl Decode for ServedNetwork {
             posted: decode_map(r)?,
             history: r.get()?,
             quality: r.get()?,
+            bounds: crate::analysis::bounds::Bounds::default(),
             journal_seq: r.get()?,
         })
     }

@@ -8,6 +8,8 @@
 
 #![allow(dead_code)]
 
+use isnet::analysis::bounds::Bounds;
+use isnet::analysis::views;
 use isnet::core::geodesy::metres_per_arcsec;
 use isnet::core::params::ParamKey;
 use isnet::core::solution::{Engine, Solution};
@@ -172,6 +174,25 @@ pub fn assert_tests_match_batch(live: &Network, solved: &Network, what: &str) {
         "{what}: w differs by {dw:.3e} of max(1, |w|)"
     );
     assert!(dr <= 2e-3, "{what}: r differs by {dr:.3e}");
+}
+
+/// Asserts that the quality summary and the largest station sigma found
+/// with the bounds of earlier revisions ([`Bounds`]) are those that test
+/// everything, bit for bit (their JSON, whose floats round-trip): the
+/// bounds decide only what is tested, never what is found.
+pub fn assert_bounded_summary_is_full(net: &Network, bounds: &mut Bounds, what: &str) {
+    let sigma = bounds.max_station_sigma_m(net);
+    let bounded = bounds.quality(net);
+    assert_eq!(
+        serde_json::to_string(&bounded).unwrap(),
+        serde_json::to_string(&views::quality(net)).unwrap(),
+        "{what}: the bounded quality summary differs"
+    );
+    assert_eq!(
+        sigma.to_bits(),
+        views::max_station_sigma_m(net).to_bits(),
+        "{what}: the bounded largest station sigma differs ({sigma})"
+    );
 }
 
 /// Asserts agreement after a re-solve: both are converged batch solutions of

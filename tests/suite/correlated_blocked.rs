@@ -510,7 +510,7 @@ fn measure_per_post_cost() {
             };
             let label = if correlated { "correlated" } else { "diagonal" };
             for &engine in engines {
-                let (net, write, alone) = ingest_timed(&ds, engine);
+                let (net, write, alone, summary) = ingest_timed(&ds, engine);
                 let rss_ingest = peak_rss_mib();
                 let s = net.solution();
                 let parts = if engine == Engine::Blocked {
@@ -520,6 +520,15 @@ fn measure_per_post_cost() {
                 };
                 let mut sorted = write.clone();
                 sorted.sort_by(f64::total_cmp);
+                notes.push(format!(
+                    "{size}, {label}, {engine:?}: largest station sigma and quality summary with the bounds, last-10 median {:.1} ms (p50 {:.1})",
+                    last10_median(&summary),
+                    {
+                        let mut s = summary.clone();
+                        s.sort_by(f64::total_cmp);
+                        s[s.len() / 2]
+                    }
+                ));
                 println!(
                     "| {survey} | {} | {engine:?} | {} | {} | {:.1} / {:.1} | {:.1} | {} | {} | {} | {rss_ingest:.0} / {:.0} |",
                     if correlated {
@@ -545,11 +554,15 @@ fn measure_per_post_cost() {
     }
 }
 
-/// The network of `ds` on `engine`, with the time of every write and, for
-/// the last ten, of the engine's update alone (on a copy), in ms.
-fn ingest_timed(ds: &Dataset, engine: Engine) -> (Network, Vec<f64>, Vec<f64>) {
+/// The network of `ds` on `engine`, with the time of every write, for the
+/// last ten of the engine's update alone (on a copy), and of every write's
+/// largest station sigma and quality summary as the server finds them
+/// (with the bounds of the revisions before), in ms.
+fn ingest_timed(ds: &Dataset, engine: Engine) -> (Network, Vec<f64>, Vec<f64>, Vec<f64>) {
     use std::time::Instant;
     let mut net = Network::with_engine(&ds.network, ds.config.model, engine).unwrap();
+    let mut bounds = isnet::analysis::bounds::Bounds::default();
+    let mut summary = Vec::new();
     for c in &ds.control {
         net.put_control(&c.station, &c.body()).unwrap();
     }
@@ -567,8 +580,14 @@ fn ingest_timed(ds: &Dataset, engine: Engine) -> (Network, Vec<f64>, Vec<f64>) {
         let start = Instant::now();
         net.add_traverse(t).unwrap();
         write.push(start.elapsed().as_secs_f64() * 1e3);
+        // What the server does after each write: the largest station sigma
+        // and the quality summary, with the bounds of the revisions before.
+        let start = Instant::now();
+        bounds.max_station_sigma_m(&net);
+        bounds.quality(&net);
+        summary.push(start.elapsed().as_secs_f64() * 1e3);
     }
-    (net, write, alone)
+    (net, write, alone, summary)
 }
 
 /// The measured parts of a blocked network's write, as printed ("-" when

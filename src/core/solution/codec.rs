@@ -64,7 +64,11 @@ impl Decode for Solution {
             }),
         };
         let linearized = r.get()?;
-        Ok(Solution { form, linearized })
+        Ok(Solution {
+            form,
+            epoch: super::new_epoch(),
+            linearized,
+        })
     }
 }
 

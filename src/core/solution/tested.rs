@@ -54,10 +54,32 @@ impl Solution {
         traverse: &Traverse,
         rows: &[ObservationRow],
     ) -> Vec<f64> {
+        self.tested_forms(model, traverse, rows)
+            .into_iter()
+            .map(|f| f.tested)
+            .collect()
+    }
+
+    /// [`Solution::tested_quadratic_forms`] with, for each row, `a0 Q a0'`
+    /// of the row as it entered the cofactors beside it: what a bound on
+    /// the row's later tests needs ([`crate::analysis::bounds`]).
+    pub fn tested_forms(
+        &self,
+        model: &ModelConfig,
+        traverse: &Traverse,
+        rows: &[ObservationRow],
+    ) -> Vec<TestedForm> {
         let current: Vec<&[(usize, f64)]> =
             rows.iter().map(|r| r.coefficients.as_slice()).collect();
         let Some(old) = self.rows_as_linearized(model, traverse, rows) else {
-            return self.quadratic_forms(&current);
+            return self
+                .quadratic_forms(&current)
+                .into_iter()
+                .map(|q| TestedForm {
+                    tested: q,
+                    as_entered: None,
+                })
+                .collect();
         };
         let change: Vec<Vec<(usize, f64)>> = rows
             .iter()
@@ -82,7 +104,18 @@ impl Solution {
         let q = self.quadratic_forms(&all);
         rows.iter()
             .zip(q.chunks_exact(3))
-            .map(|(row, q)| relinearized_form(row.sigma * row.sigma, q[0], q[1], q[2]))
+            .map(
+                |(row, q)| match replaced_form(row.sigma * row.sigma, q[0], q[1], q[2]) {
+                    Some(tested) => TestedForm {
+                        tested,
+                        as_entered: Some(q[1]),
+                    },
+                    None => TestedForm {
+                        tested: q[0],
+                        as_entered: None,
+                    },
+                },
+            )
             .collect()
     }
 
@@ -184,6 +217,18 @@ impl Solution {
     }
 }
 
+/// The cofactor forms of one observation row ([`Solution::tested_forms`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TestedForm {
+    /// `a Q' a'`: the row at the current estimate, `Q` with the row's own
+    /// contribution replaced by it ([`relinearized_form`]).
+    pub tested: f64,
+    /// `a0 Q a0'`: the row as it entered `Q`, in `Q` as it stands; `None`
+    /// where `tested` is `Q`'s own form, uncorrected (no linearization
+    /// point recorded, or a singular replacement).
+    pub as_entered: Option<f64>,
+}
+
 /// `a Q' a'` of a row whose own contribution to `Q` is replaced (module
 /// docs): `var` is the row's sigma^2, `q11 = a Q a'` at the current
 /// linearization, `q00 = a0 Q a0'` at the recorded one and `qdd = (a - a0)
@@ -204,11 +249,16 @@ impl Solution {
 /// assert!((relinearized_form(1.0, q, q, 0.0) - q).abs() < 1e-17);
 /// ```
 pub fn relinearized_form(var: f64, q11: f64, q00: f64, qdd: f64) -> f64 {
+    replaced_form(var, q11, q00, qdd).unwrap_or(q11)
+}
+
+/// [`relinearized_form`], `None` where `M` is singular.
+fn replaced_form(var: f64, q11: f64, q00: f64, qdd: f64) -> Option<f64> {
     let q10 = 0.5 * (q11 + q00 - qdd);
     let (m11, m10, m00) = (var + q11, q10, q00 - var);
     let det = m11 * m00 - m10 * m10;
     if !det.is_finite() || det == 0.0 {
-        return q11;
+        return None;
     }
-    q11 - (q11 * q11 * m00 - 2.0 * q11 * q10 * m10 + q10 * q10 * m11) / det
+    Some(q11 - (q11 * q11 * m00 - 2.0 * q11 * q10 * m10 + q10 * q10 * m11) / det)
 }
