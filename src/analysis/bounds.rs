@@ -48,17 +48,39 @@
 //! rounding error is about 1e-16 / r, below 1e-10 for any row that can be
 //! controlled (r >= 1e-6); the bounds are widened by [`SLACK`] = 1e-6.
 //!
-//! The correlated model's tests are not bounded yet: every traverse is
-//! tested there, as [`views::quality`](crate::analysis::views::quality) does.
+//! # The bound of one component block (correlated model)
+//!
+//! There `w_i = (P v)_i / sqrt((P Q_vv P)_ii)` over the rows of one
+//! component of a traverse, and with the block's own rows replaced
+//! ([`crate::core::solution::Solution::tested_cofactor_blocks`]),
+//! `P Q_vv P = M^-1` with `M = Sigma + A Q_o A'`, `Q_o` the cofactors
+//! without the block as it entered. At a later revision `Q_o` is smaller
+//! and `A = A_k + D`, so for any e > 0
+//!
+//! ```text
+//! M <= (1 + e) M_k + (1 + 1/e) D Q_o^k D' <= gamma M_k,   gamma = (1 + sqrt(t / lambda))^2,
+//! ```
+//!
+//! with `t >= lambda_max(D Q_o^k D')` (the sum over the block's rows of
+//! `(sum_j |d_j| sqrt(Q_o,jj))^2`) and `lambda <= lambda_min(Sigma)`
+//! (`1 / ||P||_inf`), since `D Q_o D' <= t I <= (t / lambda) M_k`. Then
+//! `(M^-1)_ii >= (M_k^-1)_ii / gamma` bounds the denominator, and `P v` is
+//! computed at the current estimate. `Q_o,jj <= Q_jj trace(Sigma C^-1)`
+//! with `C = Sigma - A0 Q A0'` (`Q_o <= Q / (1 - rho)`, `rho` the largest
+//! eigenvalue of `P^1/2 A0 Q A0' P^1/2`, and `1 / (1 - rho)` is at most
+//! that trace); a block that alone determines something has `C` singular,
+//! and no bound where its coefficients moved.
 
 use crate::analysis::views::{
-    Quality, TestedRow, current_rows, largest_in, largest_in_order, sigma_m_from, summary,
-    tested_rows_of,
+    Quality, TestedRow, correlated_tests, current_rows, largest_in, largest_in_order, sigma_m_from,
+    summary,
 };
+use crate::core::correlation::{BlockTest, component_factors};
 use crate::core::observation::{ObservationRow, touched_parameters};
-use crate::core::solution::{Solution, TestedForm};
+use crate::core::solution::{Solution, TestedBlocks, TestedForm};
 use crate::core::survey::Traverse;
 use crate::network::Network;
+use faer::Mat;
 use rayon::prelude::*;
 use std::collections::HashMap;
 use std::sync::Arc;
@@ -111,88 +133,204 @@ type Tested = (usize, Option<(f64, TestedRow)>, Option<TraverseBound>);
 /// One traverse's rows as tested at some revision (module docs).
 #[derive(Debug)]
 struct TraverseBound {
-    /// Per row, `sqrt(s_k)`; infinite where the row was uncontrolled.
-    root_s: Vec<f64>,
     /// Every row's coefficients `a_k` in row order, with their parameters:
     /// rows of another shape bound nothing.
     coefficients: Vec<(usize, f64)>,
-    /// Per coefficient, the bound on `sqrt(Q_o,jj)` of its row's `Q_o`;
-    /// infinite where the row was uncontrolled as it entered.
+    /// Per coefficient, the bound on `sqrt(Q_o,jj)` of its row's (or its
+    /// component block's) `Q_o`; infinite where that is unbounded.
     reach: Vec<f64>,
+    /// What the rows' tests were.
+    tests: Tests,
+}
+
+/// The tests of a traverse's rows as they were, for [`TraverseBound`].
+#[derive(Debug)]
+enum Tests {
+    /// Per row, `sqrt(s_k)` (diagonal model); infinite where uncontrolled.
+    Diagonal(Vec<f64>),
+    /// Per component block (latitudes, longitudes), `(P Q_vv P)_ii` of
+    /// each of its rows, and a lower bound on the smallest eigenvalue of
+    /// the block's covariance (correlated model).
+    Correlated([(Vec<f64>, f64); 2]),
 }
 
 impl TraverseBound {
-    /// The bound from the rows `rows` were tested with, their forms
-    /// `forms` and the cofactor diagonal `diag` of every parameter they
-    /// touch.
-    fn new(rows: &[ObservationRow], forms: &[TestedForm], diag: impl Fn(usize) -> f64) -> Self {
-        let mut root_s = Vec::with_capacity(rows.len());
+    /// The rows' coefficients and reaches, given per row the widening of
+    /// `Q_o` over `Q` (`Q_o <= widening Q` over the row's parameters;
+    /// infinite or `None`: unbounded) and the cofactor diagonal `diag`.
+    fn coefficients(
+        rows: &[ObservationRow],
+        widening: impl Fn(usize) -> Option<f64>,
+        diag: impl Fn(usize) -> f64,
+    ) -> (Vec<(usize, f64)>, Vec<f64>) {
         let mut coefficients = Vec::with_capacity(7 * rows.len());
         let mut reach = Vec::with_capacity(7 * rows.len());
-        for (row, form) in rows.iter().zip(forms) {
-            let var = row.sigma * row.sigma;
-            let qvv = var - form.tested;
-            let entered = form.as_entered.map_or(0.0, |q0| var - q0);
-            // Without the replacement (`as_entered` is None) the tested form
-            // is not the one the bound is of: no bound.
-            root_s.push(if qvv > 0.0 && form.as_entered.is_some() {
-                (var * var / qvv - var).max(0.0).sqrt()
-            } else {
-                f64::INFINITY
-            });
+        for (n, row) in rows.iter().enumerate() {
+            let widening = widening(n).filter(|w| w.is_finite() && *w > 0.0);
             for &(i, a) in &row.coefficients {
                 coefficients.push((i, a));
-                reach.push(if entered > 0.0 {
-                    (diag(i).max(0.0) * var / entered).sqrt()
-                } else {
-                    f64::INFINITY
-                });
+                reach.push(widening.map_or(f64::INFINITY, |w| (diag(i).max(0.0) * w).sqrt()));
             }
         }
+        (coefficients, reach)
+    }
+
+    /// The diagonal model's bound from the rows `rows` were tested with,
+    /// their forms `forms` and the cofactor diagonal `diag` of every
+    /// parameter they touch.
+    fn diagonal(
+        rows: &[ObservationRow],
+        forms: &[TestedForm],
+        diag: impl Fn(usize) -> f64,
+    ) -> Self {
+        let root_s = rows
+            .iter()
+            .zip(forms)
+            .map(|(row, form)| {
+                let var = row.sigma * row.sigma;
+                let qvv = var - form.tested;
+                // Without the replacement (`as_entered` is None) the tested
+                // form is not the one the bound is of: no bound.
+                if qvv > 0.0 && form.as_entered.is_some() {
+                    (var * var / qvv - var).max(0.0).sqrt()
+                } else {
+                    f64::INFINITY
+                }
+            })
+            .collect();
+        // Q_o,jj <= Q_jj sigma^2 / (sigma^2 - a0 Q a0') (module docs).
+        let (coefficients, reach) = Self::coefficients(
+            rows,
+            |n| {
+                let var = rows[n].sigma * rows[n].sigma;
+                forms[n].as_entered.map(|q0| var / (var - q0))
+            },
+            diag,
+        );
         Self {
-            root_s,
             coefficients,
             reach,
+            tests: Tests::Diagonal(root_s),
         }
     }
 
-    /// The bound on |w| of every row of `rows` (the traverse's rows at the
-    /// current estimate) in a later state of the epoch; infinite when the
-    /// rows are not those bounded.
-    fn bound(&self, rows: &[ObservationRow]) -> f64 {
-        if rows.len() != self.root_s.len() {
-            return f64::INFINITY;
+    /// The correlated model's bound from the rows `rows` were tested with,
+    /// their cofactor blocks `blocks`, the block tests `tests` and the
+    /// weight matrices `weight` of the two components.
+    fn correlated(
+        rows: &[ObservationRow],
+        blocks: &TestedBlocks,
+        tests: &[BlockTest; 2],
+        weight: &[Mat<f64>; 2],
+    ) -> Self {
+        let diag = |i: usize| {
+            blocks
+                .touched
+                .binary_search(&i)
+                .map_or(f64::INFINITY, |k| blocks.diag[k])
+        };
+        // Row 2j + c is of component c.
+        let (coefficients, reach) = Self::coefficients(rows, |n| blocks.removal[n % 2], diag);
+        let block = |c: usize| {
+            // lambda_min(Sigma) = 1 / lambda_max(P) >= 1 / ||P||_inf.
+            let p = &weight[c];
+            let norm = (0..p.nrows())
+                .map(|i| (0..p.ncols()).map(|j| p[(i, j)].abs()).sum::<f64>())
+                .fold(0.0, f64::max);
+            (tests[c].pqvvp.clone(), 1.0 / norm)
+        };
+        Self {
+            coefficients,
+            reach,
+            tests: Tests::Correlated([block(0), block(1)]),
         }
+    }
+
+    /// Per row of `rows`, the bound on the `Q_o`-norm of its change since it
+    /// was tested, `sum_j |d_j| sqrt(Q_o,jj)`; `None` when the rows are not
+    /// those bounded.
+    fn moved(&self, rows: &[ObservationRow]) -> Option<Vec<f64>> {
         let mut k = 0;
-        let mut largest: f64 = 0.0;
-        for (row, &root_s) in rows.iter().zip(&self.root_s) {
-            let mut root = root_s;
+        let mut moved = Vec::with_capacity(rows.len());
+        for row in rows {
+            let mut norm = 0.0;
             for &(i, a) in &row.coefficients {
-                let Some(&(j, was)) = self.coefficients.get(k) else {
-                    return f64::INFINITY;
-                };
+                let &(j, was) = self.coefficients.get(k)?;
                 if i != j {
-                    return f64::INFINITY;
+                    return None;
                 }
-                let moved = (a - was).abs();
-                if moved != 0.0 {
-                    root += moved * self.reach[k];
+                let d = (a - was).abs();
+                // An unchanged coefficient adds nothing, however far Q_o
+                // reaches along it.
+                if d != 0.0 {
+                    norm += d * self.reach[k];
                 }
                 k += 1;
             }
-            let var = row.sigma * row.sigma;
-            let w = row.misclosure.abs() * (var + root * root).sqrt() / var;
-            if w.is_nan() {
-                return f64::INFINITY;
-            }
-            largest = largest.max(w);
+            moved.push(norm);
         }
-        if k == self.coefficients.len() {
-            largest * (1.0 + SLACK)
-        } else {
-            f64::INFINITY
-        }
+        (k == self.coefficients.len()).then_some(moved)
     }
+
+    /// The bound on |w| of every row of `rows` (the traverse's rows at the
+    /// current estimate) in a later state of the epoch, given the
+    /// traverse's weight matrices under the correlated model; infinite
+    /// when the rows are not those bounded.
+    fn bound(&self, rows: &[ObservationRow], weight: Option<&[Mat<f64>; 2]>) -> f64 {
+        let Some(moved) = self.moved(rows) else {
+            return f64::INFINITY;
+        };
+        let largest = match (&self.tests, weight) {
+            (Tests::Diagonal(root_s), None) if root_s.len() == rows.len() => rows
+                .iter()
+                .zip(root_s)
+                .zip(&moved)
+                .map(|((row, &root), &d)| {
+                    let root = root + d;
+                    let var = row.sigma * row.sigma;
+                    row.misclosure.abs() * (var + root * root).sqrt() / var
+                })
+                .fold(0.0, nan_is_unbounded),
+            (Tests::Correlated(blocks), Some(weight)) => (0..2)
+                .map(|c| {
+                    let (pqvvp, lambda) = &blocks[c];
+                    let block: Vec<usize> = (c..rows.len()).step_by(2).collect();
+                    if block.len() != pqvvp.len() {
+                        return f64::INFINITY;
+                    }
+                    // M <= gamma M_k with gamma = (1 + sqrt(t / lambda))^2,
+                    // t >= lambda_max(D Q_o D') (module docs).
+                    let t: f64 = block.iter().map(|&i| moved[i] * moved[i]).sum();
+                    let gamma = (1.0 + (t / lambda).sqrt()).powi(2);
+                    let p = &weight[c];
+                    block
+                        .iter()
+                        .enumerate()
+                        .map(|(j, _)| {
+                            let pv: f64 = block
+                                .iter()
+                                .enumerate()
+                                .map(|(l, &i)| p[(j, l)] * rows[i].misclosure)
+                                .sum();
+                            if pqvvp[j] > 0.0 {
+                                pv.abs() * (gamma / pqvvp[j]).sqrt()
+                            } else {
+                                f64::INFINITY
+                            }
+                        })
+                        .fold(0.0, nan_is_unbounded)
+                })
+                .fold(0.0, nan_is_unbounded),
+            _ => f64::INFINITY,
+        };
+        largest * (1.0 + SLACK)
+    }
+}
+
+/// The larger of `a` and `b`; infinite if `b` is not a number (a bound
+/// that cannot be computed bounds nothing).
+fn nan_is_unbounded(a: f64, b: f64) -> f64 {
+    if b.is_nan() { f64::INFINITY } else { a.max(b) }
 }
 
 impl Bounds {
@@ -219,16 +357,20 @@ impl Bounds {
     pub fn quality(&mut self, net: &Network) -> Quality {
         let s = net.solution();
         self.align(s);
-        let correlated = !net.model().correlation.is_off();
         let traverses: Vec<&Traverse> = net.traverses().collect();
         let bounded: Vec<(Vec<ObservationRow>, f64)> = traverses
             .par_iter()
             .map(|t| {
                 let rows = current_rows(net, t);
-                let bound = match self.traverses.get(&t.id) {
-                    Some(b) if !correlated => b.bound(&rows),
-                    _ => f64::INFINITY,
-                };
+                let bound = self.traverses.get(&t.id).map_or(f64::INFINITY, |b| {
+                    if net.model().correlation.is_off() {
+                        b.bound(&rows, None)
+                    } else {
+                        // Factored when the traverse was absorbed: kept.
+                        component_factors(net.model(), t)
+                            .map_or(f64::INFINITY, |f| b.bound(&rows, Some(&f.weight)))
+                    }
+                });
                 (rows, bound)
             })
             .collect();
@@ -347,18 +489,28 @@ impl Bounds {
 }
 
 /// The tests of `t`'s rows `rows` (at the current estimate), as
-/// [`views::quality`](crate::analysis::views::quality) makes them, with their bound for later revisions
-/// where there is one (the diagonal model).
+/// [`views::quality`](crate::analysis::views::quality) makes them, with
+/// their bound for later revisions where there is one.
 fn tested_with_bound(
     net: &Network,
     t: &Traverse,
     rows: &[ObservationRow],
 ) -> (Vec<TestedRow>, Option<TraverseBound>) {
-    if !net.model().correlation.is_off() {
-        return (tested_rows_of(net, t, rows), None);
-    }
     let s = net.solution();
-    let forms = s.tested_forms(net.model(), t, rows);
+    let model = net.model();
+    if !model.correlation.is_off() {
+        let blocks = s.tested_cofactor_blocks(model, t, rows).ok();
+        let (tested, tests) = correlated_tests(model, t, rows, blocks.as_ref().map(|b| &b.blocks));
+        let bound =
+            match (blocks, tests, component_factors(model, t)) {
+                (Some(blocks), [Some(lat), Some(lon)], Ok(factors)) => Some(
+                    TraverseBound::correlated(rows, &blocks, &[lat, lon], &factors.weight),
+                ),
+                _ => None,
+            };
+        return (tested, bound);
+    }
+    let forms = s.tested_forms(model, t, rows);
     let tested = rows
         .iter()
         .zip(&forms)
@@ -366,7 +518,7 @@ fn tested_with_bound(
         .collect();
     let touched = touched_parameters(rows);
     let diag: Vec<f64> = touched.iter().map(|&i| s.cofactor(i, i)).collect();
-    let bound = TraverseBound::new(rows, &forms, |i| {
+    let bound = TraverseBound::diagonal(rows, &forms, |i| {
         touched.binary_search(&i).map_or(f64::INFINITY, |k| diag[k])
     });
     (tested, Some(bound))

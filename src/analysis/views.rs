@@ -424,7 +424,7 @@ pub(crate) fn tested_rows_of(
         .collect()
 }
 
-/// [`tested_rows`] under the correlated model: per component, `A Q A'` of
+/// [`tested_rows`] under the correlated model: per component, `A Q' A'` of
 /// the traverse's rows ([`Solution::tested_cofactor_blocks`]) and the tests
 /// of [`correlation::block_test`].
 fn correlated_tested_rows(
@@ -437,13 +437,24 @@ fn correlated_tested_rows(
     // times alone; were it to fail now, its rows would show as uncontrolled
     // rather than with numbers from another model.
     let blocks = s.tested_cofactor_blocks(model, t, rows).ok();
+    correlated_tests(model, t, rows, blocks.as_ref().map(|b| &b.blocks)).0
+}
+
+/// The correlated tests of `rows` given their components' `A Q' A'`
+/// (`None`: uncontrolled), with each component's block test.
+pub(crate) fn correlated_tests(
+    model: &ModelConfig,
+    t: &Traverse,
+    rows: &[ObservationRow],
+    blocks: Option<&[faer::Mat<f64>; 2]>,
+) -> (Vec<TestedRow>, [Option<correlation::BlockTest>; 2]) {
     let mut tested: Vec<TestedRow> = rows.iter().map(|row| TestedRow::new(row, 0.0)).collect();
+    let mut tests = [None, None];
     for (c, component) in [Component::Lat, Component::Lon].into_iter().enumerate() {
         let block: Vec<usize> = (c..rows.len()).step_by(2).collect();
         let v: Vec<f64> = block.iter().map(|&i| rows[i].misclosure).collect();
-        let test = blocks
-            .as_ref()
-            .and_then(|b| correlation::block_test(model, t, component, &v, &b[c]).ok());
+        let test =
+            blocks.and_then(|b| correlation::block_test(model, t, component, &v, &b[c]).ok());
         for (j, &i) in block.iter().enumerate() {
             let row = &rows[i];
             tested[i] = match &test {
@@ -456,8 +467,9 @@ fn correlated_tested_rows(
                 },
             };
         }
+        tests[c] = test;
     }
-    tested
+    (tested, tests)
 }
 
 /// The residuals of a traverse at the current estimate, with w-tests.

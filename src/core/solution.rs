@@ -24,7 +24,7 @@
 mod codec;
 mod tested;
 
-pub use tested::{TestedForm, relinearized_form};
+pub use tested::{TestedBlocks, TestedForm, relinearized_form};
 
 use crate::core::blocked::BlockedSolution;
 use crate::core::dense::{Absorbed, DenseSolution, TraverseUpdate};

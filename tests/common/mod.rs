@@ -155,20 +155,16 @@ pub struct TestDifferences {
 ///   observation are those DESIGN.md section 5 allows to differ by 0.1 % in
 ///   sigma, 0.2 % in variance, and they enter `r = 1 - a Q a' / sigma^2`
 ///   with at most that.
-/// - w within 0.5 % of max(1, |w|) with the diagonal model: the same 0.2 %
-///   in `q_vv` is 0.1 % in w, and what the row's own relinearization leaves
-///   is rounding (measured: 1.0e-3 at worst over 1,300 random surveys).
-/// - w within 2 % with the correlated model, whose traverse correction is
-///   first order: its remainder is second order in the traverse's change
-///   relative to `Q`, divided by r (measured: 5.3e-3 at worst over 640
-///   random surveys, 2.4e-1 without the correction).
+/// - w within 0.5 % of max(1, |w|): the same 0.2 % in `q_vv` is 0.1 % in
+///   w, and the replacement of the row's own rows in `Q` (the row's with
+///   the diagonal model, its component block's with the correlated one) is
+///   exact, leaving rounding (measured: 1.0e-3 at worst over 1,300 random
+///   surveys with the diagonal model, 9.3e-4 over 1,600 revisions of
+///   random correlated surveys; the first-order replacement the correlated
+///   model had before left 5.3e-3, and none 2.4e-1).
 pub fn assert_tests_match_batch(live: &Network, solved: &Network, what: &str) {
     let TestDifferences { w: dw, r: dr, .. } = test_differences(live, solved, what);
-    let w_bound = if live.model().correlation.is_off() {
-        5e-3
-    } else {
-        2e-2
-    };
+    let w_bound = 5e-3;
     assert!(
         dw <= w_bound,
         "{what}: w differs by {dw:.3e} of max(1, |w|)"

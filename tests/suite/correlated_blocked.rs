@@ -212,10 +212,12 @@ fn check(case: &Case<'_>) {
     let mut order: Vec<usize> = (0..ds.traverses.len()).collect();
     order.sort_by_key(|&k| shuffle[k % shuffle.len()]);
     let what = format!("seed {seed}, {ns} x {ew} / {between}, reverse {reverse}, tau {tau}");
+    let bounds = std::cell::RefCell::new(isnet::analysis::bounds::Bounds::default());
     let at_every_change = |net: &Network, change: &str| {
         let batch = net.batch_reference().unwrap();
         let what = format!("{what}, after {change}");
         assert_sequential_matches_batch(net.solution(), &batch, &what);
+        common::assert_bounded_summary_is_full(net, &mut bounds.borrow_mut(), &what);
         let mut solved = net.clone();
         solved.solve().unwrap();
         common::assert_tests_match_batch(net, &solved, &what);

@@ -207,75 +207,82 @@ proptest! {
 }
 
 /// The quality summary from the bounds of earlier revisions finds what
-/// testing every traverse finds at every revision of an area survey, on
-/// both engines, and after deletes (each a new cofactor epoch); and once
-/// the survey has grown it tests few of the traverses.
+/// testing every traverse finds at every revision of an area survey, with
+/// either model on both engines, and after deletes (each a new cofactor
+/// epoch); and once the survey has grown it tests few of the traverses.
 #[test]
 fn bounded_quality_summaries_equal_the_full_ones_and_test_few_traverses() {
-    let plan = SurveyPlan {
-        ns_routes: 10,
-        ew_routes: 8,
-        between: 2,
-        lat_range: (49.0, 50.0),
-        lon_range: (-100.0, -97.0),
-        ..SurveyPlan::default()
-    };
-    let (ds, _) = simulate(&plan);
-    let order: Vec<usize> = (0..ds.traverses.len()).collect();
-    for engine in [Engine::Dense, Engine::Blocked] {
-        let mut bounds = isnet::analysis::bounds::Bounds::default();
-        // Per revision: traverses tested and held, stations computed and held.
-        let mut tested: Vec<[usize; 4]> = Vec::new();
-        let mut net = common::build_checked(&ds, engine, &order, &[false], |net, change| {
-            let what = format!("{engine:?}, after {change}");
-            common::assert_bounded_summary_is_full(net, &mut bounds, &what);
-            let (t, s) = bounds.last_tested();
-            tested.push([
-                t,
-                net.traverse_count(),
-                s,
-                net.solution().params().stations().len(),
-            ]);
-        });
-        for k in [3, 17] {
-            let id = net.traverses().nth(k).unwrap().id.clone();
-            net.delete_traverse(&id).unwrap();
-            let what = format!("{engine:?}, after deleting {id}");
-            common::assert_bounded_summary_is_full(&net, &mut bounds, &what);
-            assert_eq!(
-                bounds.last_tested().0,
-                net.traverse_count(),
-                "{what}: a new epoch tests all"
+    for (tau_minutes, ns_routes, ew_routes) in [(None, 10, 8), (Some(30.0), 8, 6)] {
+        let plan = SurveyPlan {
+            ns_routes,
+            ew_routes,
+            between: 2,
+            lat_range: (49.0, 50.0),
+            lon_range: (-100.0, -97.0),
+            ..SurveyPlan::default()
+        };
+        let (mut ds, _) = simulate(&plan);
+        ds.config.model.correlation.tau_minutes = tau_minutes;
+        let order: Vec<usize> = (0..ds.traverses.len()).collect();
+        for engine in [Engine::Dense, Engine::Blocked] {
+            let label = format!("tau {tau_minutes:?}, {engine:?}");
+            let mut bounds = isnet::analysis::bounds::Bounds::default();
+            // Per revision: traverses tested and held, stations computed and held.
+            let mut tested: Vec<[usize; 4]> = Vec::new();
+            let mut net = common::build_checked(&ds, engine, &order, &[false], |net, change| {
+                let what = format!("{label}, after {change}");
+                common::assert_bounded_summary_is_full(net, &mut bounds, &what);
+                let (t, s) = bounds.last_tested();
+                tested.push([
+                    t,
+                    net.traverse_count(),
+                    s,
+                    net.solution().params().stations().len(),
+                ]);
+            });
+            for k in [3, 17] {
+                let id = net.traverses().nth(k).unwrap().id.clone();
+                net.delete_traverse(&id).unwrap();
+                let what = format!("{label}, after deleting {id}");
+                common::assert_bounded_summary_is_full(&net, &mut bounds, &what);
+                assert_eq!(
+                    bounds.last_tested().0,
+                    net.traverse_count(),
+                    "{what}: a new epoch tests all"
+                );
+                // Again at the same revision: the bounds are now of it, so it
+                // tests those with uncontrolled rows and a group of four.
+                common::assert_bounded_summary_is_full(&net, &mut bounds, &what);
+                assert!(
+                    bounds.last_tested().0 <= net.traverse_count() / 3,
+                    "{what}: tested {:?} again",
+                    bounds.last_tested()
+                );
+            }
+            let later = &tested[tested.len() / 2..];
+            let share = |k: usize| {
+                let (a, b) = later
+                    .iter()
+                    .fold((0, 0), |(a, b), t| (a + t[k], b + t[k + 1]));
+                a as f64 / b as f64
+            };
+            let (traverses, stations) = (share(0), share(2));
+            println!(
+                "{label}: the later summaries tested {traverses:.3} of the traverses, {stations:.3} of the stations"
             );
-            // Again at the same revision: the bounds are now of it.
-            common::assert_bounded_summary_is_full(&net, &mut bounds, &what);
+            // Measured 0.25 and 0.24 with the diagonal model (the new
+            // traverse, those with uncontrolled rows, and those whose bounds
+            // are from before crossings controlled them), 0.36 and 0.37 with
+            // the correlated one on its smaller survey (where a group of four
+            // is a larger part); without bounds both would be 1.
             assert!(
-                bounds.last_tested().0 < net.traverse_count() / 4,
-                "{what}: tested {:?} again",
-                bounds.last_tested()
+                traverses < 0.5,
+                "{label}: tested {traverses:.3} of the traverses"
+            );
+            assert!(
+                stations < 0.5,
+                "{label}: computed {stations:.3} of the stations"
             );
         }
-        let later = &tested[tested.len() / 2..];
-        let share = |k: usize| {
-            let (a, b) = later
-                .iter()
-                .fold((0, 0), |(a, b), t| (a + t[k], b + t[k + 1]));
-            a as f64 / b as f64
-        };
-        let (traverses, stations) = (share(0), share(2));
-        println!(
-            "{engine:?}: the later summaries tested {traverses:.3} of the traverses, {stations:.3} of the stations"
-        );
-        // Measured 0.25 and 0.24 on both engines (the new traverse, those
-        // with uncontrolled rows, and those whose bounds are from before
-        // crossings controlled them); without bounds both would be 1.
-        assert!(
-            traverses < 0.5,
-            "{engine:?}: tested {traverses:.3} of the traverses"
-        );
-        assert!(
-            stations < 0.5,
-            "{engine:?}: computed {stations:.3} of the stations"
-        );
     }
 }

@@ -17,30 +17,44 @@
 //!
 //! Under the correlated model (DESIGN.md section 8) a row's weight is tied
 //! to every row of its component block (the traverse's latitudes, or its
-//! longitudes), so the correction is the block's: its `A Q A'` uses
-//! `Q' = (N + A'PA - A0'PA0)^-1` over the block's rows, to first order,
-//! `A Q' A' = A Q A' - Y' (A'PA - A0'PA0) Y` with `Y = Q A'`. What that
-//! leaves is second order in the block's change relative to `Q`, against
-//! first order without it. The other component's rows observe the other
-//! coordinate, so their change is not magnified either, as other
-//! traverses' is not: with them the worst w difference from the batch over
-//! 384 random correlated surveys was 4.5e-3 of max(1, |w|), without them
-//! 2.8e-3 (without any correction, 0.24), and they cost as much again (at
-//! 21,620 parameters, tau 30 min, the quality summary took 295 ms
-//! uncorrected, 389 ms with the blocks' own correction and 521 ms with
-//! both components'). The diagonal model's own-row replacement, applied to
-//! each correlated row with its weight `P_ii`, costs O(n) a row but left w
-//! up to 0.25 from the batch: with tau = 30 min and points 5 min apart,
-//! `P_i,i+1` is about half of `P_ii`, so a row's neighbours carry as much
-//! of its information as it does.
+//! longitudes), so the replacement is the block's: `Q' = (N_o + A'PA)^-1`
+//! with `N_o = N - A0'PA0`, exactly, by Woodbury twice:
+//!
+//! ```text
+//! A Q_o A' = X1 + X10 C^-1 X10',   C = Sigma - X0,
+//! A Q' A'  = Sigma - Sigma M^-1 Sigma,   M = Sigma + A Q_o A',
+//! ```
+//!
+//! with `X1 = A Q A'`, `X10 = A Q A0'` and `X0 = A0 Q A0'` over the block's
+//! rows (then `P Q_vv P = M^-1`). That is what it is; it is computed the
+//! other way round, `A` added first and `A0` removed after
+//! ([`replaced_block`]), because `C` is singular where the block alone
+//! determines some combination of parameters, while the matrices that way
+//! are positive definite whenever `Q'` exists. It costs two Cholesky
+//! factorizations, three triangular solves and four products of n x n
+//! matrices a block, against the two products of the first-order
+//! replacement `A Q A' - Y'(A'PA - A0'PA0)Y` it replaced, whose remainder,
+//! second order in the block's change relative to `Q`, left w up to
+//! 5.3e-3 of max(1, |w|) from the batch over 640 random correlated
+//! surveys. The other component's rows observe the other coordinate, so
+//! their change is not magnified, as other traverses' is not: with them
+//! in the first-order correction the worst w difference was 4.5e-3,
+//! without them 2.8e-3 (without any correction, 0.24). The diagonal
+//! model's own-row replacement, applied to each correlated row with its
+//! weight `P_ii`, costs O(n) a row but left w up to 0.25 from the batch:
+//! with tau = 30 min and points 5 min apart, `P_i,i+1` is about half of
+//! `P_ii`, so a row's neighbours carry as much of its information as it
+//! does.
 
 use super::Solution;
-use crate::core::correlation::component_factors;
+use crate::core::correlation::{component_factors, covariance};
 use crate::core::error::Result;
 use crate::core::model::ModelConfig;
 use crate::core::observation::{ObservationRow, touched_parameters, traverse_rows};
+use crate::core::params::Component;
 use crate::core::survey::Traverse;
-use faer::Mat;
+use faer::linalg::triangular_solve::solve_lower_triangular_in_place;
+use faer::{Mat, Par, Side};
 
 impl Solution {
     /// `a Q a'` of each of `rows` (the rows of `traverse` at the current
@@ -119,13 +133,13 @@ impl Solution {
             .collect()
     }
 
-    /// `A Q A'` of the latitude and of the longitude rows of `traverse`
+    /// `A Q' A'` of the latitude and of the longitude rows of `traverse`
     /// (rows 0, 2, 4, ... and 1, 3, 5, ... of `rows`, its rows at the
     /// current estimate: n x n each, in point order) under the correlated
-    /// `model`, with `Q` corrected to first order for the traverse's own
-    /// relinearization (module docs). The product is formed from the block
-    /// of `Q` over the parameters the rows touch: `y_i = Q a_i'` from the
-    /// seven columns each row touches, then `(A Q A')_ij = a_j y_i`.
+    /// `model`, with each block's own rows in `Q` replaced by the rows at
+    /// the current estimate (module docs). The products are formed from the
+    /// block of `Q` over the parameters the rows touch: `y_i = Q a_i'` from
+    /// the seven columns each row touches, then `(A Q A')_ij = a_j y_i`.
     ///
     /// # Errors
     ///
@@ -136,7 +150,7 @@ impl Solution {
         model: &ModelConfig,
         traverse: &Traverse,
         rows: &[ObservationRow],
-    ) -> Result<[Mat<f64>; 2]> {
+    ) -> Result<TestedBlocks> {
         let touched = touched_parameters(rows);
         let q = self.cofactor_block(&touched);
         let local = |rows: &[ObservationRow]| -> Vec<Vec<(usize, f64)>> {
@@ -149,47 +163,75 @@ impl Solution {
                 })
                 .collect()
         };
-        let current = local(rows);
-        let (k, m) = (touched.len(), rows.len());
-        let mut y = Mat::<f64>::zeros(k, m);
-        for (i, row) in current.iter().enumerate() {
-            let col = y
-                .col_mut(i)
-                .try_as_col_major_mut()
-                .expect("contiguous")
-                .as_slice_mut();
-            for &(p, a) in row {
-                for (yc, qc) in col.iter_mut().zip(q.col_as_slice(p)) {
-                    *yc += a * qc;
+        let k = touched.len();
+        // Y = Q A' over the touched parameters, one column per row.
+        let product = |rows: &[Vec<(usize, f64)>]| {
+            let mut y = Mat::<f64>::zeros(k, rows.len());
+            for (i, row) in rows.iter().enumerate() {
+                let col = y
+                    .col_mut(i)
+                    .try_as_col_major_mut()
+                    .expect("contiguous")
+                    .as_slice_mut();
+                for &(p, a) in row {
+                    for (yc, qc) in col.iter_mut().zip(q.col_as_slice(p)) {
+                        *yc += a * qc;
+                    }
                 }
             }
-        }
-        // (A Q A1')_ij = a_i y_j over one component's rows `c`, for the rows
-        // `a` (A1 itself, or A0): only the component's own block is used.
-        let form = |a: &[Vec<(usize, f64)>], c: &[usize]| {
+            y
+        };
+        // (A Q B')_ij = a_i y_j over one component's rows `c`, with y the
+        // columns of Q B': only the component's own block is formed.
+        let form = |a: &[Vec<(usize, f64)>], y: &Mat<f64>, c: &[usize]| {
             Mat::from_fn(c.len(), c.len(), |i, j| {
                 a[c[i]].iter().map(|&(p, v)| v * y[(p, c[j])]).sum()
             })
         };
+        let current = local(rows);
+        let m = rows.len();
+        let y = product(&current);
         let components: [Vec<usize>; 2] =
             [(0..m).step_by(2).collect(), (1..m).step_by(2).collect()];
-        let mut blocks = components.each_ref().map(|c| form(&current, c));
+        let diag = (0..k).map(|p| q[(p, p)]).collect();
+        let uncorrected = components.each_ref().map(|c| form(&current, &y, c));
         let Some(old) = self.rows_as_linearized(model, traverse, rows) else {
-            return Ok(blocks);
+            return Ok(TestedBlocks {
+                blocks: uncorrected,
+                removal: [None, None],
+                touched,
+                diag,
+            });
         };
         let old = local(&old);
+        let y0 = product(&old);
+        let tau = model
+            .correlation
+            .tau_hours()
+            .expect("correlated tests are of the correlated model");
         let factors = component_factors(model, traverse)?;
-        for ((block, c), p) in blocks.iter_mut().zip(&components).zip(&factors.weight) {
-            // Y' (A1' P A1 - A0' P A0) Y over the component's own rows: with
-            // X1 = A1 Y (the block itself) and X0 = A0 Y there, X1' P X1 -
-            // X0' P X0 is the symmetric part of (X1 - X0)' P (X1 + X0), one
-            // product fewer.
-            let x0 = form(&old, c);
-            let t = p * (&*block + &x0);
-            let d = (&*block - &x0).transpose() * t;
-            *block -= (&d + d.transpose()) * faer::Scale(0.5);
+        let mut removal = [None, None];
+        let mut blocks = uncorrected;
+        for (((block, c), component), (removed, lower)) in blocks
+            .iter_mut()
+            .zip(&components)
+            .zip([Component::Lat, Component::Lon])
+            .zip(removal.iter_mut().zip(&factors.lower))
+        {
+            let sigma = covariance(model, traverse, component, tau);
+            let x10 = form(&current, &y0, c);
+            let x0 = form(&old, &y0, c);
+            if let Some((replaced, widening)) = replaced_block(&sigma, lower, block, &x10, &x0) {
+                *block = replaced;
+                *removed = widening;
+            }
         }
-        Ok(blocks)
+        Ok(TestedBlocks {
+            blocks,
+            removal,
+            touched,
+            diag,
+        })
     }
 
     /// The rows of `traverse` at its recorded linearization point, each with
@@ -215,6 +257,70 @@ impl Solution {
             });
         aligned.then_some(old)
     }
+}
+
+/// `A1 Q' A1'` of one component block whose rows `A0` in `Q` are replaced
+/// by `A1` (module docs), from `Sigma` (with its lower Cholesky factor
+/// `lower`), `X1 = A1 Q A1'`, `X10 = A1 Q A0'` and `X0 = A0 Q A0'`; `None`
+/// where a factorization fails (it cannot: both matrices factored are
+/// positive definite whenever `N + A1'PA1 - A0'PA0` is). With it, where
+/// `C = Sigma - X0` is positive definite, `trace(Sigma C^-1)`, which bounds
+/// how much larger `Q_o = (N - A0' P A0)^-1` is than `Q`
+/// (`Q_o <= trace(Sigma C^-1) Q`, [`crate::analysis::bounds`]); where it is
+/// not, the block's rows are all that determines some combination of
+/// parameters, and `Q_o` is unbounded.
+fn replaced_block(
+    sigma: &Mat<f64>,
+    lower: &Mat<f64>,
+    x1: &Mat<f64>,
+    x10: &Mat<f64>,
+    x0: &Mat<f64>,
+) -> Option<(Mat<f64>, Option<f64>)> {
+    // First A1 in: Q1 = Q - Y (Sigma + X1)^-1 Y', always positive definite;
+    // then A0 out of Q1, whose Sigma - A0 Q1 A0' is positive definite when
+    // the result is. (The other order, A0 out of Q first, fails where the
+    // block alone determines something: C = Sigma - X0 is singular there.)
+    let l1 = (sigma + x1).llt(Side::Lower).ok()?;
+    let l1 = l1.L();
+    let solve = |b: &Mat<f64>| {
+        let mut x = b.clone();
+        solve_lower_triangular_in_place(l1, x.as_mut(), Par::Seq);
+        x
+    };
+    let (w1, w10) = (solve(x1), solve(x10));
+    // A1 Q1 A1', A0 Q1 A0' and A1 Q1 A0'.
+    let aqa = x1 - w1.transpose() * &w1;
+    let a0qa0 = x0 - w10.transpose() * &w10;
+    let aqa0 = x10 - w1.transpose() * &w10;
+    let l2 = (sigma - &a0qa0).llt(Side::Lower).ok()?;
+    // A1 Q' A1' = A1 Q1 A1' + (A1 Q1 A0') (Sigma - A0 Q1 A0')^-1 (A0 Q1 A1').
+    let mut r = aqa0.transpose().to_owned();
+    solve_lower_triangular_in_place(l2.L(), r.as_mut(), Par::Seq);
+    let replaced = aqa + r.transpose() * &r;
+    // trace(Sigma C^-1) = ||Lc^-1 L||_F^2 with Sigma = L L'.
+    let widening = (sigma - x0).llt(Side::Lower).ok().and_then(|lc| {
+        let mut v = lower.clone();
+        solve_lower_triangular_in_place(lc.L(), v.as_mut(), Par::Seq);
+        let t = v.squared_norm_l2();
+        t.is_finite().then_some(t)
+    });
+    Some((replaced, widening))
+}
+
+/// The correlated tests' cofactors of a traverse
+/// ([`Solution::tested_cofactor_blocks`]).
+#[derive(Debug, Clone)]
+pub struct TestedBlocks {
+    /// `A Q' A'` of the latitude and of the longitude rows.
+    pub blocks: [Mat<f64>; 2],
+    /// Per component, `trace(Sigma C^-1)` where the block's own rows were
+    /// replaced and `C` is positive definite ([`replaced_block`]); `None`
+    /// where the block is `Q`'s own, or `Q_o` unbounded.
+    pub removal: [Option<f64>; 2],
+    /// The parameters the rows touch, ascending.
+    pub touched: Vec<usize>,
+    /// `Q_jj` of each of `touched`.
+    pub diag: Vec<f64>,
 }
 
 /// The cofactor forms of one observation row ([`Solution::tested_forms`]).
