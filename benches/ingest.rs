@@ -23,9 +23,11 @@
 //! A second table says where the time of a write goes: the service's write
 //! path run in-process on the same survey (clone of the served state,
 //! `ServedNetwork::add_traverse` and within it the engine, split into the
-//! sequential update and the re-linearization after it, and the quality
-//! summary, journal append), each the median of the last 10 traverses and
-//! its share of the write.
+//! sequential update and the re-linearization after it, and the largest
+//! station sigma and quality summary as the write finds them (with the
+//! bounds of the revision before; beside it, in parentheses, the same
+//! testing everything), journal append), each the median of the last 10
+//! traverses and its share of the write.
 //!
 //! Run: `cargo bench --bench ingest`. `ISNET_BENCH_SIZES` picks the sizes
 //! (default `500,2k,5k,20k,50k`; `100k` also exists); `ISNET_BENCH_HTTP=0`
@@ -224,9 +226,14 @@ struct Breakdown {
     relinearization: Vec<f64>,
     /// Correction steps of that re-linearization.
     steps: Vec<usize>,
-    /// `views::quality`, recomputed on the new revision: the summary each
-    /// write computes for its answer and its readers.
+    /// The largest station sigma and the quality summary of the new
+    /// revision as the write computes them for its answer, its history and
+    /// its readers: with the bounds of the revision before
+    /// (`analysis::bounds`), on a copy of them.
     quality: Vec<f64>,
+    /// The same with every traverse and station tested
+    /// (`views::max_station_sigma_m` and `views::quality`), for comparison.
+    quality_full: Vec<f64>,
     /// `ServedNetwork::add_traverse` as the server calls it: engine, history
     /// (the largest station sigma), quality and the answer.
     write: Vec<f64>,
@@ -260,6 +267,7 @@ fn breakdown(ds: &Dataset) -> Breakdown {
         relinearization: Vec::with_capacity(n),
         steps: Vec::with_capacity(n),
         quality: Vec::with_capacity(n),
+        quality_full: Vec::with_capacity(n),
         write: Vec::with_capacity(n),
         journal: Vec::with_capacity(n),
     };
@@ -309,9 +317,15 @@ fn breakdown(ds: &Dataset) -> Breakdown {
             .add_traverse(input.clone(), traverse.clone(), None)
             .unwrap();
         b.write.push(ms(start));
+        let mut bounds = current.bounds.clone();
         let start = Instant::now();
-        std::hint::black_box(isnet::analysis::views::quality(&next.network));
+        std::hint::black_box(bounds.max_station_sigma_m(&next.network));
+        std::hint::black_box(bounds.quality(&next.network));
         b.quality.push(ms(start));
+        let start = Instant::now();
+        std::hint::black_box(isnet::analysis::views::max_station_sigma_m(&next.network));
+        std::hint::black_box(isnet::analysis::views::quality(&next.network));
+        b.quality_full.push(ms(start));
         let entry = JournalEntry::AddTraverse {
             input: input.clone(),
             traverse,
@@ -640,7 +654,7 @@ impl Report {
                 "\nWhere a write's time goes (in-process write path, median of the last 10 traverses, ms):\n"
             );
             println!(
-                "| u | clone + drop | add_traverse | of which engine | engine: update | engine: relinearization (mean steps) | of which quality summary | journal append | write path total |"
+                "| u | clone + drop | add_traverse | of which engine | engine: update | engine: relinearization (mean steps) | of which largest station sigma and quality summary (testing all) | journal append | write path total |"
             );
             println!("|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
             for row in &self.phases {
@@ -757,7 +771,7 @@ fn phase_row(u: usize, b: &Breakdown) -> String {
     };
     let steps = &b.steps[n.saturating_sub(10)..];
     format!(
-        "| {u} | {} | {} | {} | {} | {} ({:.1}) | {} | {} | {} |",
+        "| {u} | {} | {} | {} | {} | {} ({:.1}) | {} ({}) | {} | {} |",
         cell(&b.clone),
         cell(&b.write),
         cell(&b.engine),
@@ -765,6 +779,7 @@ fn phase_row(u: usize, b: &Breakdown) -> String {
         cell(&b.relinearization),
         steps.iter().sum::<usize>() as f64 / steps.len().max(1) as f64,
         cell(&b.quality),
+        fmt(Some(last10_median(&b.quality_full))),
         cell(&b.journal),
         fmt(Some(t)),
     )

@@ -27,8 +27,9 @@
 //! - [`network`]: one network's control, traverses and solution, with
 //!   re-solves and rebuilds; the interface the service and the CLI use.
 //! - [`analysis`]: what a solution says, read without changing it: the
-//!   views of the wire contract, the check point fit, survey planning, the
-//!   GeoJSON and CSV exports.
+//!   views of the wire contract, the bounds that let each write's quality
+//!   summary test only what could hold its maxima, the check point fit,
+//!   survey planning, the GeoJSON and CSV exports.
 //! - [`offline`]: the data set format, CSV input, the simulator, the
 //!   report and the correlation study.
 //! - [`service`]: served networks and their persistence: the journal's
@@ -46,7 +47,8 @@
 //! The path of a posted traverse through them: `http::traverses` (extract),
 //! `http` (queue, writer lock, a copy of the published state),
 //! `service::served` (apply), `network` and `core` (validate, update,
-//! relinearize), `analysis::views` (the quality summary),
+//! relinearize), `analysis::bounds` and `analysis::views` (the quality
+//! summary),
 //! `service::store` (commit to the journal), `http` (publish, answer),
 //! `service::snapshot` (in the background).
 

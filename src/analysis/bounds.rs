@@ -5,7 +5,7 @@
 //! Every write answers with the quality summary, whose largest |w| needs
 //! every residual's cofactor `a Q' a'`: at 100,364 parameters that was
 //! 369 ms of a write, and every station's sigma 112 ms more. Yet between
-//! two revisions of one cofactor epoch ([`Solution::cofactor_epoch`]: the
+//! two revisions of one cofactor epoch ([`Solution::cofactor_epoch`](crate::core::solution::Solution::cofactor_epoch): the
 //! network only gained traverses or constraints) `Q` only decreases in the
 //! Loewner order, so every observation's `q_vv` grows and every station's
 //! sigma shrinks. What a row's test was at an earlier revision therefore
@@ -13,10 +13,19 @@
 //! which is bounded too (below). The traverses are tested in the order of
 //! their bounds, largest first, until the next bound is below the largest
 //! |w| found: the rest cannot hold it. The answer is that of
-//! [`views::quality`](crate::analysis::views::quality) bit for bit (the same rows are tested the same way,
-//! and those skipped are strictly below the maximum), whatever the bounds
-//! held; they only decide how much is tested. A new epoch (a delete, a
-//! batch solve, a changed constraint, a cofactor refresh) starts without.
+//! [`views::quality`](crate::analysis::views::quality) bit for bit: the
+//! same rows are tested the same way, and those skipped are strictly below
+//! the maximum; the bounds decide only how much is tested. A new epoch (a
+//! delete, a batch solve, a changed or removed constraint, a cofactor
+//! refresh, the switch to the blocked engine, a restart from a snapshot)
+//! starts without.
+//!
+//! The bounds hold along one line of states, each the one before with
+//! observations added: a [`Bounds`] must only ever be given the next
+//! revision of the network it was last given (the service keeps one with
+//! each served state, and a failed write drops the copy with its bounds).
+//! As a guard, it forgets its bounds when the revision or the number of
+//! observations goes down.
 //!
 //! # The bound of one row (diagonal model)
 //!
@@ -41,12 +50,16 @@
 //! (`(Q a0')_j^2 <= Q_jj a0 Q a0'`). With the new misclosure `v`, computed
 //! exactly (a traverse's rows are built for its bound), that bounds |w|.
 //! The coefficients move by parts per million between revisions, so the
-//! bound is tight; a row that is uncontrolled (`q_vv = 0` or
-//! `sigma^2 <= a0 Q a0'`) has no bound, and its traverse is tested.
+//! bound is tight. A row that is uncontrolled (`q_vv = 0`) has no bound,
+//! and its traverse is tested; one whose row as entered was
+//! (`sigma^2 <= a0 Q a0'`) has none once its coefficients move.
 //!
-//! Rounding: `q_vv` is formed as `sigma^2 - a Q' a'`, so its relative
-//! rounding error is about 1e-16 / r, below 1e-10 for any row that can be
-//! controlled (r >= 1e-6); the bounds are widened by [`SLACK`] = 1e-6.
+//! Rounding: `q_vv` is formed as `sigma^2 - a Q' a'`, whose terms reach
+//! `(sum_j |a_j| sqrt(Q_jj))^2` before they cancel, and the cofactors of
+//! two revisions differ by the roundings of the updates between them as
+//! well as by information. Each `q_vv` (or `(P Q_vv P)_ii`) a bound is
+//! built from is therefore lowered by [`ROUNDING`] times the size of those
+//! terms, and every bound widened by [`SLACK`] = 1e-6 relative.
 //!
 //! # The bound of one component block (correlated model)
 //!
@@ -77,7 +90,7 @@ use crate::analysis::views::{
 };
 use crate::core::correlation::{BlockTest, component_factors};
 use crate::core::observation::{ObservationRow, touched_parameters};
-use crate::core::solution::{Solution, TestedBlocks, TestedForm};
+use crate::core::solution::{TestedBlocks, TestedForm};
 use crate::core::survey::Traverse;
 use crate::network::Network;
 use faer::Mat;
@@ -87,6 +100,13 @@ use std::sync::Arc;
 
 /// Relative widening of every bound, for rounding (module docs).
 pub const SLACK: f64 = 1e-6;
+
+/// How many roundings of the largest term a `q_vv` a bound is built from
+/// is lowered by (module docs): 1e4 unit roundoffs, 2.2e-12 of the terms.
+/// At r = 1e-6 with terms 100 times `sigma^2` that is 2.2e-4 of `q_vv`,
+/// 1.1e-4 of the bound on w: nothing a maximum of |w| tested to 1e-3 would
+/// miss, and far more than the roundings of a few thousand updates.
+pub const ROUNDING: f64 = 1e4 * f64::EPSILON;
 
 /// How many bounded traverses are tested at once (in parallel) before the
 /// next bound is compared with the largest |w| found: enough for a few
@@ -113,6 +133,10 @@ pub struct Bounds {
     /// How many traverses the last summary tested, and how many stations'
     /// cofactors the last largest sigma computed: what the bounds saved.
     last_tested: (usize, usize),
+    /// The revision and the number of observations (with priors) the
+    /// bounds were last used at: neither goes down along one line of states
+    /// of an epoch (module docs).
+    last_seen: (u64, usize),
 }
 
 impl std::fmt::Debug for Bounds {
@@ -122,6 +146,7 @@ impl std::fmt::Debug for Bounds {
             .field("traverses", &self.traverses.len())
             .field("stations", &self.stations.len())
             .field("last_tested", &self.last_tested)
+            .field("last_seen", &self.last_seen)
             .finish()
     }
 }
@@ -161,7 +186,7 @@ impl TraverseBound {
     fn coefficients(
         rows: &[ObservationRow],
         widening: impl Fn(usize) -> Option<f64>,
-        diag: impl Fn(usize) -> f64,
+        diag: &impl Fn(usize) -> f64,
     ) -> (Vec<(usize, f64)>, Vec<f64>) {
         let mut coefficients = Vec::with_capacity(7 * rows.len());
         let mut reach = Vec::with_capacity(7 * rows.len());
@@ -188,7 +213,8 @@ impl TraverseBound {
             .zip(forms)
             .map(|(row, form)| {
                 let var = row.sigma * row.sigma;
-                let qvv = var - form.tested;
+                // q_vv lowered by its rounding (module docs).
+                let qvv = var - form.tested - ROUNDING * (var + terms(row, &diag));
                 // Without the replacement (`as_entered` is None) the tested
                 // form is not the one the bound is of: no bound.
                 if qvv > 0.0 && form.as_entered.is_some() {
@@ -198,14 +224,15 @@ impl TraverseBound {
                 }
             })
             .collect();
-        // Q_o,jj <= Q_jj sigma^2 / (sigma^2 - a0 Q a0') (module docs).
+        // Q_o,jj <= Q_jj sigma^2 / (sigma^2 - a0 Q a0') (module docs); a0 Q a0'
+        // is not negative but for rounding.
         let (coefficients, reach) = Self::coefficients(
             rows,
             |n| {
                 let var = rows[n].sigma * rows[n].sigma;
-                forms[n].as_entered.map(|q0| var / (var - q0))
+                forms[n].as_entered.map(|q0| var / (var - q0.max(0.0)))
             },
-            diag,
+            &diag,
         );
         Self {
             coefficients,
@@ -230,14 +257,22 @@ impl TraverseBound {
                 .map_or(f64::INFINITY, |k| blocks.diag[k])
         };
         // Row 2j + c is of component c.
-        let (coefficients, reach) = Self::coefficients(rows, |n| blocks.removal[n % 2], diag);
+        let (coefficients, reach) = Self::coefficients(rows, |n| blocks.removal[n % 2], &diag);
         let block = |c: usize| {
             // lambda_min(Sigma) = 1 / lambda_max(P) >= 1 / ||P||_inf.
             let p = &weight[c];
             let norm = (0..p.nrows())
                 .map(|i| (0..p.ncols()).map(|j| p[(i, j)].abs()).sum::<f64>())
                 .fold(0.0, f64::max);
-            (tests[c].pqvvp.clone(), 1.0 / norm)
+            // (P Q_vv P)_ii lowered by its rounding: the terms of P B P reach
+            // ||P||_inf^2 times the largest of B's (module docs).
+            let scale = (c..rows.len())
+                .step_by(2)
+                .map(|i| rows[i].sigma * rows[i].sigma + terms(&rows[i], &diag))
+                .fold(0.0, f64::max);
+            let margin = ROUNDING * norm * norm * scale;
+            let pqvvp = tests[c].pqvvp.iter().map(|q| q - margin).collect();
+            (pqvvp, 1.0 / norm)
         };
         Self {
             coefficients,
@@ -303,10 +338,8 @@ impl TraverseBound {
                     let t: f64 = block.iter().map(|&i| moved[i] * moved[i]).sum();
                     let gamma = (1.0 + (t / lambda).sqrt()).powi(2);
                     let p = &weight[c];
-                    block
-                        .iter()
-                        .enumerate()
-                        .map(|(j, _)| {
+                    (0..block.len())
+                        .map(|j| {
                             let pv: f64 = block
                                 .iter()
                                 .enumerate()
@@ -327,6 +360,18 @@ impl TraverseBound {
     }
 }
 
+/// `(sum_j |a_j| sqrt(Q_jj))^2` of `row`, given the cofactor diagonal
+/// `diag`: how large the terms of `a Q a'` can be (`|Q_ij| <= sqrt(Q_ii
+/// Q_jj)`), the scale of its rounding.
+fn terms(row: &ObservationRow, diag: &impl Fn(usize) -> f64) -> f64 {
+    let root: f64 = row
+        .coefficients
+        .iter()
+        .map(|&(i, a)| a.abs() * diag(i).max(0.0).sqrt())
+        .sum();
+    root * root
+}
+
 /// The larger of `a` and `b`; infinite if `b` is not a number (a bound
 /// that cannot be computed bounds nothing).
 fn nan_is_unbounded(a: f64, b: f64) -> f64 {
@@ -341,22 +386,28 @@ impl Bounds {
         self.last_tested
     }
 
-    /// Forgets bounds of another cofactor epoch than `s`'s.
-    fn align(&mut self, s: &Solution) {
-        if self.epoch != s.cofactor_epoch() {
+    /// Forgets bounds of another cofactor epoch than `net`'s, or of a later
+    /// state of it (module docs).
+    fn align(&mut self, net: &Network) {
+        let s = net.solution();
+        let seen = (net.revision(), s.n1() + s.n2());
+        if self.epoch != s.cofactor_epoch()
+            || seen.0 < self.last_seen.0
+            || seen.1 < self.last_seen.1
+        {
             *self = Self {
                 epoch: s.cofactor_epoch(),
                 ..Self::default()
             };
         }
+        self.last_seen = seen;
     }
 
     /// The quality summary of `net`, equal to [`views::quality`](crate::analysis::views::quality), testing
     /// the traverses in the order of their bounds until none left can hold
     /// the largest |w|; the bounds are renewed from what was tested.
     pub fn quality(&mut self, net: &Network) -> Quality {
-        let s = net.solution();
-        self.align(s);
+        self.align(net);
         let traverses: Vec<&Traverse> = net.traverses().collect();
         let bounded: Vec<(Vec<ObservationRow>, f64)> = traverses
             .par_iter()
@@ -366,7 +417,8 @@ impl Bounds {
                     if net.model().correlation.is_off() {
                         b.bound(&rows, None)
                     } else {
-                        // Factored when the traverse was absorbed: kept.
+                        // The weights, kept with the traverse since it was
+                        // absorbed.
                         component_factors(net.model(), t)
                             .map_or(f64::INFINITY, |f| b.bound(&rows, Some(&f.weight)))
                     }
@@ -403,6 +455,9 @@ impl Bounds {
                 })
                 .collect();
             for (k, best, bound) in tested {
+                // (A w that is not a number, from cofactors that are not,
+                // which the engines do not make, would be passed over here
+                // and could be kept by the full summary.)
                 if let Some((w, _)) = best {
                     found = Some(found.map_or(w, |m| m.max(w)));
                 }
@@ -428,8 +483,8 @@ impl Bounds {
     /// bounds (each one's sigma as last computed, at its latitude now)
     /// until the next is below the largest found.
     pub fn max_station_sigma_m(&mut self, net: &Network) -> f64 {
+        self.align(net);
         let s = net.solution();
-        self.align(s);
         let params = s.params();
         let ids = params.stations();
         let index = |id: &str| params.station(id).expect("listed station");
@@ -499,7 +554,7 @@ fn tested_with_bound(
     let s = net.solution();
     let model = net.model();
     if !model.correlation.is_off() {
-        let blocks = s.tested_cofactor_blocks(model, t, rows).ok();
+        let blocks = s.tested_cofactor_blocks(model, t, rows, true).ok();
         let (tested, tests) = correlated_tests(model, t, rows, blocks.as_ref().map(|b| &b.blocks));
         let bound =
             match (blocks, tests, component_factors(model, t)) {

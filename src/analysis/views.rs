@@ -398,30 +398,22 @@ impl TestedRow {
 /// The rows of a traverse (2j latitude, 2j+1 longitude of point j) tested
 /// at the current estimate.
 fn tested_rows(net: &Network, t: &Traverse) -> Vec<TestedRow> {
-    tested_rows_of(net, t, &current_rows(net, t))
+    let rows = current_rows(net, t);
+    let s = net.solution();
+    if !net.model().correlation.is_off() {
+        return correlated_tested_rows(net.model(), s, t, &rows);
+    }
+    let aqa = s.tested_quadratic_forms(net.model(), t, &rows);
+    rows.iter()
+        .zip(aqa)
+        .map(|(row, aqa)| TestedRow::new(row, aqa))
+        .collect()
 }
 
 /// The observation rows of `t` at the current estimate.
 pub(crate) fn current_rows(net: &Network, t: &Traverse) -> Vec<ObservationRow> {
     let s = net.solution();
     traverse_rows(net.model(), t, s.params(), |i| s.value(i))
-}
-
-/// [`tested_rows`] of the rows [`current_rows`] gave.
-pub(crate) fn tested_rows_of(
-    net: &Network,
-    t: &Traverse,
-    rows: &[ObservationRow],
-) -> Vec<TestedRow> {
-    let s = net.solution();
-    if !net.model().correlation.is_off() {
-        return correlated_tested_rows(net.model(), s, t, rows);
-    }
-    let aqa = s.tested_quadratic_forms(net.model(), t, rows);
-    rows.iter()
-        .zip(aqa)
-        .map(|(row, aqa)| TestedRow::new(row, aqa))
-        .collect()
 }
 
 /// [`tested_rows`] under the correlated model: per component, `A Q' A'` of
@@ -436,7 +428,7 @@ fn correlated_tested_rows(
     // The covariance was factored when the traverse was absorbed, from its
     // times alone; were it to fail now, its rows would show as uncontrolled
     // rather than with numbers from another model.
-    let blocks = s.tested_cofactor_blocks(model, t, rows).ok();
+    let blocks = s.tested_cofactor_blocks(model, t, rows, false).ok();
     correlated_tests(model, t, rows, blocks.as_ref().map(|b| &b.blocks)).0
 }
 

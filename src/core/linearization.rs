@@ -25,7 +25,7 @@
 //! rank-2 correction exact in the row's own terms with the diagonal model
 //! ([`crate::core::solution::Solution::tested_quadratic_forms`]), and with
 //! the correlated one, where a row's weight ties it to its component block,
-//! the block's rows replaced to first order
+//! the block's rows replaced exactly
 //! ([`crate::core::solution::Solution::tested_cofactor_blocks`]). This
 //! module keeps what the correction needs: for each traverse the values its
 //! rows were linearized at.

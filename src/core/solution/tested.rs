@@ -32,7 +32,8 @@
 //! determines some combination of parameters, while the matrices that way
 //! are positive definite whenever `Q'` exists. It costs two Cholesky
 //! factorizations, three triangular solves and four products of n x n
-//! matrices a block, against the two products of the first-order
+//! matrices a block (a third factorization and a fourth solve where the
+//! quality summary's bound is wanted, [`Solution::tested_cofactor_blocks`]), against the two products of the first-order
 //! replacement `A Q A' - Y'(A'PA - A0'PA0)Y` it replaced, whose remainder,
 //! second order in the block's change relative to `Q`, left w up to
 //! 5.3e-3 of max(1, |w|) from the batch over 640 random correlated
@@ -145,11 +146,16 @@ impl Solution {
     ///
     /// A covariance of the traverse that is not positive definite (it was
     /// factored when the traverse was absorbed: it cannot be).
+    ///
+    /// With `widening` the blocks carry `trace(Sigma C^-1)` where it is
+    /// finite (what [`crate::analysis::bounds`] needs; one factorization
+    /// and one solve more a block).
     pub fn tested_cofactor_blocks(
         &self,
         model: &ModelConfig,
         traverse: &Traverse,
         rows: &[ObservationRow],
+        widening: bool,
     ) -> Result<TestedBlocks> {
         let touched = touched_parameters(rows);
         let q = self.cofactor_block(&touched);
@@ -198,6 +204,7 @@ impl Solution {
         let Some(old) = self.rows_as_linearized(model, traverse, rows) else {
             return Ok(TestedBlocks {
                 blocks: uncorrected,
+                replaced: [false, false],
                 removal: [None, None],
                 touched,
                 diag,
@@ -211,23 +218,23 @@ impl Solution {
             .expect("correlated tests are of the correlated model");
         let factors = component_factors(model, traverse)?;
         let mut removal = [None, None];
+        let mut replaced = [false, false];
         let mut blocks = uncorrected;
-        for (((block, c), component), (removed, lower)) in blocks
-            .iter_mut()
-            .zip(&components)
-            .zip([Component::Lat, Component::Lon])
-            .zip(removal.iter_mut().zip(&factors.lower))
-        {
+        for (c, component) in [Component::Lat, Component::Lon].into_iter().enumerate() {
             let sigma = covariance(model, traverse, component, tau);
-            let x10 = form(&current, &y0, c);
-            let x0 = form(&old, &y0, c);
-            if let Some((replaced, widening)) = replaced_block(&sigma, lower, block, &x10, &x0) {
-                *block = replaced;
-                *removed = widening;
+            let x10 = form(&current, &y0, &components[c]);
+            let x0 = form(&old, &y0, &components[c]);
+            if let Some(block) = replaced_block(&sigma, &blocks[c], &x10, &x0) {
+                blocks[c] = block;
+                replaced[c] = true;
+                if widening {
+                    removal[c] = removal_widening(&sigma, &factors.lower[c], &x0);
+                }
             }
         }
         Ok(TestedBlocks {
             blocks,
+            replaced,
             removal,
             touched,
             diag,
@@ -260,22 +267,16 @@ impl Solution {
 }
 
 /// `A1 Q' A1'` of one component block whose rows `A0` in `Q` are replaced
-/// by `A1` (module docs), from `Sigma` (with its lower Cholesky factor
-/// `lower`), `X1 = A1 Q A1'`, `X10 = A1 Q A0'` and `X0 = A0 Q A0'`; `None`
-/// where a factorization fails (it cannot: both matrices factored are
-/// positive definite whenever `N + A1'PA1 - A0'PA0` is). With it, where
-/// `C = Sigma - X0` is positive definite, `trace(Sigma C^-1)`, which bounds
-/// how much larger `Q_o = (N - A0' P A0)^-1` is than `Q`
-/// (`Q_o <= trace(Sigma C^-1) Q`, [`crate::analysis::bounds`]); where it is
-/// not, the block's rows are all that determines some combination of
-/// parameters, and `Q_o` is unbounded.
+/// by `A1` (module docs), from `Sigma`, `X1 = A1 Q A1'`, `X10 = A1 Q A0'`
+/// and `X0 = A0 Q A0'`; `None` where a factorization fails (it cannot:
+/// both matrices factored are positive definite whenever
+/// `N + A1'PA1 - A0'PA0` is).
 fn replaced_block(
     sigma: &Mat<f64>,
-    lower: &Mat<f64>,
     x1: &Mat<f64>,
     x10: &Mat<f64>,
     x0: &Mat<f64>,
-) -> Option<(Mat<f64>, Option<f64>)> {
+) -> Option<Mat<f64>> {
     // First A1 in: Q1 = Q - Y (Sigma + X1)^-1 Y', always positive definite;
     // then A0 out of Q1, whose Sigma - A0 Q1 A0' is positive definite when
     // the result is. (The other order, A0 out of Q first, fails where the
@@ -296,15 +297,22 @@ fn replaced_block(
     // A1 Q' A1' = A1 Q1 A1' + (A1 Q1 A0') (Sigma - A0 Q1 A0')^-1 (A0 Q1 A1').
     let mut r = aqa0.transpose().to_owned();
     solve_lower_triangular_in_place(l2.L(), r.as_mut(), Par::Seq);
-    let replaced = aqa + r.transpose() * &r;
-    // trace(Sigma C^-1) = ||Lc^-1 L||_F^2 with Sigma = L L'.
-    let widening = (sigma - x0).llt(Side::Lower).ok().and_then(|lc| {
-        let mut v = lower.clone();
-        solve_lower_triangular_in_place(lc.L(), v.as_mut(), Par::Seq);
-        let t = v.squared_norm_l2();
-        t.is_finite().then_some(t)
-    });
-    Some((replaced, widening))
+    Some(aqa + r.transpose() * &r)
+}
+
+/// `trace(Sigma C^-1)` with `C = Sigma - X0`, `X0 = A0 Q A0'` of a block
+/// (`Sigma = L L'`, `lower` being `L`), which bounds how much larger
+/// `Q_o = (N - A0' P A0)^-1` is than `Q` (`Q_o <= trace(Sigma C^-1) Q`,
+/// [`crate::analysis::bounds`]); `None` where `C` is not positive definite:
+/// the block's rows are all that determines some combination of
+/// parameters, and `Q_o` is unbounded.
+fn removal_widening(sigma: &Mat<f64>, lower: &Mat<f64>, x0: &Mat<f64>) -> Option<f64> {
+    let lc = (sigma - x0).llt(Side::Lower).ok()?;
+    // trace(Sigma C^-1) = ||Lc^-1 L||_F^2.
+    let mut v = lower.clone();
+    solve_lower_triangular_in_place(lc.L(), v.as_mut(), Par::Seq);
+    let t = v.squared_norm_l2();
+    t.is_finite().then_some(t)
 }
 
 /// The correlated tests' cofactors of a traverse
@@ -313,9 +321,12 @@ fn replaced_block(
 pub struct TestedBlocks {
     /// `A Q' A'` of the latitude and of the longitude rows.
     pub blocks: [Mat<f64>; 2],
-    /// Per component, `trace(Sigma C^-1)` where the block's own rows were
-    /// replaced and `C` is positive definite ([`replaced_block`]); `None`
-    /// where the block is `Q`'s own, or `Q_o` unbounded.
+    /// Per component, whether its block's own rows were replaced
+    /// ([`replaced_block`]); where not, the block is `Q`'s own.
+    pub replaced: [bool; 2],
+    /// Per component, `trace(Sigma C^-1)` where it was asked for, the block
+    /// replaced and `C` positive definite ([`removal_widening`]); `None`
+    /// otherwise.
     pub removal: [Option<f64>; 2],
     /// The parameters the rows touch, ascending.
     pub touched: Vec<usize>,
