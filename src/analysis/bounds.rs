@@ -103,9 +103,9 @@ pub const SLACK: f64 = 1e-6;
 
 /// How many roundings of the largest term a `q_vv` a bound is built from
 /// is lowered by (module docs): 1e4 unit roundoffs, 2.2e-12 of the terms.
-/// At r = 1e-6 with terms 100 times `sigma^2` that is 2.2e-4 of `q_vv`,
-/// 1.1e-4 of the bound on w: nothing a maximum of |w| tested to 1e-3 would
-/// miss, and far more than the roundings of a few thousand updates.
+/// At r = 1e-6 with terms 100 times `sigma^2` that is 2.2e-4 of `q_vv`, a
+/// bound on w looser by 1.1e-4 (it tests hardly more), and far more than
+/// the roundings of a few thousand updates.
 pub const ROUNDING: f64 = 1e4 * f64::EPSILON;
 
 /// How many bounded traverses are tested at once (in parallel) before the
