@@ -201,6 +201,16 @@ impl ServedNetwork {
         let max_sigma = self.bounds.max_station_sigma_m(&self.network);
         self.quality = Arc::new(self.bounds.quality(&self.network));
         let s = self.network.solution();
+        let (traverses_tested, stations_computed) = self.bounds.last_tested();
+        tracing::debug!(
+            network = self.network.name(),
+            revision = self.network.revision(),
+            traverses_tested,
+            traverses = self.network.traverse_count(),
+            stations_computed,
+            stations = s.params().stations().len(),
+            "quality summary from the bounds of earlier revisions"
+        );
         self.history.push(HistoryEntry {
             revision: self.network.revision(),
             traverse,
