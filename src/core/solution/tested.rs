@@ -33,11 +33,12 @@
 //! are positive definite whenever `Q'` exists. It costs two Cholesky
 //! factorizations, three triangular solves and four products of n x n
 //! matrices a block (a third factorization and a fourth solve where the
-//! quality summary's bound is wanted, [`Solution::tested_cofactor_blocks`]), against the two products of the first-order
-//! replacement `A Q A' - Y'(A'PA - A0'PA0)Y` it replaced, whose remainder,
-//! second order in the block's change relative to `Q`, left w up to
-//! 5.3e-3 of max(1, |w|) from the batch over 640 random correlated
-//! surveys. The other component's rows observe the other coordinate, so
+//! quality summary's bound is wanted, [`Solution::tested_cofactor_blocks`]),
+//! against the two products of the first-order replacement
+//! `A Q A' - Y'(A'PA - A0'PA0)Y` it replaced, whose remainder, second order
+//! in the block's change relative to `Q`, left w up to 5.3e-3 of
+//! max(1, |w|) from the batch over 640 random correlated surveys (9.3e-4
+//! now, over 1,600 revisions of them). The other component's rows observe the other coordinate, so
 //! their change is not magnified, as other traverses' is not: with them
 //! in the first-order correction the worst w difference was 4.5e-3,
 //! without them 2.8e-3 (without any correction, 0.24). The diagonal
