@@ -38,10 +38,11 @@
 //! `A Q A' - Y'(A'PA - A0'PA0)Y` it replaced, whose remainder, second order
 //! in the block's change relative to `Q`, left w up to 5.3e-3 of
 //! max(1, |w|) from the batch over 640 random correlated surveys (9.3e-4
-//! now, over 1,600 revisions of them). The other component's rows observe the other coordinate, so
-//! their change is not magnified, as other traverses' is not: with them
-//! in the first-order correction the worst w difference was 4.5e-3,
-//! without them 2.8e-3 (without any correction, 0.24). The diagonal
+//! now, over 1,600 revisions of them). The other component's rows observe
+//! the other coordinate, so their change is not magnified, as other
+//! traverses' is not: with them in the first-order correction the worst w
+//! difference was 4.5e-3, without them 2.8e-3 (without any correction,
+//! 0.24). The diagonal
 //! model's own-row replacement, applied to each correlated row with its
 //! weight `P_ii`, costs O(n) a row but left w up to 0.25 from the batch:
 //! with tau = 30 min and points 5 min apart, `P_i,i+1` is about half of
