@@ -183,7 +183,7 @@ impl TraverseBound {
     /// The rows' coefficients and reaches, given per row the widening of
     /// `Q_o` over `Q` (`Q_o <= widening Q` over the row's parameters;
     /// infinite or `None`: unbounded) and the cofactor diagonal `diag`.
-    fn coefficients(
+    fn coefficients_and_reach(
         rows: &[ObservationRow],
         widening: impl Fn(usize) -> Option<f64>,
         diag: &impl Fn(usize) -> f64,
@@ -226,7 +226,7 @@ impl TraverseBound {
             .collect();
         // Q_o,jj <= Q_jj sigma^2 / (sigma^2 - a0 Q a0') (module docs); a0 Q a0'
         // is not negative but for rounding.
-        let (coefficients, reach) = Self::coefficients(
+        let (coefficients, reach) = Self::coefficients_and_reach(
             rows,
             |n| {
                 let var = rows[n].sigma * rows[n].sigma;
@@ -257,7 +257,8 @@ impl TraverseBound {
                 .map_or(f64::INFINITY, |k| blocks.diag[k])
         };
         // Row 2j + c is of component c.
-        let (coefficients, reach) = Self::coefficients(rows, |n| blocks.removal[n % 2], &diag);
+        let (coefficients, reach) =
+            Self::coefficients_and_reach(rows, |n| blocks.removal[n % 2], &diag);
         let block = |c: usize| {
             // lambda_min(Sigma) = 1 / lambda_max(P) >= 1 / ||P||_inf.
             let p = &weight[c];
