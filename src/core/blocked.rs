@@ -118,7 +118,7 @@ pub struct Blocks {
     /// Conditional of each group, by the global latitude index of its
     /// smallest station; shared, so that cloning a solution (the service
     /// does, per write) copies no group's coupling and gain.
-    groups: HashMap<usize, Arc<Group>>,
+    groups: HashMap<usize, Arc<Group>, foldhash::fast::RandomState>,
 }
 
 /// A group of inner stations and its conditional given the junctions.
@@ -238,6 +238,92 @@ impl Group {
     /// Global index of local parameter `local`.
     fn global(&self, local: usize) -> usize {
         self.stations[local / 2] + local % 2
+    }
+}
+
+/// `Q g` of a blocked solution's full cofactor matrix, for the few
+/// products one relinearization takes (one per step). With
+/// `h = g_J - sum_g G_g' g_g`, `(Q g)_J = Q_JJ h` and
+/// `(Q g)_g = N_gg^-1 g_g - G_g (Q g)_J` (the recurrence of the module
+/// docs applied to a vector), O(u_J^2 + sum of k (k + cols)).
+///
+/// Each group is a few small arrays of its own, scattered over the heap:
+/// at 100,000 parameters a pass over the 49,000 groups waited on memory
+/// for 20 to 30 ms where its 1.6 million products take 2. So the groups'
+/// gains and cofactors are copied once, in key order, into flat arrays
+/// that every product then reads in sequence. The sums are formed in the
+/// order one loop over the groups in key order forms them, so the bits do
+/// not depend on the process's map order.
+pub(crate) struct GroupProducts<'a> {
+    /// The junction solution and the junctions' global indices.
+    blocks: &'a Blocks,
+    /// Each group's k and number of junction columns, in key order.
+    shape: Vec<(usize, usize)>,
+    /// The groups' global indices, group after group.
+    globals: Vec<usize>,
+    /// The groups' junction columns, group after group.
+    cols: Vec<usize>,
+    /// The groups' gains (k x cols, column-major), group after group.
+    gain: Vec<f64>,
+    /// The groups' `N_gg^-1` (k x k), group after group.
+    cof: Vec<f64>,
+}
+
+impl GroupProducts<'_> {
+    /// `Q g`, global indices.
+    pub(crate) fn apply(&self, g: &[f64]) -> Vec<f64> {
+        let b = self.blocks;
+        let mut h: Vec<f64> = b.global_of.iter().map(|&i| g[i]).collect();
+        let mut gi: Vec<f64> = Vec::new();
+        let (mut at, mut col_at, mut gain_at) = (0, 0, 0);
+        for &(k, n) in &self.shape {
+            gi.clear();
+            gi.extend(self.globals[at..at + k].iter().map(|&i| g[i]));
+            let gain = &self.gain[gain_at..gain_at + k * n];
+            for (col, &kc) in gain.chunks_exact(k).zip(&self.cols[col_at..col_at + n]) {
+                let mut s = col[0] * gi[0];
+                for a in 1..k {
+                    s += col[a] * gi[a];
+                }
+                h[kc] -= s;
+            }
+            at += k;
+            col_at += n;
+            gain_at += k * n;
+        }
+        let qh = b.junctions.cofactor_product(&h);
+        let mut y = vec![0.0; g.len()];
+        for (&i, &v) in b.global_of.iter().zip(&qh) {
+            y[i] = v;
+        }
+        let (mut at, mut col_at, mut gain_at, mut cof_at) = (0, 0, 0, 0);
+        for &(k, n) in &self.shape {
+            let globals = &self.globals[at..at + k];
+            gi.clear();
+            gi.extend(globals.iter().map(|&i| g[i]));
+            let (gain, cols) = (
+                &self.gain[gain_at..gain_at + k * n],
+                &self.cols[col_at..col_at + n],
+            );
+            let cof = &self.cof[cof_at..cof_at + k * k];
+            for (a, &i) in globals.iter().enumerate() {
+                let mut own = cof[a] * gi[0];
+                for (b, gb) in gi.iter().enumerate().skip(1) {
+                    own += cof[b * k + a] * gb;
+                }
+                let carried: f64 = cols
+                    .iter()
+                    .enumerate()
+                    .map(|(ci, &kc)| gain[ci * k + a] * qh[kc])
+                    .sum();
+                y[i] = own - carried;
+            }
+            at += k;
+            col_at += n;
+            gain_at += k * n;
+            cof_at += k * k;
+        }
+        y
     }
 }
 
@@ -549,58 +635,35 @@ impl Blocks {
     }
 
     /// The groups in key order (a map's order differs per process; sums
-    /// over groups must come out the same bits on a replay).
+    /// over groups must come out the same bits on a replay). Sorted by the
+    /// map's keys, so that sorting reads no group.
     fn sorted_groups(&self) -> Vec<&Arc<Group>> {
-        let mut groups: Vec<&Arc<Group>> = self.groups.values().collect();
-        groups.sort_unstable_by_key(|g| g.key());
-        groups
+        let mut groups: Vec<(usize, &Arc<Group>)> =
+            self.groups.iter().map(|(&key, g)| (key, g)).collect();
+        groups.sort_unstable_by_key(|&(key, _)| key);
+        groups.into_iter().map(|(_, g)| g).collect()
     }
 
-    /// `Q g` of the full cofactor matrix, global indices: with
-    /// `h = g_J - sum_g G_g' g_g`, `(Q g)_J = Q_JJ h` and
-    /// `(Q g)_g = N_gg^-1 g_g - G_g (Q g)_J` (the recurrence of the module
-    /// docs applied to a vector), O(u_J^2 + sum of k (k + cols)).
-    pub(crate) fn cofactor_product(&self, g: &[f64]) -> Vec<f64> {
-        let mut h: Vec<f64> = self.global_of.iter().map(|&i| g[i]).collect();
+    /// The full cofactor matrix as an operator for repeated products `Q g`
+    /// ([`GroupProducts`]).
+    pub(crate) fn products(&self) -> GroupProducts<'_> {
         let groups = self.sorted_groups();
-        let mut gi: Vec<f64> = Vec::new();
-        for c in &groups {
-            let k = c.k();
-            gi.clear();
-            gi.extend((0..k).map(|a| g[c.global(a)]));
-            for (ci, &kc) in c.cols.iter().enumerate() {
-                let col = &c.gain[ci * k..(ci + 1) * k];
-                let mut s = col[0] * gi[0];
-                for a in 1..k {
-                    s += col[a] * gi[a];
-                }
-                h[kc] -= s;
-            }
+        let mut flat = GroupProducts {
+            blocks: self,
+            shape: Vec::with_capacity(groups.len()),
+            globals: Vec::new(),
+            cols: Vec::new(),
+            gain: Vec::new(),
+            cof: Vec::new(),
+        };
+        for c in groups {
+            flat.shape.push((c.k(), c.cols.len()));
+            flat.globals.extend((0..c.k()).map(|a| c.global(a)));
+            flat.cols.extend_from_slice(&c.cols);
+            flat.gain.extend_from_slice(&c.gain);
+            flat.cof.extend_from_slice(&c.cof);
         }
-        let qh = self.junctions.cofactor_product(&h);
-        let mut y = vec![0.0; g.len()];
-        for (&i, &v) in self.global_of.iter().zip(&qh) {
-            y[i] = v;
-        }
-        for c in &groups {
-            let k = c.k();
-            gi.clear();
-            gi.extend((0..k).map(|a| g[c.global(a)]));
-            for a in 0..k {
-                let mut own = c.cof[a] * gi[0];
-                for (b, gb) in gi.iter().enumerate().skip(1) {
-                    own += c.cof[b * k + a] * gb;
-                }
-                let carried: f64 = c
-                    .cols
-                    .iter()
-                    .enumerate()
-                    .map(|(ci, &kc)| c.gain[ci * k + a] * qh[kc])
-                    .sum();
-                y[c.global(a)] = own - carried;
-            }
-        }
-        y
+        flat
     }
 
     /// Sets the junction solution's estimate from the global corrections.

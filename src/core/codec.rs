@@ -474,11 +474,15 @@ pub fn encode_map<K: Encode + Ord, V: Encode, S: std::hash::BuildHasher>(
 }
 
 /// Reads a map written by [`encode_map`].
-pub fn decode_map<K: Decode + Eq + std::hash::Hash, V: Decode>(
+pub fn decode_map<
+    K: Decode + Eq + std::hash::Hash,
+    V: Decode,
+    S: std::hash::BuildHasher + Default,
+>(
     r: &mut Reader<'_>,
-) -> DecodeResult<HashMap<K, V>> {
+) -> DecodeResult<HashMap<K, V, S>> {
     let n = r.len(2)?;
-    let mut map = HashMap::with_capacity(n);
+    let mut map = HashMap::with_capacity_and_hasher(n, S::default());
     for _ in 0..n {
         let k = K::decode(r)?;
         let v = V::decode(r)?;

@@ -347,7 +347,11 @@ mod tests {
             .map(|j| ObservationRow {
                 point: j,
                 component: Component::Lat,
-                coefficients: vec![(j, 1.0 + 0.1 * j as f64), (9, j as f64), (10, 1.0)],
+                coefficients: smallvec::smallvec![
+                    (j, 1.0 + 0.1 * j as f64),
+                    (9, j as f64),
+                    (10, 1.0)
+                ],
                 misclosure: 0.3 * (j as f64).sin(),
                 sigma: 0.0,
             })

@@ -18,6 +18,14 @@ use crate::core::{
     model::ModelConfig,
     survey::{ControlPoint, Traverse},
 };
+use smallvec::{SmallVec, smallvec};
+
+/// A row's sparse design coefficients: (parameter index, partial
+/// derivative). A traverse row has at most seven, kept inline so that
+/// building every row of a network (each relinearization step and quality
+/// summary does) allocates once per item, not twice per point; a whitened
+/// correlated row, which ties its traverse's stations, spills to the heap.
+pub type Coefficients = SmallVec<[(usize, f64); 7]>;
 
 /// One linearized observation.
 #[derive(Debug, Clone, PartialEq)]
@@ -27,7 +35,7 @@ pub struct ObservationRow {
     /// Which coordinate the row observes.
     pub component: Component,
     /// Sparse design row: (parameter index, partial derivative), indices unique.
-    pub coefficients: Vec<(usize, f64)>,
+    pub coefficients: Coefficients,
     /// Misclosure f(X*) - L_b in the observation's unit (arcseconds or ppm).
     pub misclosure: f64,
     /// A priori sigma of the observation, same unit.
@@ -119,7 +127,7 @@ pub fn traverse_rows(
         let mut lat = ObservationRow {
             point: j,
             component: Component::Lat,
-            coefficients: Vec::with_capacity(6),
+            coefficients: Coefficients::new(),
             misclosure: (phi - p.lat * 3600.0) + s_lat * dphi + th_n * dlam,
             sigma: sigma_lat,
         };
@@ -133,7 +141,7 @@ pub fn traverse_rows(
         let mut lon = ObservationRow {
             point: j,
             component: Component::Lon,
-            coefficients: Vec::with_capacity(7),
+            coefficients: Coefficients::new(),
             misclosure: (lam - p.lon * 3600.0) + s_lon * dlam + th_e * dphi + a * sine,
             sigma: sigma_lon,
         };
@@ -164,7 +172,7 @@ pub fn system_prior_rows(
             ObservationRow {
                 point: 0,
                 component: Component::Lat,
-                coefficients: vec![(i, 1.0)],
+                coefficients: smallvec![(i, 1.0)],
                 misclosure: value(i),
                 sigma: system_prior_sigma(model, p),
             }
@@ -194,14 +202,14 @@ pub fn constraint_rows(
         ObservationRow {
             point: 0,
             component: Component::Lat,
-            coefficients: vec![(i, 1.0)],
+            coefficients: smallvec![(i, 1.0)],
             misclosure: value(i) - control.lat * 3600.0,
             sigma: control.sigma_lat_arcsec,
         },
         ObservationRow {
             point: 0,
             component: Component::Lon,
-            coefficients: vec![(i + 1, 1.0)],
+            coefficients: smallvec![(i + 1, 1.0)],
             misclosure: value(i + 1) - control.lon * 3600.0,
             sigma: control.sigma_lon_arcsec,
         },

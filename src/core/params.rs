@@ -161,6 +161,13 @@ impl ParamKey {
     }
 }
 
+/// Id to index. Every observation row looks its stations up here (each
+/// relinearization step and quality summary builds every row), so the map
+/// hashes with foldhash: about a fifth of SipHash's time on short ids,
+/// seeded per map, which is the minimal flooding resistance the ids of
+/// authenticated crews need.
+pub(crate) type IdMap = HashMap<Arc<str>, usize, foldhash::fast::RandomState>;
+
 /// The parameters of a solution in index order, with their fixed approximate
 /// values X0 (internal units; station coordinates as absolute arcseconds).
 #[derive(Debug, Clone, Default)]
@@ -170,9 +177,9 @@ pub struct ParameterSet {
     /// Owner of each index, for naming.
     keys: Vec<ParamKey>,
     /// Station id to the index of its latitude (longitude follows).
-    stations: HashMap<Arc<str>, usize>,
+    stations: IdMap,
     /// Traverse id to the index of its first system parameter.
-    traverses: HashMap<Arc<str>, usize>,
+    traverses: IdMap,
     /// Station ids in order of entry.
     station_order: Vec<Arc<str>>,
     /// Traverse ids in order of entry.

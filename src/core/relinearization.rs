@@ -137,6 +137,7 @@ impl Solution {
         let mut x = self.x().to_vec();
         let mut report = Relinearization::default();
         let mut vtpv = self.vtpv();
+        let products = self.cofactor_products();
         for _ in 0..MAX_STEPS {
             // Rows item by item in parallel (building them is most of a
             // step's time), summed in item order so the result does not
@@ -174,7 +175,7 @@ impl Solution {
                 }
             }
             let rows: Vec<Vec<ObservationRow>> = parts.into_iter().map(|(r, _)| r).collect();
-            let dx = self.cofactor_product(&g);
+            let dx = products.apply(&g);
             if dx.iter().any(|d| !d.is_finite()) {
                 break;
             }

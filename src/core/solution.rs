@@ -26,7 +26,7 @@ mod tested;
 
 pub use tested::{TestedBlocks, TestedForm, relinearized_form};
 
-use crate::core::blocked::BlockedSolution;
+use crate::core::blocked::{BlockedSolution, GroupProducts};
 use crate::core::dense::{Absorbed, DenseSolution, TraverseUpdate};
 use crate::core::error::Result;
 use crate::core::linearization::Linearizations;
@@ -316,9 +316,18 @@ impl Solution {
     /// }
     /// ```
     pub fn cofactor_product(&self, g: &[f64]) -> Vec<f64> {
+        self.cofactor_products().apply(g)
+    }
+
+    /// The full cofactor matrix as an operator for several products `Q g`
+    /// ([`Solution::cofactor_product`]): the blocked form copies its groups
+    /// once into arrays that each product reads in sequence
+    /// ([`crate::core::blocked`]), which is what a relinearization's steps
+    /// take.
+    pub(crate) fn cofactor_products(&self) -> CofactorProducts<'_> {
         match &self.form {
-            Form::Dense(d) => d.cofactor_product(g),
-            Form::Blocked(b) => b.blocks.cofactor_product(g),
+            Form::Dense(d) => CofactorProducts::Dense(d),
+            Form::Blocked(b) => CofactorProducts::Blocked(b.blocks.products()),
         }
     }
 
@@ -406,6 +415,25 @@ impl Solution {
         match &mut self.form {
             Form::Dense(d) => d.add_constraint(control),
             Form::Blocked(b) => b.add_constraint(control),
+        }
+    }
+}
+
+/// A solution's full cofactor matrix as an operator for products `Q g`
+/// ([`Solution::cofactor_products`]).
+pub(crate) enum CofactorProducts<'a> {
+    /// From the lower triangle of the dense `Q`.
+    Dense(&'a DenseSolution),
+    /// From the junctions' `Q_JJ` and the groups' conditionals.
+    Blocked(GroupProducts<'a>),
+}
+
+impl CofactorProducts<'_> {
+    /// `Q g`, global indices.
+    pub(crate) fn apply(&self, g: &[f64]) -> Vec<f64> {
+        match self {
+            Self::Dense(d) => d.cofactor_product(g),
+            Self::Blocked(b) => b.apply(g),
         }
     }
 }

@@ -115,7 +115,7 @@ fn assert_reads_consistent(net: &Network) {
     let mut rows: Vec<Vec<(usize, f64)>> = Vec::new();
     for t in net.traverses() {
         let whitened = weighted_traverse_rows(net.model(), t, s.params(), |i| s.value(i)).unwrap();
-        rows.extend(whitened.into_iter().map(|r| r.coefficients));
+        rows.extend(whitened.into_iter().map(|r| r.coefficients.to_vec()));
     }
     // Rows across groups and junctions: every fifth station with the next.
     let stations: Vec<usize> = s
@@ -559,9 +559,11 @@ fn measure_per_post_cost() {
 /// The network of `ds` on `engine`, with the time of every write, for the
 /// last ten of the engine's update alone (on a copy), and of every write's
 /// largest station sigma and quality summary as the server finds them
-/// (with the bounds of the revisions before), in ms.
+/// (with the bounds of the revisions before), in ms. Prints how many
+/// relinearization steps the writes took, and the steps of the last ten.
 fn ingest_timed(ds: &Dataset, engine: Engine) -> (Network, Vec<f64>, Vec<f64>, Vec<f64>) {
     use std::time::Instant;
+    let mut steps = [0usize; isnet::core::relinearization::MAX_STEPS + 1];
     let mut net = Network::with_engine(&ds.network, ds.config.model, engine).unwrap();
     let mut bounds = isnet::analysis::bounds::Bounds::default();
     let mut summary = Vec::new();
@@ -580,8 +582,15 @@ fn ingest_timed(ds: &Dataset, engine: Engine) -> (Network, Vec<f64>, Vec<f64>, V
             alone.push(start.elapsed().as_secs_f64() * 1e3);
         }
         let start = Instant::now();
-        net.add_traverse(t).unwrap();
+        let r = net.add_traverse(t).unwrap().relinearization;
         write.push(start.elapsed().as_secs_f64() * 1e3);
+        steps[r.steps] += 1;
+        if k + 10 >= n {
+            println!(
+                "  {}: {} steps, first {:.2e} m, last {:.2e} m",
+                t.id, r.steps, r.first_step_m, r.last_step_m
+            );
+        }
         // What the server does after each write: the largest station sigma
         // and the quality summary, with the bounds of the revisions before.
         let start = Instant::now();
@@ -589,6 +598,7 @@ fn ingest_timed(ds: &Dataset, engine: Engine) -> (Network, Vec<f64>, Vec<f64>, V
         bounds.quality(&net);
         summary.push(start.elapsed().as_secs_f64() * 1e3);
     }
+    println!("relinearization steps (count of writes by steps): {steps:?}");
     (net, write, alone, summary)
 }
 

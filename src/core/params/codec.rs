@@ -3,9 +3,8 @@
 //! the decoded keys share one `Arc<str>` per id as the live ones do), and
 //! the order of entry as indices. The two id maps follow from the keys.
 
-use super::{Component, ParamKey, ParameterSet, SystemParameter};
+use super::{Component, IdMap, ParamKey, ParameterSet, SystemParameter};
 use crate::core::codec::{Decode, DecodeResult, Encode, Reader, Writer};
-use std::collections::HashMap;
 use std::sync::Arc;
 
 /// Tag of a key: 0 latitude, 1 longitude, 2 + offset a system parameter;
@@ -42,7 +41,7 @@ impl Encode for ParameterSet {
             }
             last = Some(id);
         }
-        let index_of = |ids: &[Arc<str>], map: &HashMap<Arc<str>, usize>, w: &mut Writer| {
+        let index_of = |ids: &[Arc<str>], map: &IdMap, w: &mut Writer| {
             w.usize(ids.len());
             for id in ids {
                 w.usize(map[id]);
@@ -57,8 +56,8 @@ impl Decode for ParameterSet {
     fn decode(r: &mut Reader<'_>) -> DecodeResult<Self> {
         let x0 = r.f64s()?;
         let mut keys = Vec::with_capacity(x0.len());
-        let mut stations = HashMap::new();
-        let mut traverses = HashMap::new();
+        let mut stations = IdMap::default();
+        let mut traverses = IdMap::default();
         let mut last: Option<Arc<str>> = None;
         for i in 0..x0.len() {
             let t = r.u8()?;
@@ -87,23 +86,22 @@ impl Decode for ParameterSet {
             keys.push(key);
             last = Some(id);
         }
-        let order =
-            |r: &mut Reader<'_>, map: &HashMap<Arc<str>, usize>, first: fn(&ParamKey) -> bool| {
-                let n = r.len(8)?;
-                (0..n)
-                    .map(|_| {
-                        let i = r.usize()?;
-                        match keys.get(i) {
-                            Some(k @ (ParamKey::Station(id, _) | ParamKey::System(id, _)))
-                                if first(k) && map.get(id) == Some(&i) =>
-                            {
-                                Ok(id.clone())
-                            }
-                            _ => Err(r.invalid("order of entry")),
+        let order = |r: &mut Reader<'_>, map: &IdMap, first: fn(&ParamKey) -> bool| {
+            let n = r.len(8)?;
+            (0..n)
+                .map(|_| {
+                    let i = r.usize()?;
+                    match keys.get(i) {
+                        Some(k @ (ParamKey::Station(id, _) | ParamKey::System(id, _)))
+                            if first(k) && map.get(id) == Some(&i) =>
+                        {
+                            Ok(id.clone())
                         }
-                    })
-                    .collect::<DecodeResult<Vec<_>>>()
-            };
+                        _ => Err(r.invalid("order of entry")),
+                    }
+                })
+                .collect::<DecodeResult<Vec<_>>>()
+        };
         let station_order = order(r, &stations, |k| {
             matches!(k, ParamKey::Station(_, Component::Lat))
         })?;
