@@ -126,14 +126,25 @@ pub fn weighted_misclosures(
     traverse: &Traverse,
     rows: &[ObservationRow],
 ) -> Result<Vec<(f64, f64)>> {
-    let mut out = uncorrelated_weights(rows);
+    correlated_weights(model, traverse, uncorrelated_weights(rows))
+}
+
+/// [`weighted_misclosures`] from the rows' [`uncorrelated_weights`]
+/// (`(1/sigma_i^2, e_i)`, the traverse's 2n rows first, latitude and
+/// longitude of each point): unchanged with the diagonal model, the
+/// traverse's replaced by `(1, (Sigma^-1 e)_i)` under the correlated one.
+pub(crate) fn correlated_weights(
+    model: &ModelConfig,
+    traverse: &Traverse,
+    mut out: Vec<(f64, f64)>,
+) -> Result<Vec<(f64, f64)>> {
     let Some(tau) = model.correlation.tau_hours() else {
         return Ok(out);
     };
     let n = traverse.points.len();
     let factors = factors(model, traverse, tau)?;
     for (c, l) in factors.lower.iter().enumerate() {
-        let mut e = Mat::from_fn(n, 1, |j, _| rows[2 * j + c].misclosure);
+        let mut e = Mat::from_fn(n, 1, |j, _| out[2 * j + c].1);
         solve_lower_triangular_in_place(l.as_ref(), e.as_mut(), Par::Seq);
         solve_upper_triangular_in_place(l.transpose(), e.as_mut(), Par::Seq);
         for j in 0..n {

@@ -42,16 +42,6 @@ pub struct ObservationRow {
     pub sigma: f64,
 }
 
-impl ObservationRow {
-    fn add(&mut self, index: usize, value: f64) {
-        if let Some(entry) = self.coefficients.iter_mut().find(|(i, _)| *i == index) {
-            entry.1 += value;
-        } else {
-            self.coefficients.push((index, value));
-        }
-    }
-}
-
 /// The parameters `rows` touch, ascending, each once.
 pub fn touched_parameters<'a>(rows: impl IntoIterator<Item = &'a ObservationRow>) -> Vec<usize> {
     let mut touched: Vec<usize> = rows
@@ -93,70 +83,178 @@ pub fn traverse_rows(
     params: &ParameterSet,
     value: impl Fn(usize) -> f64,
 ) -> Vec<ObservationRow> {
-    let sys = params
-        .traverse(&traverse.id)
-        .expect("traverse system parameters are in the parameter set");
-    let station = |id: &str| {
-        params
-            .station(id)
-            .expect("traverse stations are in the parameter set")
-    };
-    let i_scale_lat = sys + SystemParameter::ScaleLat.offset();
-    let i_scale_lon = sys + SystemParameter::ScaleLon.offset();
-    let i_mis_n = sys + SystemParameter::MisalignmentN.offset();
-    let i_mis_e = sys + SystemParameter::MisalignmentE.offset();
-    let i_schuler = sys + SystemParameter::SchulerAmplitude.offset();
-    let s_lat = value(i_scale_lat) / PPM;
-    let s_lon = value(i_scale_lon) / PPM;
-    let th_n = value(i_mis_n) / PPM;
-    let th_e = value(i_mis_e) / PPM;
-    let a = value(i_schuler);
-    let omega = model.schuler_omega_per_s();
-
-    let s = station(&traverse.points[0].station);
-    let (phi_s, lam_s) = (value(s), value(s + 1));
+    let equations = TraverseEquations::new(model, traverse, params);
     let mut rows = Vec::with_capacity(2 * traverse.points.len());
-    for (j, p) in traverse.points.iter().enumerate() {
-        let i = station(&p.station);
-        let (phi, lam) = (value(i), value(i + 1));
-        let (dphi, dlam) = (phi - phi_s, lam - lam_s);
-        let (sigma_lat, sigma_lon) =
-            model.observation_sigmas(traverse.direction, traverse.origin, p.elapsed_s);
-        let sine = (omega * p.elapsed_s).sin();
-
-        let mut lat = ObservationRow {
-            point: j,
-            component: Component::Lat,
-            coefficients: Coefficients::new(),
-            misclosure: (phi - p.lat * 3600.0) + s_lat * dphi + th_n * dlam,
-            sigma: sigma_lat,
-        };
-        lat.add(i, 1.0 + s_lat);
-        lat.add(s, -s_lat);
-        lat.add(i + 1, th_n);
-        lat.add(s + 1, -th_n);
-        lat.add(i_scale_lat, dphi / PPM);
-        lat.add(i_mis_n, dlam / PPM);
-
-        let mut lon = ObservationRow {
-            point: j,
-            component: Component::Lon,
-            coefficients: Coefficients::new(),
-            misclosure: (lam - p.lon * 3600.0) + s_lon * dlam + th_e * dphi + a * sine,
-            sigma: sigma_lon,
-        };
-        lon.add(i + 1, 1.0 + s_lon);
-        lon.add(s + 1, -s_lon);
-        lon.add(i, th_e);
-        lon.add(s, -th_e);
-        lon.add(i_scale_lon, dlam / PPM);
-        lon.add(i_mis_e, dphi / PPM);
-        lon.add(i_schuler, sine);
-
-        rows.push(lat);
-        rows.push(lon);
-    }
+    equations.each_point(value, |j, point| {
+        let terms = [point.lat.as_slice(), point.lon.as_slice()];
+        for (c, component) in [Component::Lat, Component::Lon].into_iter().enumerate() {
+            rows.push(ObservationRow {
+                point: j,
+                component,
+                coefficients: Coefficients::from_slice(terms[c]),
+                misclosure: point.misclosure[c],
+                sigma: equations.sigmas[j][c],
+            });
+        }
+    });
     rows
+}
+
+/// A traverse's observation equations with everything that does not
+/// depend on the estimate looked up once: the parameter indices of its
+/// system parameters and of each point's station, each point's sigmas and
+/// Schuler sine. [`traverse_rows`] builds its rows from these, and a
+/// relinearization evaluates them at each step without building rows.
+pub(crate) struct TraverseEquations<'a> {
+    /// The traverse.
+    traverse: &'a Traverse,
+    /// Index of its first system parameter.
+    sys: usize,
+    /// Latitude index of each point's station.
+    stations: Vec<usize>,
+    /// Each point's a priori sigmas (latitude, longitude), arcseconds.
+    pub(crate) sigmas: Vec<[f64; 2]>,
+    /// Each point's `sin(omega t_j)`, omega the Schuler frequency.
+    sines: Vec<f64>,
+}
+
+/// The two observation equations of one point at an estimate: the terms
+/// of its latitude and longitude rows and their misclosures.
+pub(crate) struct PointEquations {
+    /// Latitude row terms.
+    pub(crate) lat: Terms<6>,
+    /// Longitude row terms.
+    pub(crate) lon: Terms<7>,
+    /// Misclosures f(X*) - L_b of the latitude and longitude rows,
+    /// arcseconds.
+    pub(crate) misclosure: [f64; 2],
+}
+
+/// At most `N` terms (parameter index, partial derivative) of one row, in
+/// the order of its equation, each index once: a term whose index is
+/// already there (the point's station is the traverse's origin, as at the
+/// first point) is added to that one, so that a row's coefficients name
+/// each index once.
+pub(crate) struct Terms<const N: usize> {
+    /// The terms, the first `len` in use.
+    terms: [(usize, f64); N],
+    /// How many are in use.
+    len: usize,
+}
+
+impl<const N: usize> Terms<N> {
+    /// The terms of `equation`, merged.
+    fn merged(equation: [(usize, f64); N]) -> Self {
+        let mut out = Self {
+            terms: [(0, 0.0); N],
+            len: 0,
+        };
+        for (index, value) in equation {
+            if let Some(entry) = out.terms[..out.len].iter_mut().find(|(i, _)| *i == index) {
+                entry.1 += value;
+            } else {
+                out.terms[out.len] = (index, value);
+                out.len += 1;
+            }
+        }
+        out
+    }
+
+    /// The terms in use.
+    pub(crate) fn as_slice(&self) -> &[(usize, f64)] {
+        &self.terms[..self.len]
+    }
+}
+
+impl<'a> TraverseEquations<'a> {
+    /// The equations of `traverse`, whose stations and system parameters
+    /// must be in `params`.
+    pub(crate) fn new(model: &ModelConfig, traverse: &'a Traverse, params: &ParameterSet) -> Self {
+        let station = |id: &str| {
+            params
+                .station(id)
+                .expect("traverse stations are in the parameter set")
+        };
+        let omega = model.schuler_omega_per_s();
+        Self {
+            traverse,
+            sys: params
+                .traverse(&traverse.id)
+                .expect("traverse system parameters are in the parameter set"),
+            stations: traverse
+                .points
+                .iter()
+                .map(|p| station(&p.station))
+                .collect(),
+            sigmas: traverse
+                .points
+                .iter()
+                .map(|p| {
+                    let (lat, lon) =
+                        model.observation_sigmas(traverse.direction, traverse.origin, p.elapsed_s);
+                    [lat, lon]
+                })
+                .collect(),
+            sines: traverse
+                .points
+                .iter()
+                .map(|p| (omega * p.elapsed_s).sin())
+                .collect(),
+        }
+    }
+
+    /// Calls `f(j, equations)` for each point j in order, at the values
+    /// `value(i)` of the parameters (internal units, absolute).
+    pub(crate) fn each_point(
+        &self,
+        value: impl Fn(usize) -> f64,
+        mut f: impl FnMut(usize, PointEquations),
+    ) {
+        let sys = self.sys;
+        let i_scale_lat = sys + SystemParameter::ScaleLat.offset();
+        let i_scale_lon = sys + SystemParameter::ScaleLon.offset();
+        let i_mis_n = sys + SystemParameter::MisalignmentN.offset();
+        let i_mis_e = sys + SystemParameter::MisalignmentE.offset();
+        let i_schuler = sys + SystemParameter::SchulerAmplitude.offset();
+        let s_lat = value(i_scale_lat) / PPM;
+        let s_lon = value(i_scale_lon) / PPM;
+        let th_n = value(i_mis_n) / PPM;
+        let th_e = value(i_mis_e) / PPM;
+        let a = value(i_schuler);
+        let s = self.stations[0];
+        let (phi_s, lam_s) = (value(s), value(s + 1));
+        for (j, (p, &i)) in self.traverse.points.iter().zip(&self.stations).enumerate() {
+            let (phi, lam) = (value(i), value(i + 1));
+            let (dphi, dlam) = (phi - phi_s, lam - lam_s);
+            let sine = self.sines[j];
+            f(
+                j,
+                PointEquations {
+                    lat: Terms::merged([
+                        (i, 1.0 + s_lat),
+                        (s, -s_lat),
+                        (i + 1, th_n),
+                        (s + 1, -th_n),
+                        (i_scale_lat, dphi / PPM),
+                        (i_mis_n, dlam / PPM),
+                    ]),
+                    lon: Terms::merged([
+                        (i + 1, 1.0 + s_lon),
+                        (s + 1, -s_lon),
+                        (i, th_e),
+                        (s, -th_e),
+                        (i_scale_lon, dlam / PPM),
+                        (i_mis_e, dphi / PPM),
+                        (i_schuler, sine),
+                    ]),
+                    misclosure: [
+                        (phi - p.lat * 3600.0) + s_lat * dphi + th_n * dlam,
+                        (lam - p.lon * 3600.0) + s_lon * dlam + th_e * dphi + a * sine,
+                    ],
+                },
+            );
+        }
+    }
 }
 
 /// The five prior observations of a traverse's system parameters (observed as 0).

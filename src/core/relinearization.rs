@@ -40,17 +40,30 @@
 //! allows (the property tests hold it). `POST .../solve` replaces it by the
 //! batch inverse.
 //!
-//! The cost per write is one evaluation of every row (O(n)) and one product
-//! `Q g`: O(u^2) in the dense form, O(u_J^2 + u) in the blocked one (see
-//! [`crate::core::blocked`]), against O(u^2 k) and O(u_J^2 k) for the update.
+//! The cost per step is one evaluation of every observation equation (O(n))
+//! and one product `Q g`: O(u^2) in the dense form, O(u_J^2 + u) in the
+//! blocked one (see [`crate::core::blocked`]), against O(u^2 k) and
+//! O(u_J^2 k) for the update. What does not depend on the estimate (each
+//! point's parameter indices, sigmas and Schuler sine;
+//! [`crate::core::observation::TraverseEquations`]) is looked up once per
+//! relinearization, and a step evaluates the equations without building
+//! rows, in the same arithmetic as the rows (the same bits); the blocked
+//! `Q` is copied once into flat arrays for the steps' products. At 100,000
+//! parameters a step took about 110 ms (the rows 40, their sum 5, the
+//! product 47, the step's size 15 to 23) and now takes about 35 (the
+//! equations 6, the sum 5, the product 11 to 15, the step's size 8 to
+//! 14), plus 13 to 23 ms per relinearization to copy the groups and 14 to
+//! 20 to look the equations up.
 
-use crate::core::correlation::{uncorrelated_weights, weighted_misclosures};
+use crate::core::correlation::{correlated_weights, uncorrelated_weights};
 use crate::core::error::Result;
 use crate::core::factors::{Observed, item_rows_as};
 use crate::core::geodesy::metres_per_arcsec;
 use crate::core::model::ModelConfig;
-use crate::core::observation::ObservationRow;
-use crate::core::params::ParamKey;
+use crate::core::observation::{
+    ObservationRow, PointEquations, TraverseEquations, system_prior_rows,
+};
+use crate::core::params::{Component, ParamKey, ParameterSet};
 use crate::core::solution::Solution;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -93,9 +106,79 @@ pub struct Relinearization {
     pub last_step_m: f64,
 }
 
-/// One item's raw rows with their weights and weighted misclosures
-/// ([`weighted_misclosures`]).
-type WeightedRows = (Vec<ObservationRow>, Vec<(f64, f64)>);
+/// One item's raw observation equations at a step's estimate, with their
+/// weights and weighted misclosures ([`correlated_weights`]).
+struct ItemStep {
+    /// A traverse's point equations (none for a constraint).
+    points: Vec<PointEquations>,
+    /// The item's other rows: a traverse's system priors, a constraint's
+    /// two rows.
+    rows: Vec<ObservationRow>,
+    /// `(w, e)` of each point's latitude and longitude rows, then of `rows`.
+    weighted: Vec<(f64, f64)>,
+}
+
+impl ItemStep {
+    /// Every row's terms, misclosure and `(w, e)`, in the order of the
+    /// rows [`item_rows_as`] builds (a point's repeated index unmerged).
+    fn rows(&self) -> impl Iterator<Item = (&[(usize, f64)], f64, (f64, f64))> {
+        let points = self.points.iter().flat_map(|p| {
+            [
+                (p.lat.as_slice(), p.misclosure[0]),
+                (p.lon.as_slice(), p.misclosure[1]),
+            ]
+        });
+        let rows = self
+            .rows
+            .iter()
+            .map(|r| (r.coefficients.as_slice(), r.misclosure));
+        points
+            .chain(rows)
+            .zip(&self.weighted)
+            .map(|((terms, e), &we)| (terms, e, we))
+    }
+}
+
+/// The item's equations at `value`: a traverse's from the equations looked
+/// up once per relinearization, a constraint's rows as they are built.
+fn item_step(
+    model: &ModelConfig,
+    item: &Observed<'_>,
+    equations: Option<&TraverseEquations<'_>>,
+    params: &ParameterSet,
+    value: impl Fn(usize) -> f64 + Copy,
+) -> Result<ItemStep> {
+    match (item, equations) {
+        (Observed::Traverse(t), Some(eq)) => {
+            let mut points = Vec::with_capacity(t.points.len());
+            let mut weighted = Vec::with_capacity(2 * t.points.len() + 5);
+            eq.each_point(value, |j, p| {
+                for c in 0..2 {
+                    let sigma = eq.sigmas[j][c];
+                    weighted.push((1.0 / (sigma * sigma), p.misclosure[c]));
+                }
+                points.push(p);
+            });
+            let sys = params.traverse(&t.id).expect("traverse");
+            let rows = system_prior_rows(model, sys, value);
+            weighted.extend(uncorrelated_weights(&rows));
+            Ok(ItemStep {
+                points,
+                rows,
+                weighted: correlated_weights(model, t, weighted)?,
+            })
+        }
+        _ => {
+            let rows = item_rows_as(model, item, params, value, false)?.0;
+            let weighted = uncorrelated_weights(&rows);
+            Ok(ItemStep {
+                points: Vec::new(),
+                rows,
+                weighted,
+            })
+        }
+    }
+}
 
 impl Solution {
     /// Moves the estimate onto the batch solution of `items` (everything the
@@ -138,22 +221,27 @@ impl Solution {
         let mut report = Relinearization::default();
         let mut vtpv = self.vtpv();
         let products = self.cofactor_products();
+        // What does not depend on the estimate (indices, sigmas, sines),
+        // looked up once for all steps.
+        let params = self.params();
+        let equations: Vec<Option<TraverseEquations<'_>>> = items
+            .par_iter()
+            .map(|item| match item {
+                Observed::Traverse(t) => Some(TraverseEquations::new(model, t, params)),
+                Observed::Constraint(_) => None,
+            })
+            .collect();
         for _ in 0..MAX_STEPS {
-            // Rows item by item in parallel (building them is most of a
-            // step's time), summed in item order so the result does not
-            // depend on the thread count.
-            let params = self.params();
+            // Equations item by item in parallel, summed in item order so
+            // the result does not depend on the thread count.
             let x_now = &x;
-            let parts: Result<Vec<WeightedRows>> = items
+            let parts: Result<Vec<ItemStep>> = items
                 .par_iter()
-                .map(|item| {
-                    let value = |i: usize| params.x0(i) + x_now[i];
-                    let rows = item_rows_as(model, item, params, value, false)?.0;
-                    let weighted = match item {
-                        Observed::Traverse(t) => weighted_misclosures(model, t, &rows)?,
-                        Observed::Constraint(_) => uncorrelated_weights(&rows),
-                    };
-                    Ok((rows, weighted))
+                .zip(&equations)
+                .map(|(item, eq)| {
+                    item_step(model, item, eq.as_ref(), params, |i| {
+                        params.x0(i) + x_now[i]
+                    })
                 })
                 .collect();
             // The rows' covariances depend on the times alone, and every
@@ -162,19 +250,15 @@ impl Solution {
             let Ok(parts) = parts else { break };
             let mut g = vec![0.0; u];
             let mut epe = 0.0;
-            for (rows, weighted) in &parts {
-                for (row, &(w, e)) in rows.iter().zip(weighted) {
-                    // g = A' P e and e' P e from the raw rows: with the
-                    // diagonal model w = 1/sigma^2 and e the misclosure,
-                    // summed as they always were; correlated, w = 1 and e
-                    // the row's (Sigma^-1 e).
-                    epe += w * e * row.misclosure;
-                    for &(i, a) in &row.coefficients {
-                        g[i] += a * w * e;
-                    }
+            for (terms, misclosure, (w, e)) in parts.iter().flat_map(ItemStep::rows) {
+                // g = A' P e and e' P e from the raw rows: with the
+                // diagonal model w = 1/sigma^2 and e the misclosure;
+                // correlated, w = 1 and e the row's (Sigma^-1 e).
+                epe += w * e * misclosure;
+                for &(i, a) in terms {
+                    g[i] += a * w * e;
                 }
             }
-            let rows: Vec<Vec<ObservationRow>> = parts.into_iter().map(|(r, _)| r).collect();
             let dx = products.apply(&g);
             if dx.iter().any(|d| !d.is_finite()) {
                 break;
@@ -186,7 +270,7 @@ impl Solution {
             // The objective is quadratic to the order the step neglects, so
             // v'Pv after the step is e'Pe minus the decrease g'Qg.
             vtpv = (epe - gqg).max(0.0);
-            let step = self.step_metres(&rows, &dx, &x);
+            let step = self.step_metres(&parts, &dx, &x);
             // The error this step leaves is about the next step: this one
             // times the contraction, measured from the last two steps once
             // there are two (the stopping rule on the predicted next change).
@@ -210,27 +294,28 @@ impl Solution {
     /// The largest change, metres, that the step `dx` makes to a station
     /// (at the estimate `x`) or to an adjusted observation (rows in
     /// arcseconds; the system parameters' prior rows are not positions).
-    fn step_metres(&self, rows: &[Vec<ObservationRow>], dx: &[f64], x: &[f64]) -> f64 {
+    fn step_metres(&self, parts: &[ItemStep], dx: &[f64], x: &[f64]) -> f64 {
         let params = self.params();
-        let stations = params
-            .stations()
-            .par_iter()
-            .map(|id| {
-                let i = params.station(id).expect("listed station");
+        let stations = (0..params.len())
+            .into_par_iter()
+            .filter(|&i| matches!(params.key(i), ParamKey::Station(_, Component::Lat)))
+            .map(|i| {
                 let (north, east) = metres_per_arcsec((params.x0(i) + x[i]) / 3600.0);
                 (dx[i] * north).hypot(dx[i + 1] * east)
             })
             .reduce(|| 0.0, f64::max);
-        let observations = rows
+        let observations = parts
             .par_iter()
-            .flatten()
-            .filter(|row| {
-                !matches!(row.coefficients.as_slice(),
-                    [(i, _)] if matches!(params.key(*i), ParamKey::System(..)))
-            })
-            .map(|row| {
-                let change: f64 = row.coefficients.iter().map(|&(i, a)| a * dx[i]).sum();
-                change.abs() * METRES_PER_ARCSEC_MAX
+            .map(|part| {
+                part.rows()
+                    .filter(|(terms, ..)| {
+                        !matches!(terms, [(i, _)] if matches!(params.key(*i), ParamKey::System(..)))
+                    })
+                    .map(|(terms, ..)| {
+                        let change: f64 = terms.iter().map(|&(i, a)| a * dx[i]).sum();
+                        change.abs() * METRES_PER_ARCSEC_MAX
+                    })
+                    .fold(0.0, f64::max)
             })
             .reduce(|| 0.0, f64::max);
         stations.max(observations)
