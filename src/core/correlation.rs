@@ -179,7 +179,7 @@ fn factors(model: &ModelConfig, traverse: &Traverse, tau: f64) -> Result<Arc<Cov
         omega[0].to_bits(),
         omega[1].to_bits(),
     ];
-    if let Some(f) = traverse.covariance_factors.get(key) {
+    if let Some(f) = traverse.covariance_factors.get(&key) {
         return Ok(f);
     }
     let lower = |component| {

@@ -16,9 +16,10 @@
 use crate::core::params::{Component, PPM, ParameterSet, SystemParameter};
 use crate::core::{
     model::ModelConfig,
-    survey::{ControlPoint, Traverse},
+    survey::{ControlPoint, PointTerms, Traverse},
 };
 use smallvec::{SmallVec, smallvec};
+use std::sync::Arc;
 
 /// A row's sparse design coefficients: (parameter index, partial
 /// derivative). A traverse row has at most seven, kept inline so that
@@ -93,7 +94,7 @@ pub fn traverse_rows(
                 component,
                 coefficients: Coefficients::from_slice(terms[c]),
                 misclosure: point.misclosure[c],
-                sigma: equations.sigmas[j][c],
+                sigma: equations.terms.sigmas[j][c],
             });
         }
     });
@@ -112,10 +113,43 @@ pub(crate) struct TraverseEquations<'a> {
     sys: usize,
     /// Latitude index of each point's station.
     stations: Vec<usize>,
-    /// Each point's a priori sigmas (latitude, longitude), arcseconds.
-    pub(crate) sigmas: Vec<[f64; 2]>,
-    /// Each point's `sin(omega t_j)`, omega the Schuler frequency.
-    sines: Vec<f64>,
+    /// Each point's a priori sigmas and Schuler sine, kept with the
+    /// traverse.
+    pub(crate) terms: Arc<PointTerms>,
+}
+
+/// `traverse`'s point terms under `model`, from its cache when they were
+/// computed for the same model terms.
+fn point_terms(model: &ModelConfig, traverse: &Traverse) -> Arc<PointTerms> {
+    let (sigma_o, omega) = model.error_terms(traverse.direction, traverse.origin);
+    let schuler = model.schuler_omega_per_s();
+    let key = [
+        sigma_o.to_bits(),
+        omega[0].to_bits(),
+        omega[1].to_bits(),
+        schuler.to_bits(),
+    ];
+    if let Some(terms) = traverse.point_terms.get(&key) {
+        return terms;
+    }
+    let terms = Arc::new(PointTerms {
+        sigmas: traverse
+            .points
+            .iter()
+            .map(|p| {
+                let (lat, lon) =
+                    model.observation_sigmas(traverse.direction, traverse.origin, p.elapsed_s);
+                [lat, lon]
+            })
+            .collect(),
+        sines: traverse
+            .points
+            .iter()
+            .map(|p| (schuler * p.elapsed_s).sin())
+            .collect(),
+    });
+    traverse.point_terms.keep(key, Arc::clone(&terms));
+    terms
 }
 
 /// The two observation equations of one point at an estimate: the terms
@@ -143,8 +177,15 @@ pub(crate) struct Terms<const N: usize> {
 }
 
 impl<const N: usize> Terms<N> {
-    /// The terms of `equation`, merged.
-    fn merged(equation: [(usize, f64); N]) -> Self {
+    /// The terms of `equation`, merged where `repeats` says an index may
+    /// repeat (where it cannot, merging would find nothing to add to).
+    fn merged(equation: [(usize, f64); N], repeats: bool) -> Self {
+        if !repeats {
+            return Self {
+                terms: equation,
+                len: N,
+            };
+        }
         let mut out = Self {
             terms: [(0, 0.0); N],
             len: 0,
@@ -175,7 +216,6 @@ impl<'a> TraverseEquations<'a> {
                 .station(id)
                 .expect("traverse stations are in the parameter set")
         };
-        let omega = model.schuler_omega_per_s();
         Self {
             traverse,
             sys: params
@@ -186,20 +226,7 @@ impl<'a> TraverseEquations<'a> {
                 .iter()
                 .map(|p| station(&p.station))
                 .collect(),
-            sigmas: traverse
-                .points
-                .iter()
-                .map(|p| {
-                    let (lat, lon) =
-                        model.observation_sigmas(traverse.direction, traverse.origin, p.elapsed_s);
-                    [lat, lon]
-                })
-                .collect(),
-            sines: traverse
-                .points
-                .iter()
-                .map(|p| (omega * p.elapsed_s).sin())
-                .collect(),
+            terms: point_terms(model, traverse),
         }
     }
 
@@ -226,27 +253,36 @@ impl<'a> TraverseEquations<'a> {
         for (j, (p, &i)) in self.traverse.points.iter().zip(&self.stations).enumerate() {
             let (phi, lam) = (value(i), value(i + 1));
             let (dphi, dlam) = (phi - phi_s, lam - lam_s);
-            let sine = self.sines[j];
+            let sine = self.terms.sines[j];
+            // An index repeats only where the point's station is the
+            // origin: the other indices are other parameters.
+            let repeats = i == s;
             f(
                 j,
                 PointEquations {
-                    lat: Terms::merged([
-                        (i, 1.0 + s_lat),
-                        (s, -s_lat),
-                        (i + 1, th_n),
-                        (s + 1, -th_n),
-                        (i_scale_lat, dphi / PPM),
-                        (i_mis_n, dlam / PPM),
-                    ]),
-                    lon: Terms::merged([
-                        (i + 1, 1.0 + s_lon),
-                        (s + 1, -s_lon),
-                        (i, th_e),
-                        (s, -th_e),
-                        (i_scale_lon, dlam / PPM),
-                        (i_mis_e, dphi / PPM),
-                        (i_schuler, sine),
-                    ]),
+                    lat: Terms::merged(
+                        [
+                            (i, 1.0 + s_lat),
+                            (s, -s_lat),
+                            (i + 1, th_n),
+                            (s + 1, -th_n),
+                            (i_scale_lat, dphi / PPM),
+                            (i_mis_n, dlam / PPM),
+                        ],
+                        repeats,
+                    ),
+                    lon: Terms::merged(
+                        [
+                            (i + 1, 1.0 + s_lon),
+                            (s + 1, -s_lon),
+                            (i, th_e),
+                            (s, -th_e),
+                            (i_scale_lon, dlam / PPM),
+                            (i_mis_e, dphi / PPM),
+                            (i_schuler, sine),
+                        ],
+                        repeats,
+                    ),
                     misclosure: [
                         (phi - p.lat * 3600.0) + s_lat * dphi + th_n * dlam,
                         (lam - p.lon * 3600.0) + s_lon * dlam + th_e * dphi + a * sine,

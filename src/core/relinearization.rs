@@ -154,7 +154,7 @@ fn item_step(
             let mut weighted = Vec::with_capacity(2 * t.points.len() + 5);
             eq.each_point(value, |j, p| {
                 for c in 0..2 {
-                    let sigma = eq.sigmas[j][c];
+                    let sigma = eq.terms.sigmas[j][c];
                     weighted.push((1.0 / (sigma * sigma), p.misclosure[c]));
                 }
                 points.push(p);

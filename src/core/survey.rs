@@ -225,13 +225,64 @@ pub struct Traverse {
     /// need them.
     #[serde(skip)]
     pub covariance_factors: CovarianceCache,
+    /// Its points' sigmas and Schuler sines, once computed, for the same
+    /// reason.
+    #[serde(skip)]
+    pub point_terms: PointTermsCache,
 }
 
-/// A traverse's correlated covariance factors, kept with the model terms
-/// they were computed for (`crate::core::correlation` fills it). Never stored,
-/// and never part of what makes two traverses equal.
-#[derive(Clone, Default)]
-pub struct CovarianceCache(std::sync::OnceLock<(CovarianceKey, std::sync::Arc<CovarianceFactors>)>);
+/// Something computed from a traverse's times and the model alone, kept
+/// with the bits of the model terms it was computed for, so that a later
+/// call with the same terms reuses it. Never stored, and never part of
+/// what makes two traverses equal.
+pub struct ModelCache<K, V>(std::sync::OnceLock<(K, std::sync::Arc<V>)>);
+
+impl<K, V> Default for ModelCache<K, V> {
+    fn default() -> Self {
+        Self(std::sync::OnceLock::new())
+    }
+}
+
+impl<K: Clone, V> Clone for ModelCache<K, V> {
+    fn clone(&self) -> Self {
+        Self(self.0.clone())
+    }
+}
+
+impl<K: PartialEq, V> ModelCache<K, V> {
+    /// What was computed for `key`, if it is here.
+    pub fn get(&self, key: &K) -> Option<std::sync::Arc<V>> {
+        self.0
+            .get()
+            .filter(|(k, _)| k == key)
+            .map(|(_, v)| std::sync::Arc::clone(v))
+    }
+
+    /// Keeps `value` for `key` (a cache that already holds one keeps that).
+    pub fn keep(&self, key: K, value: std::sync::Arc<V>) {
+        let _ = self.0.set((key, value));
+    }
+}
+
+impl<K, V> PartialEq for ModelCache<K, V> {
+    fn eq(&self, _: &Self) -> bool {
+        true
+    }
+}
+
+impl<K, V> std::fmt::Debug for ModelCache<K, V> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(if self.0.get().is_some() {
+            "ModelCache(filled)"
+        } else {
+            "ModelCache(empty)"
+        })
+    }
+}
+
+/// A traverse's correlated covariance factors (`crate::core::correlation`
+/// fills it).
+pub type CovarianceCache = ModelCache<CovarianceKey, CovarianceFactors>;
 
 /// The factors of a traverse's two covariances (latitude, longitude), each
 /// n x n over its points.
@@ -248,36 +299,20 @@ pub struct CovarianceFactors {
 /// (hours), sigma_o and the two drift rates.
 pub type CovarianceKey = [u64; 4];
 
-impl CovarianceCache {
-    /// The factors computed for `key`, if they are here.
-    pub fn get(&self, key: CovarianceKey) -> Option<std::sync::Arc<CovarianceFactors>> {
-        self.0
-            .get()
-            .filter(|(k, _)| *k == key)
-            .map(|(_, f)| std::sync::Arc::clone(f))
-    }
+/// What a traverse's observation equations take from its times and the
+/// model alone (`crate::core::observation` fills it): each point's a priori
+/// sigmas and Schuler sine, which every row of every relinearization step
+/// and quality summary needs.
+pub type PointTermsCache = ModelCache<CovarianceKey, PointTerms>;
 
-    /// Keeps `factors` for `key` (a cache that already holds some keeps
-    /// those).
-    pub fn keep(&self, key: CovarianceKey, factors: std::sync::Arc<CovarianceFactors>) {
-        let _ = self.0.set((key, factors));
-    }
-}
-
-impl PartialEq for CovarianceCache {
-    fn eq(&self, _: &Self) -> bool {
-        true
-    }
-}
-
-impl std::fmt::Debug for CovarianceCache {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(if self.0.get().is_some() {
-            "CovarianceCache(filled)"
-        } else {
-            "CovarianceCache(empty)"
-        })
-    }
+/// Each point's a priori sigmas (latitude, longitude; arcseconds) and
+/// `sin(omega t_j)`.
+#[derive(Debug)]
+pub struct PointTerms {
+    /// The sigmas of each point's two observations.
+    pub sigmas: Vec<[f64; 2]>,
+    /// The Schuler sine of each point.
+    pub sines: Vec<f64>,
 }
 
 fn parse_time(s: &str) -> std::result::Result<DateTime<FixedOffset>, String> {
@@ -363,6 +398,7 @@ impl Traverse {
             origin,
             points,
             covariance_factors: CovarianceCache::default(),
+            point_terms: PointTermsCache::default(),
         })
     }
 

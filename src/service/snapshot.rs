@@ -325,6 +325,7 @@ impl Encode for Traverse {
             origin,
             points,
             covariance_factors: _,
+            point_terms: _,
         } = self;
         w.str(id);
         w.put(direction);
@@ -341,6 +342,7 @@ impl Decode for Traverse {
             origin: r.get()?,
             points: r.get()?,
             covariance_factors: crate::core::survey::CovarianceCache::default(),
+            point_terms: crate::core::survey::PointTermsCache::default(),
         })
     }
 }
