@@ -53,7 +53,8 @@
 //! product 47, the step's size 15 to 23) and now takes about 35 (the
 //! equations 6, the sum 5, the product 11 to 15, the step's size 8 to
 //! 14), plus 13 to 23 ms per relinearization to copy the groups and 14 to
-//! 20 to look the equations up.
+//! 20 to look the equations up (measured before each traverse kept its
+//! points' sigmas and sines, which leaves the index lookups).
 
 use crate::core::correlation::{correlated_weights, uncorrelated_weights};
 use crate::core::error::Result;
@@ -120,7 +121,8 @@ struct ItemStep {
 
 impl ItemStep {
     /// Every row's terms, misclosure and `(w, e)`, in the order of the
-    /// rows [`item_rows_as`] builds (a point's repeated index unmerged).
+    /// rows [`item_rows_as`] builds, with the same terms (a point's
+    /// repeated index merged as a row merges it).
     fn rows(&self) -> impl Iterator<Item = (&[(usize, f64)], f64, (f64, f64))> {
         let points = self.points.iter().flat_map(|p| {
             [
