@@ -582,13 +582,14 @@ fn ingest_timed(ds: &Dataset, engine: Engine) -> (Network, Vec<f64>, Vec<f64>, V
             alone.push(start.elapsed().as_secs_f64() * 1e3);
         }
         let start = Instant::now();
-        let r = net.add_traverse(t).unwrap().relinearization;
+        let record = net.add_traverse(t).unwrap();
+        let (r, local) = (record.relinearization, record.local);
         write.push(start.elapsed().as_secs_f64() * 1e3);
         steps[r.steps] += 1;
         if k + 10 >= n {
             println!(
-                "  {}: {} steps, first {:.2e} m, last {:.2e} m",
-                t.id, r.steps, r.first_step_m, r.last_step_m
+                "  {}: {} steps, first {:.2e} m, last {:.2e} m; local iterations {} (converged: {})",
+                t.id, r.steps, r.first_step_m, r.last_step_m, local.iterations, local.converged
             );
         }
         // What the server does after each write: the largest station sigma
