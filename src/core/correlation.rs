@@ -109,8 +109,14 @@ pub fn weighted_traverse_rows(
 /// [`weighted_misclosures`] gives them.
 pub fn uncorrelated_weights(rows: &[ObservationRow]) -> Vec<(f64, f64)> {
     rows.iter()
-        .map(|r| (1.0 / (r.sigma * r.sigma), r.misclosure))
+        .map(|r| uncorrelated_weight(r.sigma, r.misclosure))
         .collect()
+}
+
+/// `(1/sigma^2, e)`: the weight and misclosure of one uncorrelated
+/// observation ([`uncorrelated_weights`]).
+pub(crate) fn uncorrelated_weight(sigma: f64, misclosure: f64) -> (f64, f64) {
+    (1.0 / (sigma * sigma), misclosure)
 }
 
 /// For each raw row of `traverse` (as [`crate::core::observation::traverse_rows`]

@@ -230,6 +230,21 @@ impl<'a> TraverseEquations<'a> {
         }
     }
 
+    /// The traverse.
+    pub(crate) fn traverse(&self) -> &'a Traverse {
+        self.traverse
+    }
+
+    /// The traverse's five system prior rows at `value`
+    /// ([`system_prior_rows`]), from the index looked up once.
+    pub(crate) fn prior_rows(
+        &self,
+        model: &ModelConfig,
+        value: impl Fn(usize) -> f64,
+    ) -> Vec<ObservationRow> {
+        system_prior_rows(model, self.sys, value)
+    }
+
     /// Calls `f(j, equations)` for each point j in order, at the values
     /// `value(i)` of the parameters (internal units, absolute).
     pub(crate) fn each_point(

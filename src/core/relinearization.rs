@@ -56,14 +56,12 @@
 //! 20 to look the equations up (measured before each traverse kept its
 //! points' sigmas and sines, which leaves the index lookups).
 
-use crate::core::correlation::{correlated_weights, uncorrelated_weights};
+use crate::core::correlation::{correlated_weights, uncorrelated_weight, uncorrelated_weights};
 use crate::core::error::Result;
 use crate::core::factors::{Observed, item_rows_as};
 use crate::core::geodesy::metres_per_arcsec;
 use crate::core::model::ModelConfig;
-use crate::core::observation::{
-    ObservationRow, PointEquations, TraverseEquations, system_prior_rows,
-};
+use crate::core::observation::{ObservationRow, PointEquations, TraverseEquations};
 use crate::core::params::{Component, ParamKey, ParameterSet};
 use crate::core::solution::Solution;
 use rayon::prelude::*;
@@ -141,8 +139,9 @@ impl ItemStep {
     }
 }
 
-/// The item's equations at `value`: a traverse's from the equations looked
-/// up once per relinearization, a constraint's rows as they are built.
+/// An item's equations at `value`: a traverse's from its equations looked
+/// up once per relinearization (`equations`), a constraint's (no
+/// equations) as its rows are built.
 fn item_step(
     model: &ModelConfig,
     item: &Observed<'_>,
@@ -150,36 +149,31 @@ fn item_step(
     params: &ParameterSet,
     value: impl Fn(usize) -> f64 + Copy,
 ) -> Result<ItemStep> {
-    match (item, equations) {
-        (Observed::Traverse(t), Some(eq)) => {
-            let mut points = Vec::with_capacity(t.points.len());
-            let mut weighted = Vec::with_capacity(2 * t.points.len() + 5);
-            eq.each_point(value, |j, p| {
-                for c in 0..2 {
-                    let sigma = eq.terms.sigmas[j][c];
-                    weighted.push((1.0 / (sigma * sigma), p.misclosure[c]));
-                }
-                points.push(p);
-            });
-            let sys = params.traverse(&t.id).expect("traverse");
-            let rows = system_prior_rows(model, sys, value);
-            weighted.extend(uncorrelated_weights(&rows));
-            Ok(ItemStep {
-                points,
-                rows,
-                weighted: correlated_weights(model, t, weighted)?,
-            })
+    let Some(eq) = equations else {
+        let rows = item_rows_as(model, item, params, value, false)?.0;
+        let weighted = uncorrelated_weights(&rows);
+        return Ok(ItemStep {
+            points: Vec::new(),
+            rows,
+            weighted,
+        });
+    };
+    let t = eq.traverse();
+    let mut points = Vec::with_capacity(t.points.len());
+    let mut weighted = Vec::with_capacity(2 * t.points.len() + 5);
+    eq.each_point(value, |j, p| {
+        for c in 0..2 {
+            weighted.push(uncorrelated_weight(eq.terms.sigmas[j][c], p.misclosure[c]));
         }
-        _ => {
-            let rows = item_rows_as(model, item, params, value, false)?.0;
-            let weighted = uncorrelated_weights(&rows);
-            Ok(ItemStep {
-                points: Vec::new(),
-                rows,
-                weighted,
-            })
-        }
-    }
+        points.push(p);
+    });
+    let rows = eq.prior_rows(model, value);
+    weighted.extend(uncorrelated_weights(&rows));
+    Ok(ItemStep {
+        points,
+        rows,
+        weighted: correlated_weights(model, t, weighted)?,
+    })
 }
 
 impl Solution {

@@ -303,7 +303,11 @@ pub type CovarianceKey = [u64; 4];
 /// model alone (`crate::core::observation` fills it): each point's a priori
 /// sigmas and Schuler sine, which every row of every relinearization step
 /// and quality summary needs.
-pub type PointTermsCache = ModelCache<CovarianceKey, PointTerms>;
+pub type PointTermsCache = ModelCache<PointTermsKey, PointTerms>;
+
+/// The model terms a traverse's point terms follow from: the bits of
+/// sigma_o, the two drift rates and the Schuler frequency.
+pub type PointTermsKey = [u64; 4];
 
 /// Each point's a priori sigmas (latitude, longitude; arcseconds) and
 /// `sin(omega t_j)`.
