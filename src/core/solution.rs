@@ -296,6 +296,9 @@ impl Solution {
 
     /// The product `Q g` of the full cofactor matrix with a vector, in
     /// O(u^2) dense (from the lower triangle) and O(u_J^2 + u) blocked.
+    /// The blocked form copies its groups for each call; several products
+    /// share one copy through `cofactor_products`, as a relinearization's
+    /// steps do.
     ///
     /// ```
     /// use isnet::core::{model::ModelConfig, survey::{Traverse, TraverseInput}};
