@@ -756,7 +756,7 @@ components:
           required: [steps, converged, first_step_m, last_step_m]
           properties:
             steps: {type: integer, description: Gauss-Newton steps after the update}
-            converged: {type: boolean, description: False when it stopped at its step limit}
+            converged: {type: boolean, description: 'False when it stopped short of the batch solution (at its step limit, or when a step grew); a batch re-solve then replaced it, so the solution answered is the batch one. When the re-solve does not converge either, the change is refused (422, code not_converged).'}
             first_step_m: {type: number, description: 'Largest change of a station or adjusted observation made by the first step, metres'}
             last_step_m: {type: number, description: The same for the last step}
     TraverseSummary:

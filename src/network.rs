@@ -121,6 +121,14 @@ impl Default for Solver {
     }
 }
 
+/// What a change to a [`Network`] started from, taken back if the change
+/// fails: the solution (shared, not copied) and, when the change switched
+/// the solution's form, the arrival records the switch recomputed.
+struct Before {
+    solution: Arc<Solution>,
+    records: Option<HashMap<String, Arc<TraverseRecord>>>,
+}
+
 /// A network of inertial traverses and control, with its solution.
 #[derive(Debug, Clone)]
 pub struct Network {
@@ -133,7 +141,12 @@ pub struct Network {
     /// Shared for the same reason.
     records: HashMap<String, Arc<TraverseRecord>>,
     entries: Vec<Entry>,
-    solution: Solution,
+    /// Shared as well, and for a second reason: a change keeps the solution
+    /// it started from (a reference, not a copy) and takes it back if no
+    /// converged adjustment holds the change. The update then copies the
+    /// solution once ([`Arc::make_mut`]), the copy the service's clone of
+    /// the network would otherwise make.
+    solution: Arc<Solution>,
     /// Which form the solution keeps its cofactors in, or when to switch.
     engine: Engine,
     /// Step size, metres, at which the relinearization after each change
@@ -181,7 +194,7 @@ impl Network {
             traverses: HashMap::new(),
             records: HashMap::new(),
             entries: Vec::new(),
-            solution: Solution::for_engine(engine),
+            solution: Arc::new(Solution::for_engine(engine)),
             engine,
             tolerance_m,
             revision: 0,
@@ -286,16 +299,27 @@ impl Network {
             let mut controls = self.controls.clone();
             controls.insert(station.into(), control);
             self.rebuild_with(entries, controls, self.traverses.clone())?;
+        } else if is_constraint {
+            let before = Before {
+                solution: Arc::clone(&self.solution),
+                records: None,
+            };
+            Arc::make_mut(&mut self.solution).add_constraint(&control)?;
+            self.entries.push(Entry::Constraint(station.into()));
+            let old = self.controls.insert(station.into(), control);
+            match self.relinearize() {
+                Ok(r) => warn_unconverged(&self.name, station, &r),
+                Err(e) => {
+                    self.entries.pop();
+                    match old {
+                        Some(old) => self.controls.insert(station.into(), old),
+                        None => self.controls.remove(station),
+                    };
+                    return Err(self.refuse(station, e, before));
+                }
+            }
         } else {
-            if is_constraint {
-                self.solution.add_constraint(&control)?;
-                self.entries.push(Entry::Constraint(station.into()));
-            }
             self.controls.insert(station.into(), control);
-            if is_constraint {
-                let r = self.relinearize();
-                warn_unconverged(&self.name, station, &r);
-            }
         }
         self.bump();
         Ok(Change::Applied)
@@ -331,12 +355,17 @@ impl Network {
         if self.traverses.contains_key(&traverse.id) {
             return Err(AdjustmentError::DuplicateTraverse(traverse.id.clone()));
         }
+        let mut before = Before {
+            solution: Arc::clone(&self.solution),
+            records: None,
+        };
         if self.engine == Engine::Auto
             && !self.solution.is_blocked()
             && self.solution.parameter_count() + 5 + 2 * traverse.points.len() >= AUTO_BLOCKED_FROM
         {
             // Large enough for Helmert blocking: replay into the blocked form
             // once (the two forms hold the same solution).
+            before.records = Some(self.records.clone());
             self.rebuild_in(
                 Engine::Blocked,
                 self.entries.clone(),
@@ -344,11 +373,24 @@ impl Network {
                 self.traverses.clone(),
             )?;
         }
-        let update = self.solution.add_traverse(&self.model, &traverse)?;
+        let update = match Arc::make_mut(&mut self.solution).add_traverse(&self.model, &traverse) {
+            Ok(update) => update,
+            Err(e) => {
+                self.take_back(before);
+                return Err(e);
+            }
+        };
         let id = traverse.id.clone();
         self.entries.push(Entry::Traverse(id.clone()));
         self.traverses.insert(id.clone(), Arc::new(traverse));
-        let relinearization = self.relinearize();
+        let relinearization = match self.relinearize() {
+            Ok(r) => r,
+            Err(e) => {
+                self.entries.pop();
+                self.traverses.remove(&id);
+                return Err(self.refuse(&id, e, before));
+            }
+        };
         warn_unconverged(&self.name, &id, &relinearization);
         self.bump();
         self.records.insert(
@@ -380,7 +422,7 @@ impl Network {
             resolve(&self.model, &items, &self.solution)?
         };
         let max_change_m = max_station_change_m(&self.solution, &solution);
-        self.solution = solution;
+        self.solution = Arc::new(solution);
         self.entries.push(Entry::Solve);
         self.bump();
         Ok(SolveReport {
@@ -404,10 +446,40 @@ impl Network {
     }
 
     /// Relinearizes the solution over everything the network holds.
-    fn relinearize(&mut self) -> Relinearization {
+    fn relinearize(&mut self) -> Result<Relinearization> {
         // The fields, not `observed_items`: the solution is borrowed mutably.
         let items = observed_items(&self.entries, &self.controls, &self.traverses);
-        relinearize(&self.model, &mut self.solution, &items, self.tolerance_m)
+        relinearize(
+            &self.model,
+            Arc::make_mut(&mut self.solution),
+            &items,
+            self.tolerance_m,
+        )
+    }
+
+    /// Goes back to what a failed change started from.
+    fn take_back(&mut self, before: Before) {
+        self.solution = before.solution;
+        if let Some(records) = before.records {
+            self.records = records;
+        }
+    }
+
+    /// Refuses the change `change`, which no converged adjustment holds
+    /// (`error`), once its entry, control record or traverse is taken back
+    /// out: the solution goes back to the one the change started from.
+    fn refuse(&mut self, change: &str, error: AdjustmentError, before: Before) -> AdjustmentError {
+        tracing::warn!(
+            network = %self.name,
+            change,
+            error = %error,
+            "change refused: the adjustment does not converge with it"
+        );
+        self.take_back(before);
+        AdjustmentError::Diverges {
+            change: change.into(),
+            reason: Box::new(error),
+        }
     }
 
     fn entries_without(&self, entry: &Entry) -> Vec<Entry> {
@@ -465,11 +537,11 @@ impl Network {
             match entry {
                 Entry::Constraint(station) => {
                     solution.add_constraint(&controls[station])?;
-                    relinearize_entered(&mut solution);
+                    relinearize_entered(&mut solution)?;
                 }
                 Entry::Traverse(id) => {
                     let update = solution.add_traverse(&self.model, &traverses[id])?;
-                    let relinearization = relinearize_entered(&mut solution);
+                    let relinearization = relinearize_entered(&mut solution)?;
                     let revision = self
                         .records
                         .get(id)
@@ -485,7 +557,7 @@ impl Network {
                 }
             }
         }
-        self.solution = solution;
+        self.solution = Arc::new(solution);
         self.records = records;
         self.entries = entries;
         self.controls = controls;
@@ -494,16 +566,17 @@ impl Network {
     }
 }
 
-/// Logs a relinearization that stopped at its step limit: the estimate is
-/// then further from the batch solution than the tolerance promises.
+/// Logs a relinearization that stopped short of the batch solution (at its
+/// step limit, or diverging), which a batch re-solve then replaced.
 fn warn_unconverged(network: &str, change: &str, r: &Relinearization) {
     if !r.converged {
         tracing::warn!(
             network,
             change,
             steps = r.steps,
+            first_step_m = r.first_step_m,
             last_step_m = r.last_step_m,
-            "relinearization stopped at its step limit"
+            "relinearization did not converge; a batch re-solve replaced it"
         );
     }
 }
@@ -526,13 +599,24 @@ pub const REFRESH_CHANGE: f64 = 8e-4;
 /// by a batch re-solve when their linearization has drifted past
 /// [`REFRESH_CHANGE`]. The one path of a live change and of its replay,
 /// so that both reach the same bits.
+///
+/// A relinearization that stops short of the batch solution (at its step
+/// limit, or diverging: a change the linearization cannot follow) is
+/// replaced by the batch re-solve, so that the solution is the batch one
+/// at every revision. When the re-solve fails too, no converged
+/// adjustment holds the change: its error is returned, and the caller
+/// refuses the change.
 fn relinearize(
     model: &ModelConfig,
     solution: &mut Solution,
     items: &[Observed<'_>],
     tolerance_m: f64,
-) -> Relinearization {
+) -> Result<Relinearization> {
     let report = solution.relinearize(model, items, tolerance_m);
+    if !report.converged {
+        *solution = resolve(model, items, solution)?.0;
+        return Ok(report);
+    }
     let change = solution.linearization_change(items);
     if change > REFRESH_CHANGE {
         match resolve(model, items, solution) {
@@ -545,7 +629,7 @@ fn relinearize(
             Err(e) => tracing::warn!(change, error = %e, "cofactor refresh failed"),
         }
     }
-    report
+    Ok(report)
 }
 
 /// The batch re-solve from `start`, in the form `start` keeps.

@@ -73,6 +73,18 @@ pub enum AdjustmentError {
         /// Largest correction of the last iteration (arcseconds or ppm).
         last_step: f64,
     },
+    /// No converged adjustment holds a change (a traverse, a constraint):
+    /// with it, neither the relinearization nor a batch re-solve reaches a
+    /// solution. The network is left as it was.
+    #[error(
+        "the adjustment does not converge with `{change}` in it ({reason}); the change was not applied: check its coordinates against the network"
+    )]
+    Diverges {
+        /// The traverse id or the control point's station.
+        change: String,
+        /// Why the batch re-solve failed.
+        reason: Box<AdjustmentError>,
+    },
     /// A computed quantity came out NaN or infinite.
     #[error("{0}: result is not finite")]
     NotFinite(String),

@@ -181,8 +181,9 @@ impl Solution {
     /// solution holds, in order of entry) by Gauss-Newton steps with the
     /// solution's own cofactors as the metric (module docs), and sets v'Pv to
     /// that of every observation there. A step that is not finite (it cannot
-    /// be, for rows the solution has absorbed) ends the iteration where it
-    /// was, reported as not converged.
+    /// be, for rows the solution has absorbed) or larger than the step
+    /// before it (the iteration diverges) ends the iteration where it was,
+    /// reported as not converged.
     ///
     /// ```
     /// use isnet::core::batch::adjust;
@@ -260,13 +261,23 @@ impl Solution {
                 break;
             }
             let gqg: f64 = g.iter().zip(&dx).map(|(a, b)| a * b).sum();
-            for (xi, di) in x.iter_mut().zip(&dx) {
+            let mut next = x.clone();
+            for (xi, di) in next.iter_mut().zip(&dx) {
                 *xi -= di;
             }
+            let step = self.step_metres(&parts, &dx, &next);
+            if report.steps > 0 && step > report.last_step_m {
+                // A step larger than the one before: the iteration diverges
+                // (a change the linearization cannot follow, such as a
+                // constraint thousands of kilometres from the traverses).
+                // The estimate stays at the smaller step and the
+                // relinearization is reported unconverged.
+                break;
+            }
+            x = next;
             // The objective is quadratic to the order the step neglects, so
             // v'Pv after the step is e'Pe minus the decrease g'Qg.
             vtpv = (epe - gqg).max(0.0);
-            let step = self.step_metres(&parts, &dx, &x);
             // The error this step leaves is about the next step: this one
             // times the contraction, measured from the last two steps once
             // there are two (the stopping rule on the predicted next change).

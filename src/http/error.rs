@@ -111,6 +111,8 @@ impl From<AdjustmentError> for ApiError {
                 Self::new(unprocessable, "not_positive_definite", message)
             }
             E::NotConverged { .. } => Self::new(unprocessable, "not_converged", message),
+            E::Diverges { change, .. } => Self::new(unprocessable, "not_converged", message)
+                .with_details(json!({"change": change})),
             E::NotFinite(_) => Self::new(unprocessable, "not_finite", message),
         }
     }

@@ -9,7 +9,7 @@
 //!   (the paper's equations written out again), `sequential_vs_batch` and
 //!   `engines` and `correlated_blocked` (property tests; their regression seeds are the
 //!   `.proptest-regressions` files beside them), `network_changes`,
-//!   `degenerate`, `truth_recovery`, `manitoba`, `diagnostics`.
+//!   `degenerate`, `blunders`, `truth_recovery`, `manitoba`, `diagnostics`.
 //! - The service in process, over real HTTP (`common::TestApp`):
 //!   `bad_input`, `concurrency`, `csv_in`, `exchange` (GDAL), `ingest`,
 //!   `monitoring` (Prometheus), `planning`, `reliability`, `robustness`,
@@ -23,6 +23,7 @@ mod common;
 
 mod architecture;
 mod bad_input;
+mod blunders;
 mod cli;
 mod concurrency;
 mod correlated_blocked;
