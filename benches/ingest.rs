@@ -42,7 +42,9 @@
 //! `ISNET_BENCH_TAU_MINUTES=T` simulates and adjusts the surveys with the
 //! correlated model (`model.correlation.tau_minutes = T`; the peers get the
 //! same whitened normal matrix); unset, the diagonal model.
-//! `ISNET_BENCH_PLOT=FILE` writes an SVG plot. Machine facts go to the first
+//! `ISNET_BENCH_PLOT=FILE` writes an SVG plot. `ISNET_BENCH_SERVE_ARGS`
+//! adds `serve` settings to the server of the HTTP part (for example
+//! `--snapshot-every 0`, to see what the snapshots cost the writes). Machine facts go to the first
 //! lines of the output. The bench sets the server's allocator settings
 //! (`isnet::heap`) first, so that in-process times are the server's.
 
@@ -130,7 +132,10 @@ fn http(ds: &Dataset, one_thread: bool) -> Http {
     if one_thread {
         command.env("RAYON_NUM_THREADS", "1");
     }
-    let (mut child, url) = common::start_serve(command, dir.path());
+    // More `serve` settings, to measure what they cost (`--snapshot-every 0`).
+    let settings = std::env::var("ISNET_BENCH_SERVE_ARGS").unwrap_or_default();
+    let settings: Vec<&str> = settings.split_whitespace().collect();
+    let (mut child, url) = common::start_serve_with(command, dir.path(), &settings);
     let agent = common::agent();
     let net = format!("{url}/v1/networks/{}", ds.network);
     let status = agent
