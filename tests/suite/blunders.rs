@@ -8,7 +8,9 @@
 //!
 //! The first case is the one schemathesis found in CI: the relinearization
 //! diverged to 1e295 m, the change was accepted, and the traverses'
-//! residuals were answered as null.
+//! residuals were answered as null. A property test then puts constraints
+//! and traverses anywhere on the globe (`ISNET_BLUNDER_CASES` cases, 48 by
+//! default; 3,000 pass in 13 s).
 
 use crate::common::{TestApp, assert_sequential_matches_batch};
 use isnet::analysis::views;
@@ -182,4 +184,68 @@ fn over_http_the_blunders_are_answered_in_numbers_or_refused() {
     assert_eq!(a.body["error"]["details"]["change"], "far");
     assert_eq!(app.get(&format!("{base}/quality")).body, before);
     assert_eq!(app.get(&format!("{base}/traverses/far")).status, 404);
+}
+
+/// What a reader sees of a network: every station, every traverse, the
+/// quality summary.
+fn seen(net: &Network) -> (Vec<views::StationView>, Vec<Value>, Value) {
+    let traverses = net
+        .traverses()
+        .map(|t| serde_json::to_value(views::traverse(net, &t.id).unwrap()).unwrap())
+        .collect();
+    (
+        views::stations(net),
+        traverses,
+        serde_json::to_value(views::quality(net)).unwrap(),
+    )
+}
+
+fn cases() -> u32 {
+    std::env::var("ISNET_BLUNDER_CASES")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(48)
+}
+
+proptest::proptest! {
+    #![proptest_config(crate::common::property_config(cases()))]
+
+    /// A constraint anywhere on the globe on any of the small network's
+    /// stations, then a traverse from X0000 to anywhere: each change either
+    /// leaves a converged batch solution (a re-solve from it moves no
+    /// station by more than 1 mm, DESIGN.md's bound) with every number
+    /// finite, or is refused and changes nothing a reader sees. Whether the
+    /// batch holds a given blunder is not asserted: from far starting
+    /// points a bilinear adjustment may or may not converge.
+    #[test]
+    fn any_blunder_leaves_a_batch_solution_or_nothing(
+        station in proptest::sample::select(vec!["PS00", "PS01", "PW00", "X0000", "X0100", "PN00"]),
+        lat in -90.0f64..=90.0,
+        lon in -180.0f64..=180.0,
+        far_lat in -90.0f64..=90.0,
+        far_lon in -180.0f64..=180.0,
+        minutes in 1u32..600,
+    ) {
+        let mut net = small_network();
+        let traverse: TraverseInput = serde_json::from_value(json!({"id": "far", "points": [
+            {"station": "X0000", "time": "2000-01-01T00:00:00Z", "lat": 49.3, "lon": -98.3},
+            {"station": "PN00", "time": format!("2000-01-01T{:02}:{:02}:00Z", minutes / 60, minutes % 60),
+             "lat": far_lat, "lon": far_lon}]})).unwrap();
+        for what in ["constraint", "traverse"] {
+            let before = seen(&net);
+            let change = match what {
+                "constraint" => net.put_control(station, &constraint(lat, lon)).map(|_| ()),
+                _ => net.add_traverse(&traverse).map(|_| ()),
+            };
+            match change {
+                Ok(()) => {
+                    assert_finite(&net, what);
+                    let mut solved = net.clone();
+                    let report = solved.solve().unwrap();
+                    proptest::prop_assert!(report.max_change_m < 1e-3, "{what}: a re-solve moved a station by {} m", report.max_change_m);
+                }
+                Err(_) => proptest::prop_assert_eq!(seen(&net), before, "{}", what),
+            }
+        }
+    }
 }
