@@ -44,9 +44,10 @@
 //! same whitened normal matrix); unset, the diagonal model.
 //! `ISNET_BENCH_PLOT=FILE` writes an SVG plot. `ISNET_BENCH_SERVE_ARGS`
 //! adds `serve` settings to the server of the HTTP part (for example
-//! `--snapshot-every 0`, to see what the snapshots cost the writes). Machine facts go to the first
-//! lines of the output. The bench sets the server's allocator settings
-//! (`isnet::heap`) first, so that in-process times are the server's.
+//! `--snapshot-every 0`, to see what the snapshots cost the writes).
+//! Machine facts go to the first lines of the output. The bench sets the
+//! server's allocator settings (`isnet::heap`) first, so that in-process
+//! times are the server's.
 
 #[path = "../tests/common/mod.rs"]
 mod common;

@@ -84,7 +84,7 @@ pub const ASSUMED_CONTRACTION: f64 = 0.05;
 /// Most correction steps after one update. Each divides the remaining error
 /// by 1e4 or more, so hitting this limit means something is badly wrong (a
 /// network whose linearization point moved by kilometres); it is reported,
-/// never silent.
+/// never silent, and the caller replaces the estimate by a batch re-solve.
 pub const MAX_STEPS: usize = 8;
 
 /// North or east metres per arcsecond never exceed this (GRS80, at the
@@ -96,7 +96,8 @@ const METRES_PER_ARCSEC_MAX: f64 = 31.0;
 pub struct Relinearization {
     /// Correction steps taken.
     pub steps: usize,
-    /// Whether the stopping rule was met (false: stopped at [`MAX_STEPS`]).
+    /// Whether the stopping rule was met (false: stopped at [`MAX_STEPS`],
+    /// or before a step larger than the one before it).
     pub converged: bool,
     /// Size of the first step, metres: how far the sequential update alone
     /// was from the batch solution.
