@@ -14,7 +14,7 @@ use crate::core::batch;
 use crate::core::dense::{LocalLinearization, TraverseUpdate};
 use crate::core::error::{AdjustmentError, Result};
 use crate::core::factors::Observed;
-use crate::core::relinearization::{DEFAULT_TOLERANCE_M, Relinearization};
+use crate::core::relinearization::{DEFAULT_TOLERANCE_M, MIN_TOLERANCE_M, Relinearization};
 use crate::core::solution::{AUTO_BLOCKED_FROM, Engine, Solution};
 use crate::core::stats::Innovation;
 use crate::core::{
@@ -108,7 +108,8 @@ pub struct Solver {
     /// The form of the cofactors, or when to switch.
     pub engine: Engine,
     /// Step size, metres, at which the relinearization after each change
-    /// stops ([`crate::core::relinearization`]); positive and finite.
+    /// stops ([`crate::core::relinearization`]); finite and at least
+    /// [`MIN_TOLERANCE_M`].
     pub tolerance_m: f64,
 }
 
@@ -181,10 +182,12 @@ impl Network {
             engine,
             tolerance_m,
         } = solver;
-        if !(tolerance_m.is_finite() && tolerance_m > 0.0) {
+        if !(tolerance_m.is_finite() && tolerance_m >= MIN_TOLERANCE_M) {
             return Err(AdjustmentError::InvalidModel {
                 field: "relinearization_tolerance_m".into(),
-                reason: format!("{tolerance_m} is not a positive number of metres"),
+                reason: format!(
+                    "{tolerance_m} m is not a number of metres of at least {MIN_TOLERANCE_M:e} (below it no step can meet the stopping rule)"
+                ),
             });
         }
         Ok(Self {

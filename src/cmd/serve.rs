@@ -46,12 +46,14 @@ pub struct ServeArgs {
     /// 1000 parameters), `dense` or `blocked`.
     #[arg(long, default_value = "auto")]
     pub engine: Engine,
-    /// Millimetres: after every change, each network is relinearized
-    /// (DESIGN.md 5a) until a step moves no station and no adjusted
-    /// observation by more than this; what remains is this times the
-    /// step's contraction (1e-4 or less), so the default keeps the
-    /// solution within micrometres of the batch one.
-    #[arg(long, default_value_t = crate::core::relinearization::DEFAULT_TOLERANCE_M * 1e3, value_parser = positive_mm)]
+    /// Millimetres, at least 0.001: after every change, each network is
+    /// relinearized (DESIGN.md 5a) until the error the last step leaves is
+    /// predicted below 5 % of this (the first step is the last when it
+    /// moves no station and no adjusted observation by more than this), so
+    /// the default keeps the solution within micrometres of the batch one.
+    /// Below 0.001 mm a step's rounding floor would keep the rule from
+    /// ever being met.
+    #[arg(long, default_value_t = crate::core::relinearization::DEFAULT_TOLERANCE_M * 1e3, value_parser = tolerance_mm)]
     pub relinearization_tolerance_mm: f64,
     /// Snapshot a network after this many journal entries at most
     /// (0: no snapshots, every restart replays whole journals).
@@ -111,9 +113,12 @@ fn access(args: &ServeArgs) -> Result<Access, Failure> {
 }
 
 /// A positive, finite number of millimetres.
-fn positive_mm(s: &str) -> Result<f64, String> {
+fn tolerance_mm(s: &str) -> Result<f64, String> {
+    let min = crate::core::relinearization::MIN_TOLERANCE_M * 1e3;
     match s.parse::<f64>() {
-        Ok(v) if v.is_finite() && v > 0.0 => Ok(v),
-        _ => Err(format!("`{s}` is not a positive number of millimetres")),
+        Ok(v) if v.is_finite() && v >= min => Ok(v),
+        _ => Err(format!(
+            "`{s}` is not a number of millimetres of at least {min} (below it no relinearization step can meet the stopping rule)"
+        )),
     }
 }

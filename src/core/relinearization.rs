@@ -74,6 +74,15 @@ use serde::{Deserialize, Serialize};
 /// 1 mm and 0.1 % of sigma.
 pub const DEFAULT_TOLERANCE_M: f64 = 1e-4;
 
+/// Smallest tolerance, metres, a network takes. The stopping rule aims at
+/// [`ASSUMED_CONTRACTION`] times the tolerance, and a step cannot measure
+/// less than the rounding floor of the estimate (1.8 to 3.8e-9 m at 20,000
+/// to 100,000 parameters): below about 1e-7 m no relinearization could meet
+/// the rule, every one would run until a step stops shrinking, and then a
+/// batch re-solve would replace it. One micrometre keeps the target (5e-8
+/// m) ten times above that floor.
+pub const MIN_TOLERANCE_M: f64 = 1e-6;
+
 /// The contraction assumed before two steps have measured one: the error a
 /// step leaves is taken as this times the step. It sets what the stopping
 /// rule aims at, `ASSUMED_CONTRACTION * tolerance` (5 micrometres at the

@@ -137,6 +137,25 @@ fn simulate_and_report_take_the_correlated_model() {
 }
 
 #[test]
+fn serve_refuses_a_tolerance_below_the_rounding_floor() {
+    // 0.0001 mm: the stopping rule's target (5 % of it, 5e-9 m) is at the
+    // rounding floor of a step, so every relinearization would end in a
+    // batch re-solve. The server must not start; nothing is listened on.
+    let dir = tempfile::tempdir().unwrap();
+    for value in ["0.0001", "0", "-1", "NaN"] {
+        let out = isnet()
+            .args(["serve", "--listen", "127.0.0.1:0", "--data"])
+            .arg(dir.path())
+            .arg(format!("--relinearization-tolerance-mm={value}"))
+            .output()
+            .unwrap();
+        assert_eq!(out.status.code(), Some(2), "{value}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains("at least 0.001"), "{value}: {err}");
+    }
+}
+
+#[test]
 fn serve_prints_its_url_and_stops_cleanly_on_sigterm() {
     let dir = tempfile::tempdir().unwrap();
     let (mut child, url) = common::start_binary(dir.path());
