@@ -272,8 +272,8 @@ pub(crate) struct GroupProducts<'a> {
 impl GroupProducts<'_> {
     /// `Q g`, global indices.
     pub(crate) fn apply(&self, g: &[f64]) -> Vec<f64> {
-        let b = self.blocks;
-        let mut h: Vec<f64> = b.global_of.iter().map(|&i| g[i]).collect();
+        let blocks = self.blocks;
+        let mut h: Vec<f64> = blocks.global_of.iter().map(|&i| g[i]).collect();
         let mut gi: Vec<f64> = Vec::new();
         let (mut at, mut col_at, mut gain_at) = (0, 0, 0);
         for &(k, n) in &self.shape {
@@ -291,9 +291,9 @@ impl GroupProducts<'_> {
             col_at += n;
             gain_at += k * n;
         }
-        let qh = b.junctions.cofactor_product(&h);
+        let qh = blocks.junctions.cofactor_product(&h);
         let mut y = vec![0.0; g.len()];
-        for (&i, &v) in b.global_of.iter().zip(&qh) {
+        for (&i, &v) in blocks.global_of.iter().zip(&qh) {
             y[i] = v;
         }
         let (mut at, mut col_at, mut gain_at, mut cof_at) = (0, 0, 0, 0);

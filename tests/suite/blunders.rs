@@ -130,7 +130,7 @@ fn a_constraint_thousands_of_kilometres_off_gives_the_batch_solution() {
 #[test]
 fn a_traverse_no_adjustment_holds_is_refused_and_changes_nothing() {
     let mut net = small_network();
-    let before = (views::stations(&net), views::quality(&net), net.revision());
+    let before = (seen(&net), net.revision());
     let t: TraverseInput = serde_json::from_value(far_traverse()).unwrap();
     let e = net.add_traverse(&t).unwrap_err();
     assert!(
@@ -139,10 +139,7 @@ fn a_traverse_no_adjustment_holds_is_refused_and_changes_nothing() {
     );
     // The same bits as before: the solution went back to the one the
     // change started from.
-    assert_eq!(
-        (views::stations(&net), views::quality(&net), net.revision()),
-        before
-    );
+    assert_eq!((seen(&net), net.revision()), before);
     assert!(net.traverse("far").is_none());
     assert_eq!(net.entries(), small_network().entries());
     // The network still takes changes, and is still its batch solution.
