@@ -33,16 +33,86 @@
 use crate::core::params::{PPM, ParameterSet, SystemParameter};
 use crate::core::survey::Traverse;
 use std::collections::{BTreeMap, HashMap};
-use std::sync::Arc;
+use std::sync::{Arc, OnceLock};
 
-/// The linearization point of every traverse a solution holds, by id: its
-/// five system parameters, then the latitude and longitude of each point's
-/// station (arcseconds and ppm, the internal units), as absolute values.
-/// Shared slices, so that a solution's clone (the service clones one per
-/// write) copies no point.
+/// The linearization point of every traverse a solution holds, by id
+/// ([`Linearized`]). Shared entries, so that a solution's clone (the
+/// service clones one per write) copies no point.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Linearizations {
-    pub(crate) points: BTreeMap<String, Arc<[f64]>>,
+    pub(crate) points: BTreeMap<String, Arc<Linearized>>,
+}
+
+/// One traverse's linearization point, and where its parameters are.
+#[derive(Debug)]
+pub(crate) struct Linearized {
+    /// Its five system parameters, then the latitude and longitude of each
+    /// point's station (arcseconds and ppm, the internal units), as
+    /// absolute values.
+    pub(crate) values: Box<[f64]>,
+    /// Where those parameters are in the solution's parameter set, looked
+    /// up once: when the point is recorded, or at its first use after a
+    /// snapshot is decoded. Every write measures every traverse's change,
+    /// and looking each point's station up by its name there was a
+    /// twentieth of a write's time at 100,000 parameters. A solution's
+    /// parameters are only ever appended to, so the indices hold as long
+    /// as the solution, and every clone of it, holds the entry; a solution
+    /// made afresh (a batch re-solve) records its own. `None` when a
+    /// parameter is not in the set (it always is).
+    indices: OnceLock<Option<TraverseIndices>>,
+}
+
+impl PartialEq for Linearized {
+    /// The point alone: the indices follow from it and the parameters.
+    fn eq(&self, other: &Self) -> bool {
+        self.values == other.values
+    }
+}
+
+impl Linearized {
+    /// The point `values` of a traverse, its indices not looked up yet.
+    pub(crate) fn new(values: Box<[f64]>) -> Self {
+        Self {
+            values,
+            indices: OnceLock::new(),
+        }
+    }
+
+    /// The indices of `traverse`'s parameters in `params`, the parameter
+    /// set of the solution that holds this entry; `None` when the point
+    /// does not fit the traverse (another traverse's of the same id) or a
+    /// parameter is not in the set.
+    fn indices(&self, traverse: &Traverse, params: &ParameterSet) -> Option<&TraverseIndices> {
+        if self.values.len() != 5 + 2 * traverse.points.len() {
+            return None;
+        }
+        self.indices
+            .get_or_init(|| TraverseIndices::look_up(traverse, params))
+            .as_ref()
+    }
+}
+
+/// Where a traverse's parameters are in a parameter set.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct TraverseIndices {
+    /// Index of its first system parameter.
+    pub(crate) system: usize,
+    /// Latitude index of each point's station.
+    pub(crate) stations: Arc<[usize]>,
+}
+
+impl TraverseIndices {
+    /// `traverse`'s indices in `params`; `None` if one is not there.
+    pub(crate) fn look_up(traverse: &Traverse, params: &ParameterSet) -> Option<Self> {
+        Some(Self {
+            system: params.traverse(&traverse.id)?,
+            stations: traverse
+                .points
+                .iter()
+                .map(|p| params.station(&p.station))
+                .collect::<Option<_>>()?,
+        })
+    }
 }
 
 impl Linearizations {
@@ -54,17 +124,29 @@ impl Linearizations {
         params: &ParameterSet,
         value: impl Fn(usize) -> f64,
     ) {
-        let sys = params.traverse(&traverse.id).expect("traverse");
+        let indices = TraverseIndices::look_up(traverse, params).expect("traverse parameters");
         let mut v: Vec<f64> = SystemParameter::ALL
             .iter()
-            .map(|p| value(sys + p.offset()))
+            .map(|p| value(indices.system + p.offset()))
             .collect();
-        for p in &traverse.points {
-            let i = params.station(&p.station).expect("traverse station");
+        for &i in indices.stations.iter() {
             v.push(value(i));
             v.push(value(i + 1));
         }
-        self.points.insert(traverse.id.clone(), v.into());
+        let entry = Linearized::new(v.into());
+        let _ = entry.indices.set(Some(indices));
+        self.points.insert(traverse.id.clone(), Arc::new(entry));
+    }
+
+    /// Where `traverse`'s parameters are in `params` (the parameter set of
+    /// the solution that holds these linearizations), from its entry; `None`
+    /// if it has none.
+    pub(crate) fn indices(
+        &self,
+        traverse: &Traverse,
+        params: &ParameterSet,
+    ) -> Option<&TraverseIndices> {
+        self.points.get(&traverse.id)?.indices(traverse, params)
     }
 
     /// The values of `traverse`'s parameters (indices of `params`) where
@@ -74,18 +156,15 @@ impl Linearizations {
         traverse: &Traverse,
         params: &ParameterSet,
     ) -> Option<HashMap<usize, f64>> {
-        let v = self.points.get(&traverse.id)?;
-        if v.len() != 5 + 2 * traverse.points.len() {
-            return None;
-        }
-        let sys = params.traverse(&traverse.id)?;
+        let entry = self.points.get(&traverse.id)?;
+        let TraverseIndices { system, stations } = entry.indices(traverse, params)?;
+        let v = &entry.values;
         let mut map: HashMap<usize, f64> = SystemParameter::ALL
             .iter()
             .zip(v.iter())
-            .map(|(p, &value)| (sys + p.offset(), value))
+            .map(|(p, &value)| (system + p.offset(), value))
             .collect();
-        for (k, p) in traverse.points.iter().enumerate() {
-            let i = params.station(&p.station)?;
+        for (k, &i) in stations.iter().enumerate() {
             map.insert(i, v[5 + 2 * k]);
             map.insert(i + 1, v[6 + 2 * k]);
         }
@@ -105,23 +184,20 @@ impl Linearizations {
         params: &ParameterSet,
         value: impl Fn(usize) -> f64,
     ) -> Option<f64> {
-        let v = self.points.get(&traverse.id)?;
-        if v.len() != 5 + 2 * traverse.points.len() {
-            return None;
-        }
-        let sys = params.traverse(&traverse.id)?;
+        let entry = self.points.get(&traverse.id)?;
+        let TraverseIndices { system, stations } = entry.indices(traverse, params)?;
+        let v = &entry.values;
         let mut change: f64 = 0.0;
         for (p, &old) in SystemParameter::ALL.iter().zip(v.iter()) {
             if *p != SystemParameter::SchulerAmplitude {
-                change = change.max((value(sys + p.offset()) - old).abs() / PPM);
+                change = change.max((value(system + p.offset()) - old).abs() / PPM);
             }
         }
-        let origin = params.station(&traverse.points[0].station)?;
+        let origin = stations[0];
         let (phi_s, lam_s) = (value(origin), value(origin + 1));
         let (phi_s0, lam_s0) = (v[5], v[6]);
         let (mut extent, mut moved): (f64, f64) = (0.0, 0.0);
-        for (k, p) in traverse.points.iter().enumerate() {
-            let i = params.station(&p.station)?;
+        for (k, &i) in stations.iter().enumerate() {
             let (d_phi, d_lam) = (value(i) - phi_s, value(i + 1) - lam_s);
             let (d_phi0, d_lam0) = (v[5 + 2 * k] - phi_s0, v[6 + 2 * k] - lam_s0);
             extent = extent.max(d_phi.abs()).max(d_lam.abs());

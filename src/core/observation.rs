@@ -13,6 +13,7 @@
 //! Each row is sparse (at most seven coefficients) and carries its a priori
 //! sigma; whitening is left to the solver.
 
+use crate::core::linearization::TraverseIndices;
 use crate::core::params::{Component, PPM, ParameterSet, SystemParameter};
 use crate::core::{
     model::ModelConfig,
@@ -112,7 +113,7 @@ pub(crate) struct TraverseEquations<'a> {
     /// Index of its first system parameter.
     sys: usize,
     /// Latitude index of each point's station.
-    stations: Vec<usize>,
+    stations: Arc<[usize]>,
     /// Each point's a priori sigmas and Schuler sine, kept with the
     /// traverse.
     pub(crate) terms: Arc<PointTerms>,
@@ -211,21 +212,23 @@ impl<'a> TraverseEquations<'a> {
     /// The equations of `traverse`, whose stations and system parameters
     /// must be in `params`.
     pub(crate) fn new(model: &ModelConfig, traverse: &'a Traverse, params: &ParameterSet) -> Self {
-        let station = |id: &str| {
-            params
-                .station(id)
-                .expect("traverse stations are in the parameter set")
-        };
+        let indices = TraverseIndices::look_up(traverse, params)
+            .expect("traverse parameters are in the parameter set");
+        Self::at(model, traverse, &indices)
+    }
+
+    /// The equations of `traverse` whose parameters are at `indices`
+    /// (looked up already, as a solution keeps them with the traverse's
+    /// linearization point).
+    pub(crate) fn at(
+        model: &ModelConfig,
+        traverse: &'a Traverse,
+        indices: &TraverseIndices,
+    ) -> Self {
         Self {
             traverse,
-            sys: params
-                .traverse(&traverse.id)
-                .expect("traverse system parameters are in the parameter set"),
-            stations: traverse
-                .points
-                .iter()
-                .map(|p| station(&p.station))
-                .collect(),
+            sys: indices.system,
+            stations: Arc::clone(&indices.stations),
             terms: point_terms(model, traverse),
         }
     }
@@ -265,7 +268,13 @@ impl<'a> TraverseEquations<'a> {
         let a = value(i_schuler);
         let s = self.stations[0];
         let (phi_s, lam_s) = (value(s), value(s + 1));
-        for (j, (p, &i)) in self.traverse.points.iter().zip(&self.stations).enumerate() {
+        for (j, (p, &i)) in self
+            .traverse
+            .points
+            .iter()
+            .zip(self.stations.iter())
+            .enumerate()
+        {
             let (phi, lam) = (value(i), value(i + 1));
             let (dphi, dlam) = (phi - phi_s, lam - lam_s);
             let sine = self.terms.sines[j];

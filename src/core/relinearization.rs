@@ -54,7 +54,9 @@
 //! equations 6, the sum 5, the product 11 to 15, the step's size 8 to
 //! 14), plus 13 to 23 ms per relinearization to copy the groups and 14 to
 //! 20 to look the equations up (measured before each traverse kept its
-//! points' sigmas and sines, which leaves the index lookups).
+//! points' sigmas and sines, and before the solution kept each traverse's
+//! parameter indices with its linearization point,
+//! [`crate::core::linearization`], which leaves no lookup by name).
 
 use crate::core::correlation::{correlated_weights, uncorrelated_weight, uncorrelated_weights};
 use crate::core::error::Result;
@@ -234,7 +236,10 @@ impl Solution {
         let equations: Vec<Option<TraverseEquations<'_>>> = items
             .par_iter()
             .map(|item| match item {
-                Observed::Traverse(t) => Some(TraverseEquations::new(model, t, params)),
+                Observed::Traverse(t) => Some(match self.linearized.indices(t, params) {
+                    Some(indices) => TraverseEquations::at(model, t, indices),
+                    None => TraverseEquations::new(model, t, params),
+                }),
                 Observed::Constraint(_) => None,
             })
             .collect();

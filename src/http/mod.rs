@@ -349,6 +349,7 @@ impl AppState {
             let (_queued, _writer) = (queued, writer);
             let now = chrono::Utc::now();
             let at = now.to_rfc3339_opts(chrono::SecondsFormat::Micros, true);
+            let cloning = std::time::Instant::now();
             let mut next = (*handle.snapshot()).clone();
             // The journal's time is the change's time, so a replay shows the
             // same `updated_at` (the clone is dropped if nothing changes).
@@ -357,11 +358,23 @@ impl AppState {
             let (entry, answer) = change(&mut next)?;
             let cost = applying.elapsed();
             if let Some(entry) = entry {
+                let appending = std::time::Instant::now();
                 next.journal_seq = shared.store.append(&network, &at, &entry)?;
+                let publishing = std::time::Instant::now();
                 let published = handle.publish(next);
                 if let Some(s) = &shared.snapshotter {
                     s.published(&network, published.journal_seq, &at, &published, cost);
                 }
+                let ms = |d: std::time::Duration| d.as_secs_f64() * 1e3;
+                tracing::debug!(
+                    network,
+                    revision = published.network.revision(),
+                    clone_ms = ms(applying - cloning),
+                    change_ms = ms(cost),
+                    journal_ms = ms(publishing - appending),
+                    publish_ms = ms(publishing.elapsed()),
+                    "write timed"
+                );
             }
             Ok(answer)
         })

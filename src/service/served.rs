@@ -176,8 +176,16 @@ impl ServedNetwork {
         result: Option<TraverseAccepted>,
     ) -> Result<TraverseAccepted, AdjustmentError> {
         let id = traverse.id.clone();
+        let adjusting = std::time::Instant::now();
         let record = self.network.add_validated_traverse(traverse)?.clone();
+        let summarizing = std::time::Instant::now();
         self.record(Some(id.clone()), Some(record.arrival.innovation));
+        tracing::debug!(
+            traverse = %id,
+            engine_ms = (summarizing - adjusting).as_secs_f64() * 1e3,
+            summary_ms = summarizing.elapsed().as_secs_f64() * 1e3,
+            "traverse adjusted and summarized"
+        );
         let result = result.unwrap_or_else(|| {
             TraverseAccepted::new(
                 self.network.name(),

@@ -253,6 +253,18 @@ pub fn start_binary(dir: &std::path::Path) -> (Server, String) {
     start_binary_with(dir, &[])
 }
 
+/// Where a started server's stderr goes (see [`start_serve_with`]).
+fn server_log() -> std::process::Stdio {
+    match std::env::var_os("ISNET_SERVER_LOG") {
+        Some(path) => std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(path)
+            .map_or_else(|_| std::process::Stdio::null(), std::process::Stdio::from),
+        None => std::process::Stdio::null(),
+    }
+}
+
 /// [`start_binary`] with more `serve` settings.
 pub fn start_binary_with(dir: &std::path::Path, settings: &[&str]) -> (Server, String) {
     start_serve_with(
@@ -269,6 +281,9 @@ pub fn start_serve(command: std::process::Command, dir: &std::path::Path) -> (Se
 }
 
 /// [`start_serve`] with more `serve` settings after the data directory.
+/// The server's log (stderr) goes nowhere, or to the file
+/// `ISNET_SERVER_LOG` names (appended), so that a measurement can read the
+/// server's own timings (`RUST_LOG=isnet=debug`: "write timed").
 pub fn start_serve_with(
     mut command: std::process::Command,
     dir: &std::path::Path,
@@ -281,7 +296,7 @@ pub fn start_serve_with(
             .arg(dir)
             .args(settings)
             .stdout(std::process::Stdio::piped())
-            .stderr(std::process::Stdio::null())
+            .stderr(server_log())
             .spawn()
             .unwrap(),
     );

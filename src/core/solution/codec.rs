@@ -11,7 +11,7 @@ use super::{Form, Solution};
 use crate::core::blocked::{BlockedSolution, Blocks};
 use crate::core::codec::{Decode, DecodeResult, Encode, Reader, Writer};
 use crate::core::dense::DenseSolution;
-use crate::core::linearization::Linearizations;
+use crate::core::linearization::{Linearizations, Linearized};
 use faer::Mat;
 
 impl Encode for Solution {
@@ -75,9 +75,9 @@ impl Decode for Solution {
 impl Encode for Linearizations {
     fn encode(&self, w: &mut Writer) {
         w.usize(self.points.len());
-        for (id, values) in &self.points {
+        for (id, entry) in &self.points {
             w.str(id);
-            w.f64s(values);
+            w.f64s(&entry.values);
         }
     }
 }
@@ -90,7 +90,8 @@ impl Decode for Linearizations {
         for _ in 0..n {
             let id = r.str()?.to_owned();
             let values = r.f64s()?;
-            if points.insert(id, values.into()).is_some() {
+            let entry = Linearized::new(values.into());
+            if points.insert(id, entry.into()).is_some() {
                 return Err(r.invalid("linearization points"));
             }
         }
