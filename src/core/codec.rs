@@ -59,6 +59,15 @@ impl Writer {
         }
     }
 
+    /// An empty writer into `buf`'s memory (its contents dropped), with room
+    /// for `bytes`: a writer that encodes one large value after another
+    /// reuses its pages instead of having new ones mapped and zeroed.
+    pub fn reusing(mut buf: Vec<u8>, bytes: usize) -> Self {
+        buf.clear();
+        buf.reserve(bytes);
+        Self { buf }
+    }
+
     /// The bytes written so far.
     pub fn into_bytes(self) -> Vec<u8> {
         self.buf
@@ -112,9 +121,18 @@ impl Writer {
     /// A length-prefixed run of `f64`, in bulk.
     pub fn f64s(&mut self, v: &[f64]) {
         self.usize(v.len());
-        self.buf.reserve(8 * v.len());
-        for x in v {
-            self.buf.extend_from_slice(&x.to_bits().to_le_bytes());
+        self.bits(v);
+    }
+
+    /// The bits of `v`, little-endian, without a length: grown once and
+    /// filled in place, which the compiler turns into a plain copy on a
+    /// little-endian machine (a push per value was a tenth of a snapshot's
+    /// encoding at 100,000 parameters).
+    fn bits(&mut self, v: &[f64]) {
+        let at = self.buf.len();
+        self.buf.resize(at + 8 * v.len(), 0);
+        for (out, x) in self.buf[at..].chunks_exact_mut(8).zip(v) {
+            out.copy_from_slice(&x.to_bits().to_le_bytes());
         }
     }
 
@@ -137,8 +155,14 @@ impl Writer {
         self.usize(capacity);
         self.buf.reserve(8 * n * (n + 1) / 2);
         for j in 0..n {
-            for &x in q.col(j).subrows(j, n - j).iter() {
-                self.buf.extend_from_slice(&x.to_bits().to_le_bytes());
+            let column = q.col(j).subrows(j, n - j);
+            match column.try_as_col_major() {
+                Some(c) => self.bits(c.as_slice()),
+                None => {
+                    for &x in column.iter() {
+                        self.buf.extend_from_slice(&x.to_bits().to_le_bytes());
+                    }
+                }
             }
         }
     }

@@ -45,12 +45,45 @@ pub struct HistoryEntry {
 }
 
 /// What was answered when a traverse was accepted.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone)]
 pub struct Posted {
     /// The body as posted.
     pub input: TraverseInput,
     /// The 201 answer.
     pub result: TraverseAccepted,
+    /// The JSON of both, made at the first snapshot that holds them: every
+    /// snapshot holds every posted answer, and serializing them all anew
+    /// each time was a tenth of a snapshot's encoding at 100,000 parameters.
+    json: std::sync::OnceLock<(String, String)>,
+}
+
+impl PartialEq for Posted {
+    /// The body and the answer; the JSON follows from them.
+    fn eq(&self, other: &Self) -> bool {
+        self.input == other.input && self.result == other.result
+    }
+}
+
+impl Posted {
+    /// What was posted and answered.
+    pub fn new(input: TraverseInput, result: TraverseAccepted) -> Self {
+        Self {
+            input,
+            result,
+            json: std::sync::OnceLock::new(),
+        }
+    }
+
+    /// The JSON of the body and of the answer.
+    pub fn json(&self) -> (&str, &str) {
+        let (input, result) = self.json.get_or_init(|| {
+            (
+                serde_json::to_string(&self.input).expect("bodies serialize"),
+                serde_json::to_string(&self.result).expect("answers serialize"),
+            )
+        });
+        (input, result)
+    }
 }
 
 /// A served network.
@@ -195,13 +228,8 @@ impl ServedNetwork {
                 (*self.quality).clone(),
             )
         });
-        self.posted.insert(
-            id.clone(),
-            Arc::new(Posted {
-                input,
-                result: result.clone(),
-            }),
-        );
+        self.posted
+            .insert(id.clone(), Arc::new(Posted::new(input, result.clone())));
         Ok(result)
     }
 

@@ -120,14 +120,19 @@ pub struct Covers {
 
 /// Encodes a served state that includes journal entries up to `covers.seq`.
 pub fn encode(covers: &Covers, state: &ServedNetwork) -> Vec<u8> {
-    encode_sized(covers, state, 1 << 16)
+    encode_into(covers, state, Vec::new(), 1 << 16)
 }
 
-/// [`encode`] into a buffer of `capacity` bytes to start with (the size of
-/// the network's last snapshot: a buffer grown by doubling would briefly
-/// hold twice a large snapshot).
-fn encode_sized(covers: &Covers, state: &ServedNetwork, capacity: usize) -> Vec<u8> {
-    let mut w = Writer::with_capacity(capacity);
+/// [`encode`] into `buffer`'s memory (the last snapshot's), with room for
+/// `capacity` bytes to start with (the size of the network's last snapshot:
+/// a buffer grown by doubling would briefly hold twice a large snapshot).
+fn encode_into(
+    covers: &Covers,
+    state: &ServedNetwork,
+    buffer: Vec<u8>,
+    capacity: usize,
+) -> Vec<u8> {
+    let mut w = Writer::reusing(buffer, capacity);
     w.raw(MAGIC);
     w.u32(FORMAT_VERSION);
     w.str(&covers.network);
@@ -512,11 +517,12 @@ impl Decode for HistoryEntry {
 
 impl Encode for Posted {
     fn encode(&self, w: &mut Writer) {
-        let Posted { input, result } = self;
         // Wire bodies and answers: their JSON is what the journal holds too
-        // (finite numbers only, exact with serde_json's float round trip).
-        w.str(&serde_json::to_string(input).expect("bodies serialize"));
-        w.str(&serde_json::to_string(result).expect("answers serialize"));
+        // (finite numbers only, exact with serde_json's float round trip),
+        // serialized once per answer, not once per snapshot.
+        let (input, result) = self.json();
+        w.str(input);
+        w.str(result);
     }
 }
 
@@ -524,7 +530,7 @@ impl Decode for Posted {
     fn decode(r: &mut Reader<'_>) -> DecodeResult<Self> {
         let input = serde_json::from_str(r.str()?).map_err(|_| r.invalid("posted body"))?;
         let result = serde_json::from_str(r.str()?).map_err(|_| r.invalid("posted answer"))?;
-        Ok(Posted { input, result })
+        Ok(Posted::new(input, result))
     }
 }
 
@@ -983,6 +989,12 @@ struct Backlog {
     covered: HashMap<String, i64>,
     owed: HashMap<String, Debt>,
     last_size: HashMap<String, usize>,
+    /// The last snapshot's bytes, whose memory the next one is encoded
+    /// into while notices keep coming: a fresh 100 MB buffer per snapshot
+    /// (one after nearly every write at 100,000 parameters) had its pages
+    /// mapped and zeroed each time, a quarter of the thread's time. Given
+    /// back after [`SnapshotPolicy::idle`] with nothing owed.
+    buffer: Vec<u8>,
 }
 
 impl Backlog {
@@ -993,6 +1005,7 @@ impl Backlog {
             covered,
             owed: HashMap::new(),
             last_size: HashMap::new(),
+            buffer: Vec::new(),
         }
     }
 
@@ -1011,6 +1024,16 @@ impl Backlog {
     fn receive(&mut self, rx: &mpsc::Receiver<Notice>) -> bool {
         let deadline = self.owed.values().map(|d| d.since + self.policy.idle).min();
         let first = match deadline {
+            // Nothing owed: keep the buffer for the next notice for a
+            // while, and give it back if none comes.
+            None if self.buffer.capacity() > 0 => match rx.recv_timeout(self.policy.idle) {
+                Ok(n) => Some(n),
+                Err(mpsc::RecvTimeoutError::Timeout) => {
+                    self.buffer = Vec::new();
+                    None
+                }
+                Err(mpsc::RecvTimeoutError::Disconnected) => return false,
+            },
             None => match rx.recv() {
                 Ok(n) => Some(n),
                 Err(mpsc::RecvError) => return false,
@@ -1104,11 +1127,13 @@ impl Backlog {
             at: debt.latest.at.clone(),
         };
         let hint = self.last_size.get(&network).map_or(1 << 16, |&n| n + n / 8);
-        let bytes = encode_sized(&covers, &state, hint);
+        let bytes = encode_into(&covers, &state, std::mem::take(&mut self.buffer), hint);
         self.last_size.insert(network.clone(), bytes.len());
         drop(state);
         let encoded = started.elapsed();
-        match self.store.put(&network, covers.seq, &bytes) {
+        let stored = self.store.put(&network, covers.seq, &bytes);
+        self.buffer = bytes;
+        match stored {
             Ok(()) => {
                 tracing::info!(
                     network = %network,
@@ -1116,7 +1141,7 @@ impl Backlog {
                     entries = debt.entries,
                     owed_ms = debt.cost.as_millis() as u64,
                     urgent,
-                    bytes = bytes.len(),
+                    bytes = self.buffer.len(),
                     encode_ms = encoded.as_millis() as u64,
                     ms = started.elapsed().as_millis() as u64,
                     "snapshot written"
