@@ -91,6 +91,7 @@ use faer::linalg::matmul::matmul;
 use faer::linalg::matmul::triangular::{BlockStructure, matmul as tri_matmul};
 use faer::linalg::solvers::{DenseSolveCore, Solve};
 use faer::{Accum, Mat, MatRef, Par, Side};
+use rayon::prelude::*;
 use std::collections::{HashMap, HashSet};
 use std::sync::Arc;
 
@@ -1138,18 +1139,33 @@ impl Blocks {
         }
         let change: Vec<f64> = (0..d.h0).map(|k| jn.x[k] - d.before[k]).collect();
         let replaced: HashSet<usize> = d.promoted.iter().map(|(_, g)| g.key()).collect();
-        for (key, g) in &self.groups {
-            if replaced.contains(key) {
-                continue;
-            }
-            let k = g.k();
-            for a in 0..k {
-                let mut s = 0.0;
-                for (c, &kc) in g.cols.iter().enumerate() {
-                    s += g.gain[c * k + a] * change[kc];
-                }
-                x[g.global(a)] -= s;
-            }
+        // Every group of the network, each in its own small arrays: the pass
+        // waits on memory more than it computes (tens of milliseconds at
+        // 100,000 parameters), so both threads take a share. Each entry's
+        // sum is formed as one loop forms it, whatever the thread count.
+        let groups: Vec<&Group> = self
+            .groups
+            .iter()
+            .filter(|(key, _)| !replaced.contains(key))
+            .map(|(_, g)| &**g)
+            .collect();
+        let moves: Vec<(usize, f64)> = groups
+            .par_iter()
+            .with_min_len(256)
+            .flat_map_iter(|g| {
+                let k = g.k();
+                let change = &change;
+                (0..k).map(move |a| {
+                    let mut s = 0.0;
+                    for (c, &kc) in g.cols.iter().enumerate() {
+                        s += g.gain[c * k + a] * change[kc];
+                    }
+                    (g.global(a), s)
+                })
+            })
+            .collect();
+        for (i, s) in moves {
+            x[i] -= s;
         }
     }
 
