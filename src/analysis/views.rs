@@ -8,7 +8,7 @@
 
 use crate::core::correlation;
 use crate::core::geodesy::{ErrorEllipse, metres_per_arcsec};
-use crate::core::observation::{ObservationRow, traverse_rows};
+use crate::core::observation::ObservationRow;
 use crate::core::params::{Component, PPM, ParamKey, SystemParameter};
 use crate::core::solution::Solution;
 use crate::core::{
@@ -413,7 +413,7 @@ fn tested_rows(net: &Network, t: &Traverse) -> Vec<TestedRow> {
 /// The observation rows of `t` at the current estimate.
 pub(crate) fn current_rows(net: &Network, t: &Traverse) -> Vec<ObservationRow> {
     let s = net.solution();
-    traverse_rows(net.model(), t, s.params(), |i| s.value(i))
+    s.traverse_rows(net.model(), t, |i| s.value(i))
 }
 
 /// [`tested_rows`] under the correlated model: per component, `A Q' A'` of

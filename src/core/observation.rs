@@ -85,21 +85,28 @@ pub fn traverse_rows(
     params: &ParameterSet,
     value: impl Fn(usize) -> f64,
 ) -> Vec<ObservationRow> {
-    let equations = TraverseEquations::new(model, traverse, params);
-    let mut rows = Vec::with_capacity(2 * traverse.points.len());
-    equations.each_point(value, |j, point| {
-        let terms = [point.lat.as_slice(), point.lon.as_slice()];
-        for (c, component) in [Component::Lat, Component::Lon].into_iter().enumerate() {
-            rows.push(ObservationRow {
-                point: j,
-                component,
-                coefficients: Coefficients::from_slice(terms[c]),
-                misclosure: point.misclosure[c],
-                sigma: equations.terms.sigmas[j][c],
-            });
-        }
-    });
-    rows
+    TraverseEquations::new(model, traverse, params).rows(value)
+}
+
+impl TraverseEquations<'_> {
+    /// The rows [`traverse_rows`] builds, at `value`.
+    pub(crate) fn rows(&self, value: impl Fn(usize) -> f64) -> Vec<ObservationRow> {
+        let equations = self;
+        let mut rows = Vec::with_capacity(2 * equations.traverse.points.len());
+        equations.each_point(value, |j, point| {
+            let terms = [point.lat.as_slice(), point.lon.as_slice()];
+            for (c, component) in [Component::Lat, Component::Lon].into_iter().enumerate() {
+                rows.push(ObservationRow {
+                    point: j,
+                    component,
+                    coefficients: Coefficients::from_slice(terms[c]),
+                    misclosure: point.misclosure[c],
+                    sigma: equations.terms.sigmas[j][c],
+                });
+            }
+        });
+        rows
+    }
 }
 
 /// A traverse's observation equations with everything that does not

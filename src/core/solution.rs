@@ -30,6 +30,7 @@ use crate::core::blocked::{BlockedSolution, GroupProducts};
 use crate::core::dense::{Absorbed, DenseSolution, TraverseUpdate};
 use crate::core::error::Result;
 use crate::core::linearization::Linearizations;
+use crate::core::observation::{ObservationRow, TraverseEquations};
 use crate::core::params::ParameterSet;
 use crate::core::{
     model::ModelConfig,
@@ -400,6 +401,22 @@ impl Solution {
                     .unwrap_or(0.0)
             })
             .fold(0.0, f64::max)
+    }
+
+    /// The observation rows of `traverse`, which this solution holds, at
+    /// `value` ([`crate::core::observation::traverse_rows`]), with its
+    /// parameter indices from its linearization entry instead of a lookup
+    /// of every point's station by name.
+    pub(crate) fn traverse_rows(
+        &self,
+        model: &ModelConfig,
+        traverse: &Traverse,
+        value: impl Fn(usize) -> f64,
+    ) -> Vec<ObservationRow> {
+        match self.linearized.indices(traverse, self.params()) {
+            Some(indices) => TraverseEquations::at(model, traverse, indices).rows(value),
+            None => crate::core::observation::traverse_rows(model, traverse, self.params(), value),
+        }
     }
 
     /// Records `traverse`'s rows in the cofactors as linearized at the

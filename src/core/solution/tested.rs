@@ -53,7 +53,7 @@ use super::Solution;
 use crate::core::correlation::{component_factors, covariance};
 use crate::core::error::Result;
 use crate::core::model::ModelConfig;
-use crate::core::observation::{ObservationRow, touched_parameters, traverse_rows};
+use crate::core::observation::{ObservationRow, touched_parameters};
 use crate::core::params::Component;
 use crate::core::survey::Traverse;
 use faer::linalg::triangular_solve::solve_lower_triangular_in_place;
@@ -61,7 +61,7 @@ use faer::{Mat, Par, Side};
 
 impl Solution {
     /// `a Q a'` of each of `rows` (the rows of `traverse` at the current
-    /// estimate, as [`traverse_rows`] gives them), with `Q` corrected for
+    /// estimate, as [`crate::core::observation::traverse_rows`] gives them), with `Q` corrected for
     /// the row's own relinearization ([`relinearized_form`]). Without a
     /// recorded linearization point (none is missing for a traverse the
     /// solution holds) the forms are `Q`'s own.
@@ -254,7 +254,7 @@ impl Solution {
         rows: &[ObservationRow],
     ) -> Option<Vec<ObservationRow>> {
         let values = self.linearized.values(traverse, self.params())?;
-        let old = traverse_rows(model, traverse, self.params(), |i| values[&i]);
+        let old = self.traverse_rows(model, traverse, |i| values[&i]);
         let aligned = old.len() == rows.len()
             && old.iter().zip(rows).all(|(a0, a)| {
                 a0.coefficients.len() == a.coefficients.len()
