@@ -45,6 +45,9 @@
 //! `ISNET_BENCH_PLOT=FILE` writes an SVG plot. `ISNET_BENCH_SERVE_ARGS`
 //! adds `serve` settings to the server of the HTTP part (for example
 //! `--snapshot-every 0`, to see what the snapshots cost the writes).
+//! `ISNET_SERVER_LOG=FILE` keeps the server's log (stderr); with
+//! `RUST_LOG=isnet=debug` it times every write's parts, which
+//! `benches/plot_writes.py` draws.
 //! Machine facts go to the first lines of the output. The bench sets the
 //! server's allocator settings (`isnet::heap`) first, so that in-process
 //! times are the server's.

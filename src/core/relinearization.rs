@@ -32,7 +32,13 @@
 //! a large factor: the second step was 0.015 to 0.03 of the first on area
 //! surveys of 20,000 to 100,000 parameters, and a third smaller again by
 //! 1e-4. After a direct run one step is usually enough, after a reverse run
-//! (which moves the network by millimetres) two.
+//! (which moves the network by millimetres) two. What the first step
+//! leaves is not that staleness: like any Gauss-Newton metric, `Q` leaves
+//! out the Hessian term `sum w_i e_i d2e_i`, which is not small here. The
+//! misclosures are arcseconds, and the scales and misalignments that only
+//! their priors determine have little curvature of their own. One Newton
+//! step from the update's estimate reaches the rounding floor, where one
+//! fresh Gauss-Newton step leaves 2 to 14 % (`tests/suite/gauss_newton.rs`).
 //!
 //! `Q` itself is kept as it is: the sigmas it gives differ from the batch
 //! ones by that staleness of the design, up to 3.7e-4 relative on 300

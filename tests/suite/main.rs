@@ -9,7 +9,8 @@
 //!   (the paper's equations written out again), `sequential_vs_batch` and
 //!   `engines` and `correlated_blocked` (property tests; their regression seeds are the
 //!   `.proptest-regressions` files beside them), `network_changes`,
-//!   `degenerate`, `blunders`, `truth_recovery`, `manitoba`, `diagnostics`.
+//!   `degenerate`, `blunders`, `truth_recovery`, `manitoba`, `diagnostics`;
+//!   `gauss_newton` is a measurement run by hand (ignored).
 //! - The service in process, over real HTTP (`common::TestApp`):
 //!   `bad_input`, `concurrency`, `csv_in`, `exchange` (GDAL), `ingest`,
 //!   `monitoring` (Prometheus), `planning`, `reliability`, `robustness`,
@@ -34,6 +35,7 @@ mod degenerate;
 mod diagnostics;
 mod engines;
 mod exchange;
+mod gauss_newton;
 mod hostile;
 mod ingest;
 mod manitoba;
