@@ -91,9 +91,8 @@ pub fn traverse_rows(
 impl TraverseEquations<'_> {
     /// The rows [`traverse_rows`] builds, at `value`.
     pub(crate) fn rows(&self, value: impl Fn(usize) -> f64) -> Vec<ObservationRow> {
-        let equations = self;
-        let mut rows = Vec::with_capacity(2 * equations.traverse.points.len());
-        equations.each_point(value, |j, point| {
+        let mut rows = Vec::with_capacity(2 * self.traverse.points.len());
+        self.each_point(value, |j, point| {
             let terms = [point.lat.as_slice(), point.lon.as_slice()];
             for (c, component) in [Component::Lat, Component::Lon].into_iter().enumerate() {
                 rows.push(ObservationRow {
@@ -101,7 +100,7 @@ impl TraverseEquations<'_> {
                     component,
                     coefficients: Coefficients::from_slice(terms[c]),
                     misclosure: point.misclosure[c],
-                    sigma: equations.terms.sigmas[j][c],
+                    sigma: self.terms.sigmas[j][c],
                 });
             }
         });

@@ -61,8 +61,9 @@ use faer::{Mat, Par, Side};
 
 impl Solution {
     /// `a Q a'` of each of `rows` (the rows of `traverse` at the current
-    /// estimate, as [`crate::core::observation::traverse_rows`] gives them), with `Q` corrected for
-    /// the row's own relinearization ([`relinearized_form`]). Without a
+    /// estimate, as [`crate::core::observation::traverse_rows`] gives
+    /// them), with `Q` corrected for the row's own relinearization
+    /// ([`relinearized_form`]). Without a
     /// recorded linearization point (none is missing for a traverse the
     /// solution holds) the forms are `Q`'s own.
     pub fn tested_quadratic_forms(
