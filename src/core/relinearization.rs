@@ -38,7 +38,7 @@
 //! misclosures are arcseconds, and the scales and misalignments that only
 //! their priors determine have little curvature of their own. One Newton
 //! step from the update's estimate reaches the rounding floor, where one
-//! fresh Gauss-Newton step leaves 2 to 14 % (`tests/suite/gauss_newton.rs`).
+//! fresh Gauss-Newton step leaves 1 to 14 % (`tests/suite/gauss_newton.rs`).
 //!
 //! `Q` itself is kept as it is: the sigmas it gives differ from the batch
 //! ones by that staleness of the design, up to 3.7e-4 relative on 300
