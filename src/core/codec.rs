@@ -52,13 +52,6 @@ pub struct Writer {
 }
 
 impl Writer {
-    /// An empty writer with room for `bytes`.
-    pub fn with_capacity(bytes: usize) -> Self {
-        Self {
-            buf: Vec::with_capacity(bytes),
-        }
-    }
-
     /// An empty writer into `buf`'s memory (its contents dropped), with room
     /// for `bytes`: a writer that encodes one large value after another
     /// reuses its pages instead of having new ones mapped and zeroed.
@@ -155,15 +148,7 @@ impl Writer {
         self.usize(capacity);
         self.buf.reserve(8 * n * (n + 1) / 2);
         for j in 0..n {
-            let column = q.col(j).subrows(j, n - j);
-            match column.try_as_col_major() {
-                Some(c) => self.bits(c.as_slice()),
-                None => {
-                    for &x in column.iter() {
-                        self.buf.extend_from_slice(&x.to_bits().to_le_bytes());
-                    }
-                }
-            }
+            self.bits(&q.col_as_slice(j)[j..n]);
         }
     }
 }

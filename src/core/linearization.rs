@@ -133,8 +133,10 @@ impl Linearizations {
             v.push(value(i));
             v.push(value(i + 1));
         }
-        let entry = Linearized::new(v.into());
-        let _ = entry.indices.set(Some(indices));
+        let entry = Linearized {
+            values: v.into(),
+            indices: OnceLock::from(Some(indices)),
+        };
         self.points.insert(traverse.id.clone(), Arc::new(entry));
     }
 

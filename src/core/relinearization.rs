@@ -242,10 +242,7 @@ impl Solution {
         let equations: Vec<Option<TraverseEquations<'_>>> = items
             .par_iter()
             .map(|item| match item {
-                Observed::Traverse(t) => Some(match self.linearized.indices(t, params) {
-                    Some(indices) => TraverseEquations::at(model, t, indices),
-                    None => TraverseEquations::new(model, t, params),
-                }),
+                Observed::Traverse(t) => Some(self.traverse_equations(model, t)),
                 Observed::Constraint(_) => None,
             })
             .collect();

@@ -413,9 +413,20 @@ impl Solution {
         traverse: &Traverse,
         value: impl Fn(usize) -> f64,
     ) -> Vec<ObservationRow> {
+        self.traverse_equations(model, traverse).rows(value)
+    }
+
+    /// The observation equations of `traverse`, which this solution holds,
+    /// with its parameter indices from its linearization entry (looked up
+    /// by name only if it has none).
+    pub(crate) fn traverse_equations<'t>(
+        &self,
+        model: &ModelConfig,
+        traverse: &'t Traverse,
+    ) -> TraverseEquations<'t> {
         match self.linearized.indices(traverse, self.params()) {
-            Some(indices) => TraverseEquations::at(model, traverse, indices).rows(value),
-            None => crate::core::observation::traverse_rows(model, traverse, self.params(), value),
+            Some(indices) => TraverseEquations::at(model, traverse, indices),
+            None => TraverseEquations::new(model, traverse, self.params()),
         }
     }
 
