@@ -617,9 +617,9 @@ impl DenseSolution {
                 parameter: self.params.key(u_old + m).name(),
             });
         }
-        let qr = an.qr();
-        let r_n = qr.thin_R().to_owned();
         let scale = (0..p).map(|k| an.col(k).norm_l2()).fold(0.0, f64::max);
+        let (basis, coeff) = householder_qr(an);
+        let r_n = Mat::from_fn(p, p, |i, j| if i <= j { basis[(i, j)] } else { 0.0 });
         for k in 0..p {
             let pivot = r_n[(k, k)].abs();
             if pivot.is_nan() || pivot <= 1e-10 * scale {
@@ -634,13 +634,13 @@ impl DenseSolution {
         let mut rotated = ao;
         let scratch = faer::linalg::householder::apply_block_householder_sequence_transpose_on_the_left_in_place_scratch::<f64>(
             m,
-            qr.Q_coeff().nrows(),
+            coeff.nrows(),
             t + 1,
         );
         let mut buffer = faer::dyn_stack::MemBuffer::new(scratch);
         faer::linalg::householder::apply_block_householder_sequence_transpose_on_the_left_in_place_with_conj(
-            qr.Q_basis(),
-            qr.Q_coeff(),
+            basis.as_ref(),
+            coeff.as_ref(),
             faer::Conj::No,
             rotated.as_mut(),
             Par::Seq,
@@ -935,6 +935,34 @@ fn new_corrections(r_n: &Mat<f64>, top: &Mat<f64>, d_t: &[f64]) -> Vec<f64> {
     });
     solve_upper_triangular_in_place(r_n.as_ref(), rhs.as_mut(), Par::Seq);
     rhs.col(0).iter().map(|v| -v).collect()
+}
+
+/// The Householder QR of `a` (m x p, m >= p) in place: `a`'s upper
+/// triangle becomes `R`, its strictly lower part the reflectors' essential
+/// parts (the unit diagonal is implied, as faer's Householder sequences
+/// read it), beside the block coefficients.
+///
+/// On one thread: faer's `Mat::qr` factors on the global parallelism, and
+/// on this machine that was slower at every size a traverse makes (median
+/// of 21, two threads against one: 4.1 against 0.36 ms at 170 x 165, 14.3
+/// against 3.5 at 660 x 325, 26.1 against 24.4 at 1300 x 645). At
+/// u = 5,810 the parallel factorization had been about half of the update.
+fn householder_qr(mut a: Mat<f64>) -> (Mat<f64>, Mat<f64>) {
+    use faer::linalg::qr::no_pivoting::factor;
+    let (m, p) = a.shape();
+    let block_size = factor::recommended_block_size::<f64>(m, p);
+    let mut coeff = Mat::<f64>::zeros(block_size, m.min(p));
+    let scratch =
+        factor::qr_in_place_scratch::<f64>(m, p, block_size, Par::Seq, faer::Spec::default());
+    let mut buffer = faer::dyn_stack::MemBuffer::new(scratch);
+    factor::qr_in_place(
+        a.as_mut(),
+        coeff.as_mut(),
+        Par::Seq,
+        faer::dyn_stack::MemStack::new(&mut buffer),
+        faer::Spec::default(),
+    );
+    (a, coeff)
 }
 
 fn all_finite(m: faer::MatRef<'_, f64>) -> bool {
