@@ -110,10 +110,19 @@ fn par_for(flops: f64) -> Par {
     }
 }
 
-/// The lower triangle of the innovation cofactor `I + G C'`, where
-/// `G = C Q_TT` (so the product is symmetric and its upper half is not
-/// formed): the r x r matrix whose Cholesky factor whitens the innovation.
-fn innovation_cofactor(g: faer::MatRef<'_, f64>, c: faer::MatRef<'_, f64>) -> Mat<f64> {
+/// The Cholesky factor `L` of the innovation cofactor `I + G C'`, where
+/// `G = C Q_TT` (so the product is symmetric and only its lower half is
+/// formed): the r x r factor that whitens the innovation. `None` when the
+/// matrix is not numerically positive definite.
+///
+/// The factorization is on one thread below `PARALLEL_CHOLESKY` rows:
+/// faer's `Mat::llt` factors on the global parallelism whatever the size,
+/// and on this machine (median of 15, two threads against one) that took
+/// 0.29 against 0.12 ms at r = 200 and 0.77 against 0.32 at 300, the size
+/// of a reverse run at u = 21,620, and drew level only at 630.
+fn innovation_factor(g: faer::MatRef<'_, f64>, c: faer::MatRef<'_, f64>) -> Option<Mat<f64>> {
+    use faer::linalg::cholesky::llt::factor;
+    const PARALLEL_CHOLESKY: usize = 768;
     let r = g.nrows();
     let mut m = Mat::<f64>::identity(r, r);
     tri_matmul(
@@ -127,7 +136,24 @@ fn innovation_cofactor(g: faer::MatRef<'_, f64>, c: faer::MatRef<'_, f64>) -> Ma
         1.0,
         par_for((r * r * g.ncols()) as f64),
     );
-    m
+    let par = if r >= PARALLEL_CHOLESKY {
+        faer::get_global_parallelism()
+    } else {
+        Par::Seq
+    };
+    let scratch = factor::cholesky_in_place_scratch::<f64>(r, par, faer::Spec::default());
+    let mut buffer = faer::dyn_stack::MemBuffer::new(scratch);
+    factor::cholesky_in_place(
+        m.as_mut(),
+        faer::linalg::cholesky::llt::factor::LltRegularization::default(),
+        par,
+        faer::dyn_stack::MemStack::new(&mut buffer),
+        faer::Spec::default(),
+    )
+    .ok()?;
+    // The strict upper triangle is the identity's zeros: neither the
+    // product nor the factorization writes it.
+    Some(m)
 }
 
 /// Estimate, the whole cofactor matrix and the v'Pv bookkeeping: the dense
@@ -172,17 +198,21 @@ impl Clone for DenseSolution {
     /// copy the whole matrix again: that cost a service, which clones the
     /// solution on every write, a full copy of `Q` per promoted station.)
     /// A large matrix goes into the buffer a dropped solution left
-    /// (`SpareBuffer`) when there is one.
+    /// (`SpareBuffer`) when there is one, at the shape it had: each column
+    /// is then written once, zeros above the diagonal and the copy below,
+    /// where zero-filling the whole matrix first wrote every entry twice
+    /// (a 221 MB fill per write at u = 100,364).
     fn clone(&self) -> Self {
         let n = self.q.nrows();
         let cap = self.capacity.max(n);
         let mut q = SpareBuffer::take(cap).unwrap_or_else(|| Mat::<f64>::zeros(0, 0));
         q.reserve(cap, cap);
+        q.truncate(n.min(q.nrows()), n.min(q.ncols()));
         q.resize_with(n, n, |_, _| 0.0);
         for j in 0..n {
-            q.col_mut(j)
-                .subrows_mut(j, n - j)
-                .copy_from(self.q.col(j).subrows(j, n - j));
+            let (above, below) = q.col_as_slice_mut(j).split_at_mut(j);
+            above.fill(0.0);
+            below.copy_from_slice(&self.q.col_as_slice(j)[j..n]);
         }
         Self {
             params: self.params.clone(),
@@ -232,7 +262,8 @@ impl SpareBuffer {
     /// squared is 8 MiB, a few milliseconds to fault in.
     const MIN_CAPACITY: usize = 1024;
 
-    /// The kept buffer, emptied, if it was reserved for at least `cap`.
+    /// The kept buffer, at the shape it was dropped with, if it was
+    /// reserved for at least `cap`.
     fn take(cap: usize) -> Option<Mat<f64>> {
         if cap < Self::MIN_CAPACITY {
             return None;
@@ -241,9 +272,7 @@ impl SpareBuffer {
             .lock()
             .unwrap_or_else(std::sync::PoisonError::into_inner);
         if spare.as_ref().is_some_and(|(_, c)| *c >= cap) {
-            let (mut q, _) = spare.take()?;
-            q.truncate(0, 0);
-            Some(q)
+            spare.take().map(|(q, _)| q)
         } else {
             None
         }
@@ -669,12 +698,14 @@ impl DenseSolution {
                 self.cofactor(block.touched[a], block.touched[b])
             });
             let g = c * &q_tt; // r x t
-            let llt = innovation_cofactor(g.as_ref(), c)
-                .llt(Side::Lower)
-                .map_err(|_| AdjustmentError::NotPositiveDefinite {
+            let l = innovation_factor(g.as_ref(), c).ok_or_else(|| {
+                AdjustmentError::NotPositiveDefinite {
                     context: format!("innovation matrix of `{context}`"),
-                })?;
-            let y = llt.solve(l_b);
+                }
+            })?;
+            let mut y = l_b.to_owned();
+            solve_lower_triangular_in_place(l.as_ref(), y.as_mut(), Par::Seq);
+            solve_upper_triangular_in_place(l.transpose(), y.as_mut(), Par::Seq);
             matmul(
                 d_t.as_mut(),
                 Accum::Replace,
@@ -751,12 +782,12 @@ impl DenseSolution {
                 for (k, &i) in touched.iter().enumerate() {
                     g_t.col_mut(k).copy_from(g.col(i));
                 }
-                let llt = innovation_cofactor(g_t.as_ref(), c)
-                    .llt(Side::Lower)
-                    .map_err(|_| AdjustmentError::NotPositiveDefinite {
+                let l = innovation_factor(g_t.as_ref(), c).ok_or_else(|| {
+                    AdjustmentError::NotPositiveDefinite {
                         context: format!("innovation matrix of `{context}`"),
-                    })?;
-                let l = llt.L();
+                    }
+                })?;
+                let l = l.as_ref();
                 let mut z = l_b.to_owned().as_mat().to_owned();
                 solve_lower_triangular_in_place(l, z.as_mut(), Par::Seq);
                 solve_lower_triangular_in_place(l, g.as_mut(), par_for(flops));
