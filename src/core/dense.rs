@@ -110,19 +110,11 @@ fn par_for(flops: f64) -> Par {
     }
 }
 
-/// The Cholesky factor `L` of the innovation cofactor `I + G C'`, where
-/// `G = C Q_TT` (so the product is symmetric and only its lower half is
-/// formed): the r x r factor that whitens the innovation. `None` when the
-/// matrix is not numerically positive definite.
-///
-/// The factorization is on one thread below `PARALLEL_CHOLESKY` rows:
-/// faer's `Mat::llt` factors on the global parallelism whatever the size,
-/// and on this machine (median of 15, two threads against one) that took
-/// 0.29 against 0.12 ms at r = 200 and 0.77 against 0.32 at 300, the size
-/// of a reverse run at u = 21,620, and drew level only at 630.
-fn innovation_factor(g: faer::MatRef<'_, f64>, c: faer::MatRef<'_, f64>) -> Option<Mat<f64>> {
-    use faer::linalg::cholesky::llt::factor;
-    const PARALLEL_CHOLESKY: usize = 768;
+/// The lower triangle of the innovation cofactor `I + G C'`, where
+/// `G = C Q_TT` (so the product is symmetric and its upper half is not
+/// formed), for a dense `C`: the r x r matrix whose Cholesky factor whitens
+/// the innovation.
+fn innovation_cofactor(g: faer::MatRef<'_, f64>, c: faer::MatRef<'_, f64>) -> Mat<f64> {
     let r = g.nrows();
     let mut m = Mat::<f64>::identity(r, r);
     tri_matmul(
@@ -136,6 +128,22 @@ fn innovation_factor(g: faer::MatRef<'_, f64>, c: faer::MatRef<'_, f64>) -> Opti
         1.0,
         par_for((r * r * g.ncols()) as f64),
     );
+    m
+}
+
+/// The Cholesky factor `L` of an innovation cofactor (its lower triangle,
+/// zeros above), in place: the r x r factor that whitens the innovation.
+/// `None` when the matrix is not numerically positive definite.
+///
+/// The factorization is on one thread below `PARALLEL_CHOLESKY` rows:
+/// faer's `Mat::llt` factors on the global parallelism whatever the size,
+/// and on this machine (median of 15, two threads against one) that took
+/// 0.29 against 0.12 ms at r = 200 and 0.77 against 0.32 at 300, the size
+/// of a reverse run at u = 21,620, and drew level only at 630.
+fn innovation_factor(mut m: Mat<f64>) -> Option<Mat<f64>> {
+    use faer::linalg::cholesky::llt::factor;
+    const PARALLEL_CHOLESKY: usize = 768;
+    let r = m.nrows();
     let par = if r >= PARALLEL_CHOLESKY {
         faer::get_global_parallelism()
     } else {
@@ -145,15 +153,130 @@ fn innovation_factor(g: faer::MatRef<'_, f64>, c: faer::MatRef<'_, f64>) -> Opti
     let mut buffer = faer::dyn_stack::MemBuffer::new(scratch);
     factor::cholesky_in_place(
         m.as_mut(),
-        faer::linalg::cholesky::llt::factor::LltRegularization::default(),
+        factor::LltRegularization::default(),
         par,
         faer::dyn_stack::MemStack::new(&mut buffer),
         faer::Spec::default(),
     )
     .ok()?;
-    // The strict upper triangle is the identity's zeros: neither the
-    // product nor the factorization writes it.
+    // The strict upper triangle is still the zeros it came with: the
+    // factorization reads and writes the lower one.
     Some(m)
+}
+
+/// The rows of a block's `C` (r x t) by their nonzero entries, when few of
+/// its entries are nonzero.
+///
+/// With the diagonal model a row ties one station to its traverse's origin
+/// and system parameters, so each row of `C` has at most nine nonzeros,
+/// whatever t: a reverse run at u = 100,364 has r = 668 rows on t = 680
+/// touched parameters, 1.3 % of them nonzero. The products with `C` then
+/// cost r (nonzeros) n instead of r t n: `G = C Q` over every junction was
+/// 3.1e9 floating point operations of a dense product there. (Correlated,
+/// the whitened rows tie every station of the traverse together and `C` is
+/// dense; the dense products stay.)
+struct SparseRows {
+    /// Where each row's entries start in `entries`, and the end.
+    start: Vec<usize>,
+    /// (column, value) of each nonzero, row by row, columns ascending.
+    entries: Vec<(usize, f64)>,
+}
+
+impl SparseRows {
+    /// Largest share of nonzero entries for which the sparse products are
+    /// used (an eighth: a dense product runs many times faster per entry).
+    const DENSITY: f64 = 0.125;
+
+    /// The nonzeros of `c`, read column by column, or `None` when more than
+    /// [`Self::DENSITY`] of its entries are nonzero.
+    fn of(c: faer::MatRef<'_, f64>) -> Option<Self> {
+        let (r, t) = c.shape();
+        let mut count = vec![0usize; r + 1];
+        for k in 0..t {
+            for (i, v) in c.col(k).iter().enumerate() {
+                if *v != 0.0 {
+                    count[i + 1] += 1;
+                }
+            }
+        }
+        let nonzeros: usize = count.iter().sum();
+        if nonzeros as f64 > Self::DENSITY * (r * t) as f64 {
+            return None;
+        }
+        for i in 0..r {
+            count[i + 1] += count[i];
+        }
+        let start = count.clone();
+        let mut next = count;
+        let mut entries = vec![(0, 0.0); nonzeros];
+        for k in 0..t {
+            for (i, v) in c.col(k).iter().enumerate() {
+                if *v != 0.0 {
+                    entries[next[i]] = (k, *v);
+                    next[i] += 1;
+                }
+            }
+        }
+        Some(Self { start, entries })
+    }
+
+    /// Row i's nonzeros.
+    fn row(&self, i: usize) -> &[(usize, f64)] {
+        &self.entries[self.start[i]..self.start[i + 1]]
+    }
+
+    /// Number of rows.
+    fn rows(&self) -> usize {
+        self.start.len() - 1
+    }
+
+    /// `M C'` (n x r) for the n x t matrix `M` whose column k is `col(k)`:
+    /// column i is the sum of row i's nonzeros times their columns of `M`.
+    fn times_transpose<'a>(&self, n: usize, col: impl Fn(usize) -> &'a [f64] + Sync) -> Mat<f64> {
+        let r = self.rows();
+        let mut out = Mat::<f64>::zeros(n, r);
+        let fill = |i: usize, o: faer::ColMut<'_, f64>| {
+            let o = o
+                .try_as_col_major_mut()
+                .expect("a column of an owned matrix is contiguous")
+                .as_slice_mut();
+            for &(k, v) in self.row(i) {
+                for (a, b) in o.iter_mut().zip(col(k)) {
+                    *a += v * b;
+                }
+            }
+        };
+        if n * self.entries.len() > 1 << 20 {
+            use rayon::prelude::*;
+            out.par_col_iter_mut()
+                .enumerate()
+                .for_each(|(i, o)| fill(i, o));
+        } else {
+            out.col_iter_mut().enumerate().for_each(|(i, o)| fill(i, o));
+        }
+        out
+    }
+
+    /// The lower triangle of `I + C X` from `X' = M C'` (columns of `xt`,
+    /// `xt` of [`Self::times_transpose`]), where `at(k)` is the row of `xt`
+    /// that column k of `C` multiplies: with `M = Q_TT` the innovation
+    /// cofactor `I + C Q_TT C'`.
+    fn innovation(&self, xt: &Mat<f64>, at: impl Fn(usize) -> usize) -> Mat<f64> {
+        let r = self.rows();
+        let mut m = Mat::<f64>::identity(r, r);
+        for j in 0..r {
+            let col = xt.col_as_slice(j);
+            let out = &mut m.col_as_slice_mut(j)[j..];
+            for (o, i) in out.iter_mut().zip(j..r) {
+                *o += self
+                    .row(i)
+                    .iter()
+                    .map(|&(k, v)| v * col[at(k)])
+                    .sum::<f64>();
+            }
+        }
+        m
+    }
 }
 
 /// Estimate, the whole cofactor matrix and the v'Pv bookkeeping: the dense
@@ -647,6 +770,14 @@ impl DenseSolution {
             });
         }
         let scale = (0..p).map(|k| an.col(k).norm_l2()).fold(0.0, f64::max);
+        if let Some(new) = eliminate_in_parts(&an, &ao, scale) {
+            let (new, bottom) = new;
+            return Ok(Block {
+                touched,
+                new: Some(new),
+                bottom,
+            });
+        }
         let (basis, coeff) = householder_qr(an);
         let r_n = Mat::from_fn(p, p, |i, j| if i <= j { basis[(i, j)] } else { 0.0 });
         for k in 0..p {
@@ -661,25 +792,16 @@ impl DenseSolution {
         // Q' [A_o | e] by applying the Householder reflectors to it in place:
         // O(m p t) work and no m x m matrix.
         let mut rotated = ao;
-        let scratch = faer::linalg::householder::apply_block_householder_sequence_transpose_on_the_left_in_place_scratch::<f64>(
-            m,
-            coeff.nrows(),
-            t + 1,
-        );
-        let mut buffer = faer::dyn_stack::MemBuffer::new(scratch);
-        faer::linalg::householder::apply_block_householder_sequence_transpose_on_the_left_in_place_with_conj(
-            basis.as_ref(),
-            coeff.as_ref(),
-            faer::Conj::No,
-            rotated.as_mut(),
-            Par::Seq,
-            faer::dyn_stack::MemStack::new(&mut buffer),
-        );
+        rotate(&basis, &coeff, &mut rotated);
         let top = rotated.subrows(0, p).to_owned();
         let bottom = rotated.subrows(p, m - p).to_owned();
         Ok(Block {
             touched,
-            new: Some((r_n, top)),
+            new: Some(NewBlock {
+                r_n,
+                top,
+                parts: vec![(0, p)],
+            }),
             bottom,
         })
     }
@@ -694,14 +816,22 @@ impl DenseSolution {
         if r > 0 && t > 0 {
             let c = block.bottom.subcols(0, t);
             let l_b = block.bottom.subcols(t, 1);
-            let q_tt = Mat::from_fn(t, t, |a, b| {
-                self.cofactor(block.touched[a], block.touched[b])
-            });
-            let g = c * &q_tt; // r x t
-            let l = innovation_factor(g.as_ref(), c).ok_or_else(|| {
-                AdjustmentError::NotPositiveDefinite {
-                    context: format!("innovation matrix of `{context}`"),
+            let q_tt = self.cofactor_block(&block.touched);
+            // G' = Q_TT C' (t x r) and the innovation cofactor I + C G'.
+            let (gt, m) = match SparseRows::of(c) {
+                Some(sc) => {
+                    let gt = sc.times_transpose(t, |k| q_tt.col_as_slice(k));
+                    let m = sc.innovation(&gt, |k| k);
+                    (gt, m)
                 }
+                None => {
+                    let g = c * &q_tt; // r x t
+                    let m = innovation_cofactor(g.as_ref(), c);
+                    (g.transpose().to_owned(), m)
+                }
+            };
+            let l = innovation_factor(m).ok_or_else(|| AdjustmentError::NotPositiveDefinite {
+                context: format!("innovation matrix of `{context}`"),
             })?;
             let mut y = l_b.to_owned();
             solve_lower_triangular_in_place(l.as_ref(), y.as_mut(), Par::Seq);
@@ -709,16 +839,16 @@ impl DenseSolution {
             matmul(
                 d_t.as_mut(),
                 Accum::Replace,
-                g.transpose(),
+                gt.as_ref(),
                 y.as_ref(),
                 -1.0,
                 Par::Seq,
             );
         }
         let d_n = match &block.new {
-            Some((r_n, top)) => new_corrections(
-                r_n,
-                top,
+            Some(new) => new_corrections(
+                &new.r_n,
+                &new.top,
                 d_t.col(0).iter().copied().collect::<Vec<_>>().as_slice(),
             ),
             None => Vec::new(),
@@ -737,8 +867,8 @@ impl DenseSolution {
         // Step 4: gain-form update of the old parameters with the bottom block.
         let (increment, d_o) = self.update_old(&touched, &bottom, context)?;
         // Step 5: append the new parameters from the top block.
-        if let Some((r_n, top)) = new {
-            self.append_new(&touched, &d_o, &r_n, &top);
+        if let Some(new) = new {
+            self.append_new(&touched, &d_o, &new);
         }
         self.vtpv += increment;
         Ok(Absorbed {
@@ -767,32 +897,43 @@ impl DenseSolution {
             if t == 0 {
                 increment = l_b.squared_norm_l2();
             } else {
-                let q_t = self.gather_rows(touched); // t x u_old
                 let flops = 2.0 * (r * t * u_old) as f64;
-                let mut g = Mat::<f64>::zeros(r, u_old); // C Q
-                matmul(
-                    g.as_mut(),
-                    Accum::Replace,
-                    c,
-                    q_t.as_ref(),
-                    1.0,
-                    par_for(flops),
-                );
-                let mut g_t = Mat::<f64>::zeros(r, t); // C Q_TT
-                for (k, &i) in touched.iter().enumerate() {
-                    g_t.col_mut(k).copy_from(g.col(i));
-                }
-                let l = innovation_factor(g_t.as_ref(), c).ok_or_else(|| {
-                    AdjustmentError::NotPositiveDefinite {
-                        context: format!("innovation matrix of `{context}`"),
+                // G' = Q C' (u_old x r): the columns of Q at the touched
+                // parameters times C', sparse where C is; then the
+                // innovation cofactor I + C Q_TT C' from its rows `touched`.
+                let q_t = self.gather_columns(touched); // u_old x t
+                let (mut gt, m) = match SparseRows::of(c) {
+                    Some(sc) => {
+                        let gt = sc.times_transpose(u_old, |k| q_t.col_as_slice(k));
+                        let m = sc.innovation(&gt, |k| touched[k]);
+                        (gt, m)
                     }
-                })?;
+                    None => {
+                        let mut gt = Mat::<f64>::zeros(u_old, r);
+                        matmul(
+                            gt.as_mut(),
+                            Accum::Replace,
+                            q_t.as_ref(),
+                            c.transpose(),
+                            1.0,
+                            par_for(flops),
+                        );
+                        let g_t = Mat::from_fn(r, t, |i, k| gt[(touched[k], i)]); // C Q_TT
+                        let m = innovation_cofactor(g_t.as_ref(), c);
+                        (gt, m)
+                    }
+                };
+                drop(q_t);
+                let l =
+                    innovation_factor(m).ok_or_else(|| AdjustmentError::NotPositiveDefinite {
+                        context: format!("innovation matrix of `{context}`"),
+                    })?;
                 let l = l.as_ref();
                 let mut z = l_b.to_owned().as_mat().to_owned();
                 solve_lower_triangular_in_place(l, z.as_mut(), Par::Seq);
-                solve_lower_triangular_in_place(l, g.as_mut(), par_for(flops));
-                // g now holds W = L^-1 C Q.
-                if !all_finite(g.as_ref()) || !all_finite(z.as_ref()) {
+                solve_lower_triangular_in_place(l, gt.as_mut().transpose_mut(), par_for(flops));
+                // gt now holds W' = (L^-1 C Q)'.
+                if !all_finite(gt.as_ref()) || !all_finite(z.as_ref()) {
                     return Err(AdjustmentError::NotFinite(format!(
                         "update with `{context}`"
                     )));
@@ -802,7 +943,7 @@ impl DenseSolution {
                 matmul(
                     d.as_mut(),
                     Accum::Replace,
-                    g.transpose(),
+                    gt.as_ref(),
                     z.as_ref(),
                     -1.0,
                     Par::Seq,
@@ -811,9 +952,9 @@ impl DenseSolution {
                     self.q.as_mut(),
                     BlockStructure::TriangularLower,
                     Accum::Add,
-                    g.transpose(),
+                    gt.as_ref(),
                     BlockStructure::Rectangular,
-                    g.as_ref(),
+                    gt.transpose(),
                     BlockStructure::Rectangular,
                     -1.0,
                     par_for(flops * u_old as f64 / t as f64 / 2.0),
@@ -831,35 +972,40 @@ impl DenseSolution {
     /// Step 5 of DESIGN.md section 5: appends the new parameters from the
     /// top block `[B | l_t]` and `R_n`, given the old parameters' corrections
     /// `d_o` (Q already updated).
-    fn append_new(&mut self, touched: &[usize], d_o: &[f64], r_n: &Mat<f64>, top: &Mat<f64>) {
+    fn append_new(&mut self, touched: &[usize], d_o: &[f64], new: &NewBlock) {
+        let NewBlock { r_n, top, parts } = new;
         let u_old = self.x.len();
         let t = touched.len();
         let p = r_n.nrows();
-        let b = top.subcols(0, t);
         let d_t: Vec<f64> = touched.iter().map(|&i| d_o[i]).collect();
         let d_n = new_corrections(r_n, top, &d_t);
-        let q_t = self.gather_rows(touched); // updated Q_oo rows, t x u_old
+        // B's columns that are not zero: after an elimination in parts, the
+        // top rows of a part carry only the old parameters its rows touch
+        // (a new station's rows: its traverse's system parameters and
+        // origin), not the stations the traverse crosses.
+        let nonzero: Vec<usize> = (0..t)
+            .filter(|&k| top.col(k).iter().any(|v| *v != 0.0))
+            .collect();
+        let b = Mat::from_fn(p, nonzero.len(), |a, c| top[(a, nonzero[c])]);
+        let rows: Vec<usize> = nonzero.iter().map(|&k| touched[k]).collect();
+        let q_t = self.gather_rows(&rows); // updated Q_oo rows, |B's columns| x u_old
         // Q_no = -R^-1 B Q_oo(T, :)
         let mut q_no = Mat::<f64>::zeros(p, u_old);
         matmul(
             q_no.as_mut(),
             Accum::Replace,
-            b,
+            b.as_ref(),
             q_t.as_ref(),
             -1.0,
-            par_for((2 * p * t * u_old) as f64),
+            par_for((2 * p * rows.len() * u_old) as f64),
         );
-        solve_upper_triangular_in_place(
-            r_n.as_ref(),
-            q_no.as_mut(),
-            par_for((p * p * u_old) as f64),
-        );
+        solve_r(r_n, parts, q_no.as_mut());
         // Q_nn = R^-1 (I + B Q_TT B') R^-T
-        let mut q_tt = Mat::<f64>::zeros(t, t);
-        for (k, &i) in touched.iter().enumerate() {
+        let mut q_tt = Mat::<f64>::zeros(rows.len(), rows.len());
+        for (k, &i) in rows.iter().enumerate() {
             q_tt.col_mut(k).copy_from(q_t.col(i));
         }
-        let bq = b * &q_tt;
+        let bq = &b * &q_tt;
         let mut s = Mat::<f64>::identity(p, p);
         matmul(
             s.as_mut(),
@@ -869,14 +1015,12 @@ impl DenseSolution {
             1.0,
             Par::Seq,
         );
-        solve_upper_triangular_in_place(r_n.as_ref(), s.as_mut(), Par::Seq);
+        solve_r(r_n, parts, s.as_mut());
         let mut q_nn = s.transpose().to_owned();
-        solve_upper_triangular_in_place(r_n.as_ref(), q_nn.as_mut(), Par::Seq);
+        solve_r(r_n, parts, q_nn.as_mut());
         self.grow(u_old + p);
         for col in 0..u_old {
-            for row in 0..p {
-                self.q[(u_old + row, col)] = q_no[(row, col)];
-            }
+            self.q.col_as_slice_mut(col)[u_old..u_old + p].copy_from_slice(q_no.col_as_slice(col));
         }
         for col in 0..p {
             for row in col..p {
@@ -884,6 +1028,22 @@ impl DenseSolution {
             }
         }
         self.x[u_old..u_old + p].copy_from_slice(&d_n);
+    }
+
+    /// Columns `idx` of the full symmetric Q (u x idx.len()), gathered from
+    /// its lower triangle: each from its own column below the diagonal and
+    /// its row above it.
+    fn gather_columns(&self, idx: &[usize]) -> Mat<f64> {
+        let u = self.q.nrows();
+        let mut out = Mat::<f64>::zeros(u, idx.len());
+        for (k, &j) in idx.iter().enumerate() {
+            let col = out.col_as_slice_mut(k);
+            for (c, o) in col[..j].iter_mut().enumerate() {
+                *o = self.q[(j, c)];
+            }
+            col[j..].copy_from_slice(&self.q.col_as_slice(j)[j..u]);
+        }
+        out
     }
 
     /// Rows `idx` of the full symmetric Q, gathered from its lower triangle.
@@ -952,9 +1112,150 @@ struct Block {
     /// Old parameters the rows touch, ascending.
     touched: Vec<usize>,
     /// `R_n` and the top rows `[B | l_t]`, when there are new parameters.
-    new: Option<(Mat<f64>, Mat<f64>)>,
+    new: Option<NewBlock>,
     /// The bottom rows `[C | l_b]`, unit weight.
     bottom: Mat<f64>,
+}
+
+/// What the elimination of a block's new parameters leaves about them.
+struct NewBlock {
+    /// `R_n` (p x p, upper triangular, block diagonal over `parts`).
+    r_n: Mat<f64>,
+    /// The top rows `[B | l_t]` (p x (t + 1)).
+    top: Mat<f64>,
+    /// The column ranges `[start, end)` that no row ties together, in
+    /// order: `R_n` is zero outside their diagonal blocks.
+    parts: Vec<(usize, usize)>,
+}
+
+/// `R_n^-1 Y` in place, part by part (`R_n` is block diagonal over them).
+fn solve_r(r_n: &Mat<f64>, parts: &[(usize, usize)], mut y: faer::MatMut<'_, f64>) {
+    let n = y.ncols();
+    for &(c0, c1) in parts {
+        let w = c1 - c0;
+        solve_upper_triangular_in_place(
+            r_n.as_ref().submatrix(c0, c0, w, w),
+            y.as_mut().subrows_mut(c0, w),
+            par_for((w * w * n) as f64),
+        );
+    }
+}
+
+/// Householder reflectors `(basis, coeff)` of [`householder_qr`] applied
+/// to `b` from the left, transposed: `Q' b` in place, with no m x m matrix.
+fn rotate(basis: &Mat<f64>, coeff: &Mat<f64>, b: &mut Mat<f64>) {
+    let scratch = faer::linalg::householder::apply_block_householder_sequence_transpose_on_the_left_in_place_scratch::<f64>(
+        b.nrows(),
+        coeff.nrows(),
+        b.ncols(),
+    );
+    let mut buffer = faer::dyn_stack::MemBuffer::new(scratch);
+    faer::linalg::householder::apply_block_householder_sequence_transpose_on_the_left_in_place_with_conj(
+        basis.as_ref(),
+        coeff.as_ref(),
+        faer::Conj::No,
+        b.as_mut(),
+        Par::Seq,
+        faer::dyn_stack::MemStack::new(&mut buffer),
+    );
+}
+
+/// The elimination of a block's new parameters part by part, when no row
+/// ties the new parameters of two parts together: `(R_n, top, parts)` and
+/// the bottom rows, or `None` for the one QR of the whole block (a single
+/// part, or a part with too few rows or a pivot too small, which that QR
+/// then reports as it always has).
+///
+/// With the diagonal model each new station's rows touch it alone of the
+/// new parameters, so its two columns are a part: the QR of a direct run
+/// at u = 100,364 (668 x 446, dense) cost 12 to 15 ms, three times per
+/// traverse, and left every top and bottom row a combination of all 668
+/// rows, touching every old parameter any of them touches. Part by part,
+/// the top rows of a station touch only its traverse's system parameters
+/// and origin, and so does each bottom row of it (the crossings' rows,
+/// which touch no new parameter, go to the bottom as they are): the
+/// products with them ([`SparseRows`], [`DenseSolution::append_new`]) skip
+/// the rest. `scale` is the pivot test's, the largest column norm of `an`.
+fn eliminate_in_parts(an: &Mat<f64>, ao: &Mat<f64>, scale: f64) -> Option<(NewBlock, Mat<f64>)> {
+    let (m, p) = an.shape();
+    let w = ao.ncols();
+    // Each row's first and last new column.
+    let mut span: Vec<Option<(usize, usize)>> = vec![None; m];
+    for j in 0..p {
+        for (i, v) in an.col(j).iter().enumerate() {
+            if *v != 0.0 {
+                span[i] = Some(span[i].map_or((j, j), |(lo, _)| (lo, j)));
+            }
+        }
+    }
+    // Parts: the column ranges the rows' spans chain together.
+    let mut reach: Vec<Option<usize>> = vec![None; p];
+    for &(lo, hi) in span.iter().flatten() {
+        reach[lo] = Some(reach[lo].map_or(hi, |h: usize| h.max(hi)));
+    }
+    let mut parts = Vec::new();
+    let mut c0 = 0;
+    while c0 < p {
+        let mut end = reach[c0]?;
+        let mut j = c0 + 1;
+        while j <= end {
+            if let Some(h) = reach[j] {
+                end = end.max(h);
+            }
+            j += 1;
+        }
+        parts.push((c0, end + 1));
+        c0 = end + 1;
+    }
+    if parts.len() < 2 {
+        return None;
+    }
+    let mut members: Vec<Vec<usize>> = vec![Vec::new(); parts.len()];
+    let mut free = Vec::new();
+    for (i, s) in span.iter().enumerate() {
+        match s {
+            Some((lo, _)) => {
+                let part = parts.partition_point(|&(_, c1)| c1 <= *lo);
+                members[part].push(i);
+            }
+            None => free.push(i),
+        }
+    }
+    let mut r_n = Mat::<f64>::zeros(p, p);
+    let mut top = Mat::<f64>::zeros(p, w);
+    let mut bottom = Mat::<f64>::zeros(m - p, w);
+    let mut next = 0;
+    for (&(c0, c1), rows) in parts.iter().zip(&members) {
+        let width = c1 - c0;
+        if rows.len() < width {
+            return None;
+        }
+        let a = Mat::from_fn(rows.len(), width, |i, j| an[(rows[i], c0 + j)]);
+        let (basis, coeff) = householder_qr(a);
+        for k in 0..width {
+            let pivot = basis[(k, k)].abs();
+            if pivot.is_nan() || pivot <= 1e-10 * scale {
+                return None;
+            }
+            for i in 0..=k {
+                r_n[(c0 + i, c0 + k)] = basis[(i, k)];
+            }
+        }
+        let mut b = Mat::from_fn(rows.len(), w, |i, j| ao[(rows[i], j)]);
+        rotate(&basis, &coeff, &mut b);
+        top.subrows_mut(c0, width).copy_from(b.subrows(0, width));
+        let below = rows.len() - width;
+        bottom
+            .subrows_mut(next, below)
+            .copy_from(b.subrows(width, below));
+        next += below;
+    }
+    for &i in &free {
+        bottom.row_mut(next).copy_from(ao.row(i));
+        next += 1;
+    }
+    debug_assert_eq!(next, m - p);
+    Some((NewBlock { r_n, top, parts }, bottom))
 }
 
 /// `d_n = -R_n^-1 (B d_T + l_t)` from the top rows `[B | l_t]`.
@@ -1036,5 +1337,97 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// The largest |entry| of `a - b`, over the largest |entry| of `b`.
+    fn relative_gap(a: faer::MatRef<'_, f64>, b: faer::MatRef<'_, f64>) -> f64 {
+        let mut gap: f64 = 0.0;
+        let mut size: f64 = 0.0;
+        for j in 0..b.ncols() {
+            for i in 0..b.nrows() {
+                gap = gap.max((a[(i, j)] - b[(i, j)]).abs());
+                size = size.max(b[(i, j)].abs());
+            }
+        }
+        gap / size
+    }
+
+    /// A pseudo-random value in [-1, 1) from two indices (no generator
+    /// needed for a fixed test matrix).
+    fn value(i: usize, j: usize) -> f64 {
+        let h = (i as u64 * 2_654_435_761 + j as u64 * 40_503 + 12_345) % 1_000_003;
+        h as f64 / 500_001.5 - 1.0
+    }
+
+    /// The sparse products equal the dense ones they replace, to rounding
+    /// (each entry is a sum of at most nine terms of order one, so 1e-13 of
+    /// the largest entry is a hundred roundings).
+    #[test]
+    fn sparse_rows_products_equal_the_dense_ones() {
+        let (r, t, n) = (40, 30, 50);
+        let c = Mat::from_fn(r, t, |i, k| {
+            if (i * 7 + k * 3) % 11 == 0 || k == i % t {
+                value(i, k)
+            } else {
+                0.0
+            }
+        });
+        let sc = SparseRows::of(c.as_ref()).expect("sparse enough");
+        let m = Mat::from_fn(n, t, value);
+        let got = sc.times_transpose(n, |k| m.col_as_slice(k));
+        let want = &m * c.transpose();
+        assert!(relative_gap(got.as_ref(), want.as_ref()) < 1e-13);
+        // With a symmetric M = Q_TT (t x t) the innovation cofactor.
+        let q = Mat::from_fn(t, t, |a, b| value(a.min(b), a.max(b)));
+        let gt = sc.times_transpose(t, |k| q.col_as_slice(k));
+        let got = sc.innovation(&gt, |k| k);
+        let g = &c * &q;
+        let want = innovation_cofactor(g.as_ref(), c.as_ref());
+        for j in 0..r {
+            for i in j..r {
+                assert!((got[(i, j)] - want[(i, j)]).abs() < 1e-12, "({i}, {j})");
+            }
+        }
+        // A dense C is left to the dense products.
+        assert!(SparseRows::of(m.as_ref()).is_none());
+    }
+
+    /// The elimination in parts is an orthogonal transformation of the
+    /// block as the one QR of it is: `R' R = A_n' A_n`, `R' top = A_n' A_o`
+    /// and `top' top + bottom' bottom = A_o' A_o` (Q orthogonal), to
+    /// rounding of sums of a few terms of order one.
+    #[test]
+    fn an_elimination_in_parts_is_an_orthogonal_transformation() {
+        // Five parts of two columns, three rows each, and four rows that
+        // touch no new column.
+        let (parts, per, free, w) = (5, 3, 4, 6);
+        let m = parts * per + free;
+        let p = 2 * parts;
+        let an = Mat::from_fn(m, p, |i, j| {
+            if i < parts * per && i / per == j / 2 {
+                value(i, j) + if (i % per) == (j % 2) { 2.0 } else { 0.0 }
+            } else {
+                0.0
+            }
+        });
+        let ao = Mat::from_fn(m, w, |i, j| value(i + 100, j));
+        let (new, bottom) = eliminate_in_parts(&an, &ao, 1.0).expect("five parts");
+        assert_eq!(new.parts.len(), parts);
+        assert_eq!(bottom.nrows(), m - p);
+        let rtr = new.r_n.transpose() * &new.r_n;
+        assert!(relative_gap(rtr.as_ref(), (an.transpose() * &an).as_ref()) < 1e-13);
+        let rt_top = new.r_n.transpose() * &new.top;
+        assert!(relative_gap(rt_top.as_ref(), (an.transpose() * &ao).as_ref()) < 1e-13);
+        let gram = new.top.transpose() * &new.top + bottom.transpose() * &bottom;
+        assert!(relative_gap(gram.as_ref(), (ao.transpose() * &ao).as_ref()) < 1e-13);
+        // R is upper triangular.
+        for j in 0..p {
+            for i in j + 1..p {
+                assert_eq!(new.r_n[(i, j)], 0.0);
+            }
+        }
+        // One part (every row ties all new columns) is the one QR's.
+        let dense = Mat::from_fn(m, p, |i, j| value(i, j + 7));
+        assert!(eliminate_in_parts(&dense, &ao, 1.0).is_none());
     }
 }
