@@ -877,12 +877,22 @@ impl Blocks {
     /// N^-1_II + G_I Q_JJ G_I'`) and estimates. The group itself stays until
     /// [`Blocks::settle`] or [`Blocks::split`] replaces it. Returns the
     /// junction index of the first appended parameter.
+    ///
+    /// `shared` keeps the columns of `Q_JJ` that more than one of the
+    /// groups promoted together name, over the junctions `shared.rows`
+    /// there were before the first (promotion only appends): the stations
+    /// of one route all name its traverses' system parameters and origins,
+    /// and reading such a column (across the rows of `Q_JJ`, strided) once
+    /// for all of them instead of once per station took a third of a
+    /// reverse run's promotion at u = 21,620. The values and their order of
+    /// summation are the same.
     fn promote(
         &mut self,
         key: usize,
         positions: &[usize],
         params: &ParameterSet,
         x: &[f64],
+        shared: &mut SharedColumns,
     ) -> usize {
         let g = Arc::clone(self.groups.get(&key).expect("a promoted group"));
         let n = self.junctions.params.len();
@@ -890,10 +900,29 @@ impl Blocks {
             // One station: the scalar recurrence.
             let jn = &mut self.junctions;
             let mut p = vec![[0.0f64; 2]; n]; // Q_JJ G_i'
+            let head = shared.rows.min(n);
             for (ci, &k) in g.cols.iter().enumerate() {
                 let gk = [g.gain[2 * ci], g.gain[2 * ci + 1]];
-                for (r, pr) in p.iter_mut().enumerate() {
-                    let q = jn.cofactor(r, k);
+                let (first, rest) = p.split_at_mut(head);
+                match shared.columns.get_mut(&k) {
+                    Some(column) => {
+                        let column = column
+                            .get_or_insert_with(|| (0..head).map(|r| jn.cofactor(r, k)).collect());
+                        for (pr, &q) in first.iter_mut().zip(column.iter()) {
+                            pr[0] += q * gk[0];
+                            pr[1] += q * gk[1];
+                        }
+                    }
+                    None => {
+                        for (r, pr) in first.iter_mut().enumerate() {
+                            let q = jn.cofactor(r, k);
+                            pr[0] += q * gk[0];
+                            pr[1] += q * gk[1];
+                        }
+                    }
+                }
+                for (r, pr) in rest.iter_mut().enumerate() {
+                    let q = jn.cofactor(head + r, k);
                     pr[0] += q * gk[0];
                     pr[1] += q * gk[1];
                 }
@@ -1204,6 +1233,41 @@ impl Blocks {
                 };
             }
             self.groups.insert(key, Arc::new(c));
+        }
+    }
+}
+
+/// Columns of `Q_JJ` that several one-station groups promoted together
+/// name in their gains ([`Blocks::promote`]), each read once, when first
+/// needed, over the junctions there were before the first promotion.
+#[derive(Debug, Default)]
+struct SharedColumns {
+    /// Junctions before the first promotion: the rows a column holds.
+    rows: usize,
+    /// By junction index: the column once read.
+    columns: HashMap<usize, Option<Vec<f64>>, foldhash::fast::RandomState>,
+}
+
+impl SharedColumns {
+    /// The columns that more than one of the one-station groups `keys`
+    /// name.
+    fn of(blocks: &Blocks, keys: &[usize]) -> Self {
+        let mut count: HashMap<usize, usize, foldhash::fast::RandomState> = HashMap::default();
+        for &key in keys {
+            let g = blocks.group(key);
+            if g.k() == 2 {
+                for &k in &g.cols {
+                    *count.entry(k).or_default() += 1;
+                }
+            }
+        }
+        Self {
+            rows: blocks.junctions.params.len(),
+            columns: count
+                .into_iter()
+                .filter(|&(_, c)| c > 1)
+                .map(|(k, _)| (k, None))
+                .collect(),
         }
     }
 }
@@ -1742,10 +1806,11 @@ impl Blocks {
     ) -> Result<Joined> {
         let h0 = self.junctions.params.len();
         let mut promoted: Vec<(usize, Arc<Group>)> = Vec::with_capacity(whole.len());
+        let mut shared = SharedColumns::of(self, whole);
         for &key in whole {
             let g = Arc::clone(self.groups.get(&key).expect("a visited group"));
             let positions: Vec<usize> = (0..g.stations.len()).collect();
-            let base = self.promote(key, &positions, params, x);
+            let base = self.promote(key, &positions, params, x, &mut shared);
             promoted.push((base, g));
         }
         let r = self.junctions.add_traverse_dense(model, traverse);
@@ -2049,7 +2114,7 @@ impl BlockedSolution {
             // only, and the group is demoted again with them.
             let g = Arc::clone(b.groups.get(&group).expect("the station's group"));
             let positions: Vec<usize> = (0..g.stations.len()).collect();
-            let base = b.promote(group, &positions, params, x);
+            let base = b.promote(group, &positions, params, x, &mut SharedColumns::default());
             station_at = Some(base + local);
             promoted.push((base, g));
         }
