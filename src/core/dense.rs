@@ -27,6 +27,15 @@
 //! `Q_nn = R_n^-1 (I + B Q_oo B') R_n^-T`. No parameter ever gets an invented
 //! large prior, so the result equals the batch solution up to linearization.
 //!
+//! With the diagonal model the rows are sparse, and the arithmetic follows:
+//! each new station's rows touch it alone of the new parameters, so the QR
+//! is taken station by station (`eliminate_in_parts`, `R_n` block diagonal)
+//! and leaves top and bottom rows that touch only their traverse's system
+//! parameters and origin; the products with `C` and `B` skip the zeros
+//! (`SparseRows`, and `B`'s zero columns in `append_new`). Only the
+//! rank-k update `Q -= W'W` and `W = L^-1 C Q` stay dense, as they must.
+//! Correlated, the whitened rows are dense, and so is the arithmetic.
+//!
 //! The model is bilinear, so a traverse linearized once at its arrival carries
 //! a second-order error: its own system parameters start at zero and its new
 //! stations at their raw observations, tens of metres off. Before the update,
