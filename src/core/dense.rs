@@ -779,8 +779,7 @@ impl DenseSolution {
             });
         }
         let scale = (0..p).map(|k| an.col(k).norm_l2()).fold(0.0, f64::max);
-        if let Some(new) = eliminate_in_parts(&an, &ao, scale) {
-            let (new, bottom) = new;
+        if let Some((new, bottom)) = eliminate_in_parts(&an, &ao, scale) {
             return Ok(Block {
                 touched,
                 new: Some(new),
