@@ -903,28 +903,24 @@ impl Blocks {
             let head = shared.rows.min(n);
             for (ci, &k) in g.cols.iter().enumerate() {
                 let gk = [g.gain[2 * ci], g.gain[2 * ci + 1]];
-                let (first, rest) = p.split_at_mut(head);
-                match shared.columns.get_mut(&k) {
+                let add = |pr: &mut [f64; 2], q: f64| {
+                    pr[0] += q * gk[0];
+                    pr[1] += q * gk[1];
+                };
+                // The rows a shared column holds, then the rest as they are.
+                let read = match shared.columns.get_mut(&k) {
                     Some(column) => {
                         let column = column
                             .get_or_insert_with(|| (0..head).map(|r| jn.cofactor(r, k)).collect());
-                        for (pr, &q) in first.iter_mut().zip(column.iter()) {
-                            pr[0] += q * gk[0];
-                            pr[1] += q * gk[1];
+                        for (pr, &q) in p.iter_mut().zip(column.iter()) {
+                            add(pr, q);
                         }
+                        head
                     }
-                    None => {
-                        for (r, pr) in first.iter_mut().enumerate() {
-                            let q = jn.cofactor(r, k);
-                            pr[0] += q * gk[0];
-                            pr[1] += q * gk[1];
-                        }
-                    }
-                }
-                for (r, pr) in rest.iter_mut().enumerate() {
-                    let q = jn.cofactor(head + r, k);
-                    pr[0] += q * gk[0];
-                    pr[1] += q * gk[1];
+                    None => 0,
+                };
+                for (r, pr) in p.iter_mut().enumerate().skip(read) {
+                    add(pr, jn.cofactor(r, k));
                 }
             }
             let mut qii = [[g.cof[0], g.cof[2]], [g.cof[1], g.cof[3]]];

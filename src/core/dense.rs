@@ -790,7 +790,7 @@ impl DenseSolution {
         let r_n = Mat::from_fn(p, p, |i, j| if i <= j { basis[(i, j)] } else { 0.0 });
         for k in 0..p {
             let pivot = r_n[(k, k)].abs();
-            if pivot.is_nan() || pivot <= 1e-10 * scale {
+            if weak_pivot(pivot, scale) {
                 return Err(AdjustmentError::Undetermined {
                     traverse: context.into(),
                     parameter: self.params.key(u_old + k).name(),
@@ -1136,6 +1136,14 @@ struct NewBlock {
     parts: Vec<(usize, usize)>,
 }
 
+/// Whether a pivot of `R_n` (absolute) leaves its new parameter
+/// undetermined: not a number, or at most 1e-10 of the largest column norm
+/// `scale` of the new columns. The one QR and the elimination in parts
+/// test their pivots alike.
+fn weak_pivot(pivot: f64, scale: f64) -> bool {
+    pivot.is_nan() || pivot <= 1e-10 * scale
+}
+
 /// `R_n^-1 Y` in place, part by part (`R_n` is block diagonal over them).
 fn solve_r(r_n: &Mat<f64>, parts: &[(usize, usize)], mut y: faer::MatMut<'_, f64>) {
     let n = y.ncols();
@@ -1242,7 +1250,7 @@ fn eliminate_in_parts(an: &Mat<f64>, ao: &Mat<f64>, scale: f64) -> Option<(NewBl
         let (basis, coeff) = householder_qr(a);
         for k in 0..width {
             let pivot = basis[(k, k)].abs();
-            if pivot.is_nan() || pivot <= 1e-10 * scale {
+            if weak_pivot(pivot, scale) {
                 return None;
             }
             for i in 0..=k {
