@@ -71,9 +71,11 @@
 //! [`crate::core::dense`], and no module above it.
 
 mod codec;
+mod groups;
 mod normal;
 mod ties;
 
+use groups::{FlatGroups, Groups};
 use ties::Ties;
 
 pub(crate) use normal::BlockedNormal;
@@ -118,8 +120,9 @@ pub struct Blocks {
     global_of: Vec<usize>,
     /// Conditional of each group, by the global latitude index of its
     /// smallest station; shared, so that cloning a solution (the service
-    /// does, per write) copies no group's coupling and gain.
-    groups: HashMap<usize, Arc<Group>, foldhash::fast::RandomState>,
+    /// does, per write) copies no group's coupling and gain. With a flat
+    /// copy in key order for the passes over every group ([`groups`]).
+    groups: Groups,
 }
 
 /// A group of inner stations and its conditional given the junctions.
@@ -248,26 +251,16 @@ impl Group {
 /// `(Q g)_g = N_gg^-1 g_g - G_g (Q g)_J` (the recurrence of the module
 /// docs applied to a vector), O(u_J^2 + sum of k (k + cols)).
 ///
-/// Each group is a few small arrays of its own, scattered over the heap:
-/// at 100,000 parameters a pass over the 49,000 groups waited on memory
-/// for 20 to 30 ms where its 1.6 million products take 2. So the groups'
-/// gains and cofactors are copied once, in key order, into flat arrays
-/// that every product then reads in sequence. The sums are formed in the
+/// The groups are read from their flat copy in key order
+/// ([`groups::FlatGroups`]): each group's own arrays are scattered over the
+/// heap, and a pass over them waits on memory. The sums are formed in the
 /// order one loop over the groups in key order forms them, so the bits do
 /// not depend on the process's map order.
 pub(crate) struct GroupProducts<'a> {
     /// The junction solution and the junctions' global indices.
     blocks: &'a Blocks,
-    /// Each group's k and number of junction columns, in key order.
-    shape: Vec<(usize, usize)>,
-    /// The groups' global indices, group after group.
-    globals: Vec<usize>,
-    /// The groups' junction columns, group after group.
-    cols: Vec<usize>,
-    /// The groups' gains (k x cols, column-major), group after group.
-    gain: Vec<f64>,
-    /// The groups' `N_gg^-1` (k x k), group after group.
-    cof: Vec<f64>,
+    /// Every group, flat, in key order.
+    flat: Arc<FlatGroups>,
 }
 
 impl GroupProducts<'_> {
@@ -276,53 +269,40 @@ impl GroupProducts<'_> {
         let blocks = self.blocks;
         let mut h: Vec<f64> = blocks.global_of.iter().map(|&i| g[i]).collect();
         let mut gi: Vec<f64> = Vec::new();
-        let (mut at, mut col_at, mut gain_at) = (0, 0, 0);
-        for &(k, n) in &self.shape {
+        for group in self.flat.iter() {
+            let k = group.globals.len();
             gi.clear();
-            gi.extend(self.globals[at..at + k].iter().map(|&i| g[i]));
-            let gain = &self.gain[gain_at..gain_at + k * n];
-            for (col, &kc) in gain.chunks_exact(k).zip(&self.cols[col_at..col_at + n]) {
+            gi.extend(group.globals.iter().map(|&i| g[i]));
+            for (col, &kc) in group.gain.chunks_exact(k).zip(group.cols) {
                 let mut s = col[0] * gi[0];
                 for a in 1..k {
                     s += col[a] * gi[a];
                 }
                 h[kc] -= s;
             }
-            at += k;
-            col_at += n;
-            gain_at += k * n;
         }
         let qh = blocks.junctions.cofactor_product(&h);
         let mut y = vec![0.0; g.len()];
         for (&i, &v) in blocks.global_of.iter().zip(&qh) {
             y[i] = v;
         }
-        let (mut at, mut col_at, mut gain_at, mut cof_at) = (0, 0, 0, 0);
-        for &(k, n) in &self.shape {
-            let globals = &self.globals[at..at + k];
+        for group in self.flat.iter() {
+            let k = group.globals.len();
             gi.clear();
-            gi.extend(globals.iter().map(|&i| g[i]));
-            let (gain, cols) = (
-                &self.gain[gain_at..gain_at + k * n],
-                &self.cols[col_at..col_at + n],
-            );
-            let cof = &self.cof[cof_at..cof_at + k * k];
-            for (a, &i) in globals.iter().enumerate() {
-                let mut own = cof[a] * gi[0];
+            gi.extend(group.globals.iter().map(|&i| g[i]));
+            for (a, &i) in group.globals.iter().enumerate() {
+                let mut own = group.cof[a] * gi[0];
                 for (b, gb) in gi.iter().enumerate().skip(1) {
-                    own += cof[b * k + a] * gb;
+                    own += group.cof[b * k + a] * gb;
                 }
-                let carried: f64 = cols
+                let carried: f64 = group
+                    .cols
                     .iter()
                     .enumerate()
-                    .map(|(ci, &kc)| gain[ci * k + a] * qh[kc])
+                    .map(|(ci, &kc)| group.gain[ci * k + a] * qh[kc])
                     .sum();
                 y[i] = own - carried;
             }
-            at += k;
-            col_at += n;
-            gain_at += k * n;
-            cof_at += k * k;
         }
         y
     }
@@ -635,36 +615,21 @@ impl Blocks {
         out
     }
 
-    /// The groups in key order (a map's order differs per process; sums
-    /// over groups must come out the same bits on a replay). Sorted by the
-    /// map's keys, so that sorting reads no group.
-    fn sorted_groups(&self) -> Vec<&Arc<Group>> {
-        let mut groups: Vec<(usize, &Arc<Group>)> =
-            self.groups.iter().map(|(&key, g)| (key, g)).collect();
-        groups.sort_unstable_by_key(|&(key, _)| key);
-        groups.into_iter().map(|(_, g)| g).collect()
+    /// The full cofactor matrix as an operator for repeated products `Q g`
+    /// ([`GroupProducts`]), from the groups' flat copy as
+    /// [`Blocks::refresh_groups`] last made it (made for the products alone
+    /// when a group changed since).
+    pub(crate) fn products(&self) -> GroupProducts<'_> {
+        GroupProducts {
+            blocks: self,
+            flat: self.groups.flat_now(),
+        }
     }
 
-    /// The full cofactor matrix as an operator for repeated products `Q g`
-    /// ([`GroupProducts`]).
-    pub(crate) fn products(&self) -> GroupProducts<'_> {
-        let groups = self.sorted_groups();
-        let mut flat = GroupProducts {
-            blocks: self,
-            shape: Vec::with_capacity(groups.len()),
-            globals: Vec::new(),
-            cols: Vec::new(),
-            gain: Vec::new(),
-            cof: Vec::new(),
-        };
-        for c in groups {
-            flat.shape.push((c.k(), c.cols.len()));
-            flat.globals.extend((0..c.k()).map(|a| c.global(a)));
-            flat.cols.extend_from_slice(&c.cols);
-            flat.gain.extend_from_slice(&c.gain);
-            flat.cof.extend_from_slice(&c.cof);
-        }
-        flat
+    /// Brings the groups' flat copy up to date, so that the passes over
+    /// every group read it ([`groups`]).
+    pub(crate) fn refresh_groups(&mut self) {
+        self.groups.flat();
     }
 
     /// Sets the junction solution's estimate from the global corrections.
@@ -1062,7 +1027,7 @@ impl Blocks {
         params: &ParameterSet,
         undo: &mut Undo,
     ) -> Result<()> {
-        self.groups.remove(&key);
+        self.groups.remove(key);
         undo.removed.push((key, Arc::clone(g)));
         for (t, &p) in positions.iter().enumerate() {
             let lat = g.stations[p];
@@ -1118,7 +1083,7 @@ impl Blocks {
         self.junctions.truncate(undo.junctions);
         self.global_of.truncate(undo.global_of);
         for key in undo.added {
-            self.groups.remove(&key);
+            self.groups.remove(key);
         }
         for (key, g) in undo.removed {
             self.groups.insert(key, g);
@@ -1144,7 +1109,8 @@ impl Blocks {
         regrouping.add_promoted(&mut acc, d.promoted);
         regrouping.add_rows(&mut acc, d.rows)?;
         let conditionals = regrouping.conditionals(params, acc)?;
-        self.move_estimates(x, &regrouping.demoted, d);
+        let flat = self.groups.flat();
+        self.move_estimates(x, &flat, &regrouping.demoted, d);
         self.replace(params, x, d, &regrouping.kept_at, conditionals);
         Ok(())
     }
@@ -1155,6 +1121,7 @@ impl Blocks {
     fn move_estimates(
         &self,
         x: &mut [f64],
+        flat: &FlatGroups,
         demoted: &HashMap<usize, (usize, usize)>,
         d: &Demotion<'_>,
     ) {
@@ -1164,28 +1131,23 @@ impl Blocks {
         }
         let change: Vec<f64> = (0..d.h0).map(|k| jn.x[k] - d.before[k]).collect();
         let replaced: HashSet<usize> = d.promoted.iter().map(|(_, g)| g.key()).collect();
-        // Every group of the network, each in its own small arrays: the pass
-        // waits on memory more than it computes (tens of milliseconds at
-        // 100,000 parameters), so both threads take a share. Each entry's
-        // sum is formed as one loop forms it, whatever the thread count.
-        let groups: Vec<&Group> = self
-            .groups
-            .iter()
-            .filter(|(key, _)| !replaced.contains(key))
-            .map(|(_, g)| &**g)
-            .collect();
-        let moves: Vec<(usize, f64)> = groups
-            .par_iter()
-            .with_min_len(256)
+        // Every group of the network, from the flat copy (`groups`): both
+        // threads take a share. Each entry's sum is formed as one loop
+        // forms it, whatever the thread count.
+        let moves: Vec<(usize, f64)> = (0..flat.len())
+            .into_par_iter()
+            .with_min_len(1024)
+            .map(|i| flat.group(i))
+            .filter(|g| !replaced.contains(&g.key))
             .flat_map_iter(|g| {
-                let k = g.k();
+                let k = g.globals.len();
                 let change = &change;
-                (0..k).map(move |a| {
+                g.globals.iter().enumerate().map(move |(a, &i)| {
                     let mut s = 0.0;
                     for (c, &kc) in g.cols.iter().enumerate() {
                         s += g.gain[c * k + a] * change[kc];
                     }
-                    (g.global(a), s)
+                    (i, s)
                 })
             })
             .collect();
@@ -1218,7 +1180,7 @@ impl Blocks {
             x[g] = self.junctions.x[p];
         }
         for (_, g) in d.promoted {
-            self.groups.remove(&g.key());
+            self.groups.remove(g.key());
         }
         for c in conditionals {
             let key = c.key();

@@ -54,15 +54,14 @@
 //! [`crate::core::observation::TraverseEquations`]) is looked up once per
 //! relinearization, and a step evaluates the equations without building
 //! rows, in the same arithmetic as the rows (the same bits); the blocked
-//! `Q` is copied once into flat arrays for the steps' products. At 100,000
-//! parameters a step took about 110 ms (the rows 40, their sum 5, the
-//! product 47, the step's size 15 to 23) and now takes about 35 (the
-//! equations 6, the sum 5, the product 11 to 15, the step's size 8 to
-//! 14), plus 13 to 23 ms per relinearization to copy the groups and 14 to
-//! 20 to look the equations up (measured before each traverse kept its
-//! points' sigmas and sines, and before the solution kept each traverse's
-//! parameter indices with its linearization point,
-//! [`crate::core::linearization`], which leaves no lookup by name).
+//! `Q`'s groups are read from a flat copy in key order, which the solution
+//! keeps and makes again from the groups a write changed
+//! ([`Solution::prepare_products`]). At 100,000 parameters a step took
+//! about 110 ms (the rows 40, their sum 5, the product 47, the step's size
+//! 15 to 23) and now takes 20 to 30 (the equations and their sum 7 to 14,
+//! the product 9 to 12, the step's size 3 to 8). Copying every group for
+//! each relinearization took 15 to 26 ms more, until the flat copy was
+//! kept (session 13).
 
 use crate::core::correlation::{correlated_weights, uncorrelated_weight, uncorrelated_weights};
 use crate::core::error::Result;
@@ -235,6 +234,7 @@ impl Solution {
         let mut x = self.x().to_vec();
         let mut report = Relinearization::default();
         let mut vtpv = self.vtpv();
+        self.prepare_products();
         let products = self.cofactor_products();
         // What does not depend on the estimate (indices, sigmas, sines),
         // looked up once for all steps.

@@ -297,9 +297,9 @@ impl Solution {
 
     /// The product `Q g` of the full cofactor matrix with a vector, in
     /// O(u^2) dense (from the lower triangle) and O(u_J^2 + u) blocked.
-    /// The blocked form copies its groups for each call; several products
-    /// share one copy through `cofactor_products`, as a relinearization's
-    /// steps do.
+    /// The blocked form reads its groups from their flat copy, made for
+    /// the call when a group changed since [`Solution::prepare_products`]
+    /// last made it.
     ///
     /// ```
     /// use isnet::core::{model::ModelConfig, survey::{Traverse, TraverseInput}};
@@ -323,11 +323,20 @@ impl Solution {
         self.cofactor_products().apply(g)
     }
 
+    /// Brings the blocked form's flat copy of its groups, which the
+    /// products `Q g` read in sequence, up to date (from the last copy and
+    /// the groups changed since) and keeps it.
+    pub(crate) fn prepare_products(&mut self) {
+        if let Form::Blocked(b) = &mut self.form {
+            b.blocks.refresh_groups();
+        }
+    }
+
     /// The full cofactor matrix as an operator for several products `Q g`
-    /// ([`Solution::cofactor_product`]): the blocked form copies its groups
-    /// once into arrays that each product reads in sequence
-    /// ([`crate::core::blocked`]), which is what a relinearization's steps
-    /// take.
+    /// ([`Solution::cofactor_product`]): the blocked form reads its
+    /// groups in sequence from their flat copy ([`crate::core::blocked`]),
+    /// which is what a relinearization's steps take; call
+    /// [`Solution::prepare_products`] first to have it kept.
     pub(crate) fn cofactor_products(&self) -> CofactorProducts<'_> {
         match &self.form {
             Form::Dense(d) => CofactorProducts::Dense(d),

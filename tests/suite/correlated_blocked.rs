@@ -588,8 +588,15 @@ fn ingest_timed(ds: &Dataset, engine: Engine) -> (Network, Vec<f64>, Vec<f64>, V
         steps[r.steps] += 1;
         if k + 10 >= n {
             println!(
-                "  {}: {} steps, first {:.2e} m, last {:.2e} m; local iterations {} (converged: {})",
-                t.id, r.steps, r.first_step_m, r.last_step_m, local.iterations, local.converged
+                "  {}: {:.1} ms ({:.1} the update alone); {} steps, first {:.2e} m, last {:.2e} m; local iterations {} (converged: {})",
+                t.id,
+                write[k],
+                alone.last().copied().unwrap_or(f64::NAN),
+                r.steps,
+                r.first_step_m,
+                r.last_step_m,
+                local.iterations,
+                local.converged
             );
         }
         // What the server does after each write: the largest station sigma

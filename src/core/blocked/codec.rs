@@ -94,7 +94,7 @@ impl Encode for Blocks {
         w.u8(0);
         w.put(place);
         w.put(global_of);
-        encode_map(w, groups);
+        encode_map(w, &**groups);
     }
 }
 
@@ -108,7 +108,7 @@ impl Decode for Blocks {
             junctions,
             place: r.get()?,
             global_of: r.get()?,
-            groups: decode_map(r)?,
+            groups: decode_map::<_, _, foldhash::fast::RandomState>(r)?.into(),
         };
         // Every index the read paths follow stays inside what was decoded,
         // so that a consistent-looking but wrong snapshot cannot panic later:
