@@ -1771,7 +1771,20 @@ impl Blocks {
             let base = self.promote(key, &positions, params, x, &mut shared);
             promoted.push((base, g));
         }
-        let r = self.junctions.add_traverse_dense(model, traverse);
+        // Every promoted station but the traverse's origin is demoted again
+        // right after the update (`Blocks::settle`), which reads only their
+        // estimates: the update may leave their cofactors stale when they
+        // are one run, after the origin if the origin was promoted first.
+        let h1 = self.junctions.params.len();
+        let origin = self.junctions.params.station(&traverse.points[0].station);
+        let dropped = match origin {
+            Some(j) if j == h0 && h1 > h0 => h0 + 2..h1,
+            Some(j) if j >= h0 => 0..0,
+            _ => h0..h1,
+        };
+        let r = self
+            .junctions
+            .add_traverse_dropping(model, traverse, dropped);
         match r {
             Ok((update, rows)) => Ok(Joined {
                 update,
@@ -2114,30 +2127,7 @@ impl BlockedSolution {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::core::survey::TraverseInput;
-
-    /// A traverse `id` through `stations` (name, latitude, longitude), a
-    /// point every 5 minutes from `hour`, each observation up to 1e-6
-    /// degrees (11 cm) off, deterministically, so that the rows have
-    /// residuals.
-    fn traverse(id: &str, hour: u32, stations: &[(String, f64, f64)]) -> Traverse {
-        let points: Vec<String> = stations
-            .iter()
-            .enumerate()
-            .map(|(k, (name, lat, lon))| {
-                let e = 1e-6 * (1.7 * k as f64).sin();
-                format!(
-                    r#"{{"station": "{name}", "time": "1980-06-10T{hour:02}:{:02}:00Z", "lat": {}, "lon": {}}}"#,
-                    5 * k,
-                    lat + e,
-                    lon - e
-                )
-            })
-            .collect();
-        let json = format!(r#"{{"id": "{id}", "points": [{}]}}"#, points.join(", "));
-        let input: TraverseInput = serde_json::from_str(&json).expect("a traverse body");
-        Traverse::from_input(&input, |_| false).expect("a valid traverse")
-    }
+    use crate::core::survey::test_traverses::traverse;
 
     /// The blocked solution of two crossing routes under the correlated
     /// model (tau 30 minutes): a route north through N0..N7, then one east

@@ -545,26 +545,31 @@ impl DenseSolution {
         model: &ModelConfig,
         traverse: &Traverse,
     ) -> Result<(TraverseUpdate, Vec<ObservationRow>)> {
+        self.add_traverse_dropping(model, traverse, 0..0)
+    }
+
+    /// [`DenseSolution::add_traverse_dense`] for a caller that drops the
+    /// parameters `dropped` (old ones) right after it, reading only their
+    /// estimates: when the traverse brings no new station, `Q`'s rows and
+    /// columns there are left as they were, stale, and the rank-r update
+    /// is formed on the rest alone. The blocked engine promotes a reverse
+    /// run's stations into its junction set and demotes them again at once:
+    /// at u = 100,364 they are 668 of the
+    /// 3,436 parameters, and skipping them leaves 65 % of the update's
+    /// largest product. (A traverse with new stations needs the updated
+    /// rows of the stations it visits for the new ones' cofactors, so
+    /// there the whole update is formed.)
+    pub(crate) fn add_traverse_dropping(
+        &mut self,
+        model: &ModelConfig,
+        traverse: &Traverse,
+        dropped: std::ops::Range<usize>,
+    ) -> Result<(TraverseUpdate, Vec<ObservationRow>)> {
         if self.params.traverse(&traverse.id).is_some() {
             return Err(AdjustmentError::DuplicateTraverse(traverse.id.clone()));
         }
         let u_old = self.params.len();
-        // Step 1: the system parameters join the old parameters with their prior.
-        let sys = self.params.push_traverse(&traverse.id);
-        self.grow(u_old + 5);
-        for p in SystemParameter::ALL {
-            let i = sys + p.offset();
-            self.q[(i, i)] = system_prior_sigma(model, p).powi(2);
-        }
-        let first_new = self.params.len();
-        // New stations get provisional values from their first observation.
-        let mut new_stations = Vec::new();
-        for p in &traverse.points {
-            if self.params.station(&p.station).is_none() {
-                self.params.push_station(&p.station, p.lat, p.lon);
-                new_stations.push(p.station.clone());
-            }
-        }
+        let (first_new, new_stations) = self.push_parameters(model, traverse);
         // Step 2: linearize at the current estimate (new stations at X0), then
         // move the linearization point of the rows to the traverse's own local
         // solution (Gauss-Newton on this traverse with the old parameters'
@@ -638,7 +643,10 @@ impl DenseSolution {
                 "the traverse's local re-linearization stopped at its iteration limit"
             );
         }
-        match self.absorb(&rows, first_new, &traverse.id) {
+        let absorbed = self
+            .eliminate(&rows, first_new, &traverse.id)
+            .and_then(|block| self.commit(block, &traverse.id, dropped));
+        match absorbed {
             Ok(innovation) => {
                 self.n1 += rows.len();
                 self.n2 += 5;
@@ -694,7 +702,7 @@ impl DenseSolution {
         context: &str,
     ) -> Result<Absorbed> {
         let block = self.eliminate(rows, first_new, context)?;
-        self.commit(block, context)
+        self.commit(block, context, 0..0)
     }
 
     /// Rows of `traverse` linearized at the current estimate moved by `offset`
@@ -864,16 +872,24 @@ impl DenseSolution {
         Ok((d_t.col(0).iter().copied().collect(), d_n))
     }
 
-    /// Steps 4 to 6 of DESIGN.md section 5 on an eliminated block.
-    fn commit(&mut self, block: Block, context: &str) -> Result<Absorbed> {
+    /// Steps 4 to 6 of DESIGN.md section 5 on an eliminated block; `Q`
+    /// stays stale at the old parameters `dropped` when the block has no
+    /// new parameters ([`DenseSolution::add_traverse_dropping`]).
+    fn commit(
+        &mut self,
+        block: Block,
+        context: &str,
+        dropped: std::ops::Range<usize>,
+    ) -> Result<Absorbed> {
         let Block {
             touched,
             new,
             bottom,
         } = block;
         let r = bottom.nrows();
+        let dropped = if new.is_some() { 0..0 } else { dropped };
         // Step 4: gain-form update of the old parameters with the bottom block.
-        let (increment, d_o) = self.update_old(&touched, &bottom, context)?;
+        let (increment, d_o) = self.update_old(&touched, &bottom, context, dropped)?;
         // Step 5: append the new parameters from the top block.
         if let Some(new) = new {
             self.append_new(&touched, &d_o, &new);
@@ -886,13 +902,15 @@ impl DenseSolution {
     }
 
     /// Step 4 of DESIGN.md section 5: the gain-form update of x and Q with
-    /// the bottom block `[C | l_b]` on the `touched` old parameters. Returns
-    /// the v'Pv increment and the corrections of the old parameters.
+    /// the bottom block `[C | l_b]` on the `touched` old parameters, `Q`
+    /// left stale at the rows and columns `dropped`. Returns the v'Pv
+    /// increment and the corrections of the old parameters (all of them).
     fn update_old(
         &mut self,
         touched: &[usize],
         bottom: &Mat<f64>,
         context: &str,
+        dropped: std::ops::Range<usize>,
     ) -> Result<(f64, Vec<f64>)> {
         let u_old = self.x.len();
         let t = touched.len();
@@ -956,16 +974,11 @@ impl DenseSolution {
                     -1.0,
                     Par::Seq,
                 );
-                tri_matmul(
-                    self.q.as_mut(),
-                    BlockStructure::TriangularLower,
-                    Accum::Add,
+                let kept = u_old - dropped.len();
+                self.downdate(
                     gt.as_ref(),
-                    BlockStructure::Rectangular,
-                    gt.transpose(),
-                    BlockStructure::Rectangular,
-                    -1.0,
-                    par_for(flops * u_old as f64 / t as f64 / 2.0),
+                    dropped,
+                    par_for(flops * kept as f64 / t as f64 / 2.0),
                 );
                 for ((xi, di), &dk) in self.x.iter_mut().zip(d_o.iter_mut()).zip(d.col(0).iter()) {
                     *xi += dk;
@@ -975,6 +988,78 @@ impl DenseSolution {
         }
 
         Ok((increment, d_o))
+    }
+
+    /// Step 1 of DESIGN.md section 5: the traverse's system parameters join
+    /// the old parameters with their prior, and its new stations are named
+    /// with provisional values from their first observation. Returns the
+    /// index of the first new parameter and the new stations.
+    fn push_parameters(
+        &mut self,
+        model: &ModelConfig,
+        traverse: &Traverse,
+    ) -> (usize, Vec<String>) {
+        let u_old = self.params.len();
+        let sys = self.params.push_traverse(&traverse.id);
+        self.grow(u_old + 5);
+        for p in SystemParameter::ALL {
+            let i = sys + p.offset();
+            self.q[(i, i)] = system_prior_sigma(model, p).powi(2);
+        }
+        let first_new = self.params.len();
+        let mut new_stations = Vec::new();
+        for p in &traverse.points {
+            if self.params.station(&p.station).is_none() {
+                self.params.push_station(&p.station, p.lat, p.lon);
+                new_stations.push(p.station.clone());
+            }
+        }
+        (first_new, new_stations)
+    }
+
+    /// `Q -= W' W` (`w_t` is `W'`, u x r) on the lower triangle, except at
+    /// the rows and columns `dropped`: the block before them, the block
+    /// after them, and the rectangle between.
+    fn downdate(&mut self, w_t: faer::MatRef<'_, f64>, dropped: std::ops::Range<usize>, par: Par) {
+        let u = self.q.nrows();
+        let (a, b) = if dropped.is_empty() {
+            (u, u)
+        } else {
+            (dropped.start, dropped.end)
+        };
+        let (head, tail) = (w_t.subrows(0, a), w_t.subrows(b, u - b));
+        tri_matmul(
+            self.q.as_mut().submatrix_mut(0, 0, a, a),
+            BlockStructure::TriangularLower,
+            Accum::Add,
+            head,
+            BlockStructure::Rectangular,
+            head.transpose(),
+            BlockStructure::Rectangular,
+            -1.0,
+            par,
+        );
+        if b < u {
+            matmul(
+                self.q.as_mut().submatrix_mut(b, 0, u - b, a),
+                Accum::Add,
+                tail,
+                head.transpose(),
+                -1.0,
+                par,
+            );
+            tri_matmul(
+                self.q.as_mut().submatrix_mut(b, b, u - b, u - b),
+                BlockStructure::TriangularLower,
+                Accum::Add,
+                tail,
+                BlockStructure::Rectangular,
+                tail.transpose(),
+                BlockStructure::Rectangular,
+                -1.0,
+                Par::Seq,
+            );
+        }
     }
 
     /// Step 5 of DESIGN.md section 5: appends the new parameters from the
@@ -1445,5 +1530,74 @@ mod tests {
         // One part (every row ties all new columns) is the one QR's.
         let dense = Mat::from_fn(m, p, |i, j| value(i, j + 7));
         assert!(eliminate_in_parts(&dense, &ao, 1.0).is_none());
+    }
+
+    /// A reverse run whose visited stations the caller drops leaves their
+    /// rows and columns of `Q` as they were, and everything else as the
+    /// whole update makes it: the same estimate (the corrections are formed
+    /// from every row either way), the same cofactors to rounding.
+    #[test]
+    fn an_update_that_drops_stations_leaves_the_rest_as_the_whole_one() {
+        use crate::core::survey::test_traverses::traverse;
+        let model = ModelConfig::default();
+        let north: Vec<(String, f64, f64)> = (0..8)
+            .map(|k| (format!("N{k}"), 49.0 + 0.05 * f64::from(k), -98.0))
+            .collect();
+        let east: Vec<(String, f64, f64)> = (0..7)
+            .map(|k| match k {
+                3 => ("N3".to_string(), 49.15, -98.0),
+                _ => (format!("E{k}"), 49.15, -98.15 + 0.05 * f64::from(k)),
+            })
+            .collect();
+        let mut before = DenseSolution::default();
+        for t in [traverse("R1", 14, &north), traverse("R2", 16, &east)] {
+            before
+                .add_traverse_dense(&model, &t)
+                .expect("an accepted traverse");
+        }
+        let reverse: Vec<(String, f64, f64)> = north.iter().rev().cloned().collect();
+        let reverse = traverse("R1-R", 18, &reverse);
+        // N0 to N6 follow R1's system parameters; the reverse run starts at
+        // N7, which stays.
+        let n0 = before.params.station("N0").expect("N0");
+        let n7 = before.params.station("N7").expect("N7");
+        assert_eq!(n7, n0 + 14);
+        let dropped = n0..n7;
+        let mut whole = before.clone();
+        whole
+            .add_traverse_dense(&model, &reverse)
+            .expect("the whole update");
+        let mut part = before.clone();
+        part.add_traverse_dropping(&model, &reverse, dropped.clone())
+            .expect("the update without N0 to N6");
+        let u = whole.x.len();
+        assert_eq!(part.x.len(), u);
+        for i in 0..u {
+            assert_eq!(part.x[i].to_bits(), whole.x[i].to_bits(), "x[{i}]");
+        }
+        let u_before = before.x.len();
+        let (mut gap, mut moved): (f64, f64) = (0.0, 0.0);
+        for j in 0..u {
+            for i in j..u {
+                let scale = (whole.q[(i, i)] * whole.q[(j, j)]).sqrt();
+                if dropped.contains(&i) || dropped.contains(&j) {
+                    // Stale: as before the update (the new system
+                    // parameters' prior has no cross terms).
+                    let was = if i < u_before { before.q[(i, j)] } else { 0.0 };
+                    assert_eq!(part.q[(i, j)].to_bits(), was.to_bits(), "({i}, {j})");
+                    if i < u_before {
+                        moved = moved.max((whole.q[(i, j)] - before.q[(i, j)]).abs() / scale);
+                    }
+                } else {
+                    gap = gap.max((part.q[(i, j)] - whole.q[(i, j)]).abs() / scale);
+                }
+            }
+        }
+        // The same sums, blocked differently: rounding, far below 1e-12 of
+        // the entries' scale.
+        assert!(gap < 1e-12, "{gap}");
+        // The second run of the route halves its stations' variances and
+        // more: the stale entries are not what the update makes of them.
+        assert!(moved > 0.1, "{moved}");
     }
 }

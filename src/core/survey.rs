@@ -425,3 +425,32 @@ impl Traverse {
         }
     }
 }
+
+/// Traverses for the engines' unit tests.
+#[cfg(test)]
+pub(crate) mod test_traverses {
+    use super::{Traverse, TraverseInput};
+
+    /// A traverse `id` through `stations` (name, latitude, longitude), a
+    /// point every 5 minutes from `hour`, each observation up to 1e-6
+    /// degrees (11 cm) off, deterministically, so that the rows have
+    /// residuals.
+    pub(crate) fn traverse(id: &str, hour: u32, stations: &[(String, f64, f64)]) -> Traverse {
+        let points: Vec<String> = stations
+            .iter()
+            .enumerate()
+            .map(|(k, (name, lat, lon))| {
+                let e = 1e-6 * (1.7 * k as f64).sin();
+                format!(
+                    r#"{{"station": "{name}", "time": "1980-06-10T{hour:02}:{:02}:00Z", "lat": {}, "lon": {}}}"#,
+                    5 * k,
+                    lat + e,
+                    lon - e
+                )
+            })
+            .collect();
+        let json = format!(r#"{{"id": "{id}", "points": [{}]}}"#, points.join(", "));
+        let input: TraverseInput = serde_json::from_str(&json).expect("a traverse body");
+        Traverse::from_input(&input, |_| false).expect("a valid traverse")
+    }
+}
