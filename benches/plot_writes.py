@@ -89,14 +89,17 @@ def svg(ws, title):
                 f'<circle cx="{x + bar / 2:.2f}" cy="{y(base) - 5:.2f}" r="2" fill="#cc3311"/>'
             )
     last10 = sorted(w["total"] for w in ws[-10:])
-    median = (last10[4] + last10[5]) / 2
+    # The bench's last-10 median of ten is the upper of the two middle
+    # values (benches/ingest.rs, `percentile(.., 0.5)` rounds 4.5 up), here
+    # of the server's own times, which leave out the client's share.
+    median = last10[len(last10) // 2]
     parts.append(
         f'<line x1="{left}" y1="{y(500):.1f}" x2="{left + plot_w}" y2="{y(500):.1f}" '
         'stroke="#228833" stroke-dasharray="6,3"/>'
     )
     parts.append(
         f'<text x="{left + plot_w - 4}" y="{y(500) - 5:.1f}" text-anchor="end" '
-        f'fill="#228833">goal 500 ms; last-10 median here {median:.0f} ms</text>'
+        f'fill="#228833">goal 500 ms; last-10 median (upper, server side) {median:.0f} ms</text>'
     )
     # Where the traverse ids change family (N-S to E-W), and the legend.
     for i in range(1, len(ws)):

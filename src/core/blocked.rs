@@ -49,7 +49,12 @@
 //! (`Blocks::absorb_local`): a rank-|c| update of `Q_JJ` at its size,
 //! where the promoted update has the rank of the traverse's redundant rows
 //! on `Q_JJ` grown by the groups (a reverse run of a route: 107 against
-//! about 230 at u_J = 5,260).
+//! about 230 at u_J = 5,260). On the promoted path every promoted station
+//! but the traverse's origin is demoted right after the update, which
+//! reads only their estimates: when the traverse brings no new station (a
+//! reverse run), the update leaves their rows and columns of `Q_JJ` stale
+//! and forms its rank-r product on the rest alone
+//! (`DenseSolution::add_traverse_dropping`).
 //!
 //! With correlated rows a traverse that visits only a few stations of an
 //! old group (a crossing route visits one station of each route it
@@ -65,8 +70,9 @@
 //! [`BlockedSolution`] is this form of a [`crate::core::solution::Solution`]: the
 //! global estimate and counts beside [`Blocks`], whose junction solution is
 //! a [`DenseSolution`] ([`crate::core::dense`], which knows nothing of blocks).
-//! The blocked normal equations of the batch adjustment are in the child
-//! module `normal`; the Gauss-Newton driver that iterates them is
+//! The groups are kept by key with a flat copy in key order for the passes
+//! over all of them (child module `groups`). The blocked normal equations
+//! of the batch adjustment are in the child module `normal`; the Gauss-Newton driver that iterates them is
 //! [`crate::core::batch`]'s. This module imports [`crate::core::factors`] and
 //! [`crate::core::dense`], and no module above it.
 
