@@ -2133,7 +2133,7 @@ impl BlockedSolution {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::core::survey::test_traverses::traverse;
+    use crate::core::survey::test_traverses::{crossing_route_stations, traverse};
 
     /// The blocked solution of two crossing routes under the correlated
     /// model (tau 30 minutes): a route north through N0..N7, then one east
@@ -2142,15 +2142,7 @@ mod tests {
     fn crossing_routes() -> BlockedSolution {
         let mut model = ModelConfig::default();
         model.correlation.tau_minutes = Some(30.0);
-        let north: Vec<(String, f64, f64)> = (0..8)
-            .map(|k| (format!("N{k}"), 49.0 + 0.05 * f64::from(k), -98.0))
-            .collect();
-        let east: Vec<(String, f64, f64)> = (0..7)
-            .map(|k| match k {
-                3 => ("N3".to_string(), 49.15, -98.0),
-                _ => (format!("E{k}"), 49.15, -98.15 + 0.05 * f64::from(k)),
-            })
-            .collect();
+        let [north, east] = crossing_route_stations();
         let mut s = BlockedSolution::default();
         for t in [traverse("R1", 14, &north), traverse("R2", 16, &east)] {
             s.add_traverse(&model, &t).expect("an accepted traverse");

@@ -1538,17 +1538,9 @@ mod tests {
     /// from every row either way), the same cofactors to rounding.
     #[test]
     fn an_update_that_drops_stations_leaves_the_rest_as_the_whole_one() {
-        use crate::core::survey::test_traverses::traverse;
+        use crate::core::survey::test_traverses::{crossing_route_stations, traverse};
         let model = ModelConfig::default();
-        let north: Vec<(String, f64, f64)> = (0..8)
-            .map(|k| (format!("N{k}"), 49.0 + 0.05 * f64::from(k), -98.0))
-            .collect();
-        let east: Vec<(String, f64, f64)> = (0..7)
-            .map(|k| match k {
-                3 => ("N3".to_string(), 49.15, -98.0),
-                _ => (format!("E{k}"), 49.15, -98.15 + 0.05 * f64::from(k)),
-            })
-            .collect();
+        let [north, east] = crossing_route_stations();
         let mut before = DenseSolution::default();
         for t in [traverse("R1", 14, &north), traverse("R2", 16, &east)] {
             before

@@ -453,4 +453,20 @@ pub(crate) mod test_traverses {
         let input: TraverseInput = serde_json::from_str(&json).expect("a traverse body");
         Traverse::from_input(&input, |_| false).expect("a valid traverse")
     }
+
+    /// The stations (name, latitude, longitude) of two crossing routes: one
+    /// north through N0..N7, and one east through E0..E6 that crosses it at
+    /// N3.
+    pub(crate) fn crossing_route_stations() -> [Vec<(String, f64, f64)>; 2] {
+        let north = (0..8)
+            .map(|k| (format!("N{k}"), 49.0 + 0.05 * f64::from(k), -98.0))
+            .collect();
+        let east = (0..7)
+            .map(|k| match k {
+                3 => ("N3".to_string(), 49.15, -98.0),
+                _ => (format!("E{k}"), 49.15, -98.15 + 0.05 * f64::from(k)),
+            })
+            .collect();
+        [north, east]
+    }
 }
