@@ -72,8 +72,8 @@
 //! a [`DenseSolution`] ([`crate::core::dense`], which knows nothing of blocks).
 //! The groups are kept by key with a flat copy in key order for the passes
 //! over all of them (child module `groups`). The blocked normal equations
-//! of the batch adjustment are in the child module `normal`; the Gauss-Newton driver that iterates them is
-//! [`crate::core::batch`]'s. This module imports [`crate::core::factors`] and
+//! of the batch adjustment are in the child module `normal`; the
+//! Gauss-Newton driver that iterates them is [`crate::core::batch`]'s. This module imports [`crate::core::factors`] and
 //! [`crate::core::dense`], and no module above it.
 
 mod codec;
@@ -1780,7 +1780,9 @@ impl Blocks {
         // Every promoted station but the traverse's origin is demoted again
         // right after the update (`Blocks::settle`), which reads only their
         // estimates: the update may leave their cofactors stale when they
-        // are one run, after the origin if the origin was promoted first.
+        // are contiguous, which they are after the origin when the origin
+        // was promoted first (its group is the first visited) or was a
+        // junction already.
         let h1 = self.junctions.params.len();
         let origin = self.junctions.params.station(&traverse.points[0].station);
         let dropped = match origin {

@@ -554,11 +554,10 @@ impl DenseSolution {
     /// columns there are left as they were, stale, and the rank-r update
     /// is formed on the rest alone. The blocked engine promotes a reverse
     /// run's stations into its junction set and demotes them again at once:
-    /// at u = 100,364 they are 668 of the
-    /// 3,436 parameters, and skipping them leaves 65 % of the update's
-    /// largest product. (A traverse with new stations needs the updated
-    /// rows of the stations it visits for the new ones' cofactors, so
-    /// there the whole update is formed.)
+    /// at u = 100,364 they are 668 of the 3,436 parameters, and skipping
+    /// them leaves 65 % of the update's largest product. (A traverse with
+    /// new stations needs the updated rows of the stations it visits for
+    /// the new ones' cofactors, so there the whole update is formed.)
     pub(crate) fn add_traverse_dropping(
         &mut self,
         model: &ModelConfig,
