@@ -81,12 +81,15 @@ impl Groups {
     /// The flat copy of every group as they are now, made again from the
     /// last one and the changed groups where any changed, and kept.
     pub(super) fn flat(&mut self) -> Arc<FlatGroups> {
-        if self.flat.is_none() || !self.changed.is_empty() {
-            let fresh = Arc::new(self.current());
-            self.flat = Some(fresh);
-            self.changed.clear();
+        match &self.flat {
+            Some(f) if self.changed.is_empty() => Arc::clone(f),
+            _ => {
+                let fresh = Arc::new(self.current());
+                self.flat = Some(Arc::clone(&fresh));
+                self.changed.clear();
+                fresh
+            }
         }
-        Arc::clone(self.flat.as_ref().expect("made above"))
     }
 
     /// The flat copy of every group as they are now, without keeping it:
