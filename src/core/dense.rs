@@ -1080,23 +1080,20 @@ impl DenseSolution {
             .collect();
         let b = Mat::from_fn(p, nonzero.len(), |a, c| top[(a, nonzero[c])]);
         let rows: Vec<usize> = nonzero.iter().map(|&k| touched[k]).collect();
-        let q_t = self.gather_rows(&rows); // updated Q_oo rows, |B's columns| x u_old
+        let q_t = self.gather_columns(&rows); // updated Q_oo columns, u_old x |B's columns|
         // Q_no = -R^-1 B Q_oo(T, :)
         let mut q_no = Mat::<f64>::zeros(p, u_old);
         matmul(
             q_no.as_mut(),
             Accum::Replace,
             b.as_ref(),
-            q_t.as_ref(),
+            q_t.transpose(),
             -1.0,
             par_for((2 * p * rows.len() * u_old) as f64),
         );
         solve_r(r_n, parts, q_no.as_mut());
         // Q_nn = R^-1 (I + B Q_TT B') R^-T
-        let mut q_tt = Mat::<f64>::zeros(rows.len(), rows.len());
-        for (k, &i) in rows.iter().enumerate() {
-            q_tt.col_mut(k).copy_from(q_t.col(i));
-        }
+        let q_tt = Mat::from_fn(rows.len(), rows.len(), |a, k| q_t[(rows[a], k)]);
         let bq = &b * &q_tt;
         let mut s = Mat::<f64>::identity(p, p);
         matmul(
@@ -1136,12 +1133,6 @@ impl DenseSolution {
             col[j..].copy_from_slice(&self.q.col_as_slice(j)[j..u]);
         }
         out
-    }
-
-    /// Rows `idx` of the full symmetric Q, gathered from its lower triangle.
-    fn gather_rows(&self, idx: &[usize]) -> Mat<f64> {
-        let u = self.q.nrows();
-        Mat::from_fn(idx.len(), u, |k, c| self.cofactor(idx[k], c))
     }
 }
 
