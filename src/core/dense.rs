@@ -642,10 +642,7 @@ impl DenseSolution {
                 "the traverse's local re-linearization stopped at its iteration limit"
             );
         }
-        let absorbed = self
-            .eliminate(&rows, first_new, &traverse.id)
-            .and_then(|block| self.commit(block, &traverse.id, dropped));
-        match absorbed {
+        match self.absorb(&rows, first_new, &traverse.id, dropped) {
             Ok(innovation) => {
                 self.n1 += rows.len();
                 self.n2 += 5;
@@ -674,7 +671,7 @@ impl DenseSolution {
         match self.params.station(&control.station) {
             Some(i) => {
                 let rows = constraint_rows(control, i, |k| self.value(k));
-                let absorbed = self.absorb(&rows, self.params.len(), &control.station)?;
+                let absorbed = self.absorb(&rows, self.params.len(), &control.station, 0..0)?;
                 self.n2 += 2;
                 Ok(absorbed)
             }
@@ -693,15 +690,18 @@ impl DenseSolution {
 
     /// Absorbs observation rows into the solution. Parameters with index
     /// `>= first_new` are new: they are in `params` but not yet in `x` or `q`.
-    /// Updates x, Q and v'Pv; the caller keeps n1 and n2.
+    /// Updates x, Q (stale at the old parameters `dropped` when there is no
+    /// new one, [`DenseSolution::add_traverse_dropping`]) and v'Pv; the
+    /// caller keeps n1 and n2.
     pub(crate) fn absorb(
         &mut self,
         rows: &[ObservationRow],
         first_new: usize,
         context: &str,
+        dropped: std::ops::Range<usize>,
     ) -> Result<Absorbed> {
         let block = self.eliminate(rows, first_new, context)?;
-        self.commit(block, context, 0..0)
+        self.commit(block, context, dropped)
     }
 
     /// Rows of `traverse` linearized at the current estimate moved by `offset`
