@@ -1786,7 +1786,7 @@ impl Blocks {
         let h1 = self.junctions.params.len();
         let origin = self.junctions.params.station(&traverse.points[0].station);
         let dropped = match origin {
-            Some(j) if j == h0 && h1 > h0 => h0 + 2..h1,
+            Some(j) if j == h0 => h0 + 2..h1,
             Some(j) if j >= h0 => 0..0,
             _ => h0..h1,
         };
