@@ -390,12 +390,17 @@ struct SpareBuffer;
 static SPARE: std::sync::Mutex<Option<(Mat<f64>, usize)>> = std::sync::Mutex::new(None);
 
 impl SpareBuffer {
-    /// Capacity (rows) below which a matrix is not worth keeping: 1,024
-    /// squared is 8 MiB, a few milliseconds to fault in.
-    const MIN_CAPACITY: usize = 1024;
+    /// Capacity (rows) below which a matrix is not worth keeping: 128
+    /// squared is 128 KiB. It was 1,024 (8 MiB), but at 5,810 parameters
+    /// the junction set's 630 (reserved for about 800) took 2.5 to 4.4 ms
+    /// per write to clone into fresh pages (the heap maps blocks above
+    /// 1 MiB afresh, [`crate::heap`]) and takes 0.6 to 1 ms into the kept
+    /// buffer, a tenth of the write.
+    const MIN_CAPACITY: usize = 128;
 
     /// The kept buffer, at the shape it was dropped with, if it was
-    /// reserved for at least `cap`.
+    /// reserved for at least `cap` and at most twice that: a small
+    /// network's solution must not take (and then hold) a large one's.
     fn take(cap: usize) -> Option<Mat<f64>> {
         if cap < Self::MIN_CAPACITY {
             return None;
@@ -403,7 +408,10 @@ impl SpareBuffer {
         let mut spare = SPARE
             .lock()
             .unwrap_or_else(std::sync::PoisonError::into_inner);
-        if spare.as_ref().is_some_and(|(_, c)| *c >= cap) {
+        if spare
+            .as_ref()
+            .is_some_and(|(_, c)| *c >= cap && *c <= 2 * cap)
+        {
             spare.take().map(|(q, _)| q)
         } else {
             None
