@@ -894,7 +894,9 @@ fn measure(size: &str, options: &Options, python: Option<&std::path::Path>, repo
         ));
     }
     if options.with_breakdown {
-        report.phases.push(phase_row(u, &breakdown(&ds)));
+        // On rayon's pool, as the server runs a write.
+        let b = isnet::service::on_rayon_pool(|| breakdown(&ds));
+        report.phases.push(phase_row(u, &b));
     }
     let peer =
         python.and_then(|py| run_peers(py, u, &net, &traverses, &converged, &mut report.notes));

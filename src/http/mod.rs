@@ -355,7 +355,7 @@ impl AppState {
             // same `updated_at` (the clone is dropped if nothing changes).
             next.network.set_updated_at(now);
             let applying = std::time::Instant::now();
-            let (entry, answer) = change(&mut next)?;
+            let (entry, answer) = crate::service::on_rayon_pool(|| change(&mut next))?;
             let cost = applying.elapsed();
             if let Some(entry) = entry {
                 let appending = std::time::Instant::now();

@@ -51,7 +51,8 @@ async fn plan(
     }
     let snap = state.snapshot(&network)?;
     let (tag, plan) = tokio::task::spawn_blocking(move || {
-        let plan = planning::plan(&snap.network, &body.traverses)?;
+        let plan =
+            crate::service::on_rayon_pool(|| planning::plan(&snap.network, &body.traverses))?;
         Ok::<_, ApiError>((etag(&snap), plan))
     })
     .await??;

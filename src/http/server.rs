@@ -98,7 +98,9 @@ pub fn run(
     runtime.block_on(async {
         let data = data.to_path_buf();
         let state = tokio::task::spawn_blocking(move || {
-            open_state_with(&data, settings, access, max_store_mib.map(|m| m << 20))
+            crate::service::on_rayon_pool(|| {
+                open_state_with(&data, settings, access, max_store_mib.map(|m| m << 20))
+            })
         })
         .await
         .map_err(|e| e.to_string())?

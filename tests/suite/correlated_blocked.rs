@@ -512,7 +512,9 @@ fn measure_per_post_cost() {
             };
             let label = if correlated { "correlated" } else { "diagonal" };
             for &engine in engines {
-                let (net, write, alone, summary) = ingest_timed(&ds, engine);
+                // On rayon's pool, as the server runs a write.
+                let (net, write, alone, summary) =
+                    isnet::service::on_rayon_pool(|| ingest_timed(&ds, engine));
                 let rss_ingest = peak_rss_mib();
                 let s = net.solution();
                 let parts = if engine == Engine::Blocked {
