@@ -2,7 +2,7 @@
 //! spreadsheets (API.md "Export"), tagged and answered 304 like every other
 //! solution read.
 
-use super::{ApiError, AppPath, AppState, tagged_body};
+use super::{ApiError, AppPath, AppState, tagged_body_built};
 use crate::analysis::export::{self, EllipseLevel};
 use axum::Router;
 use axum::extract::{Query, State};
@@ -64,11 +64,14 @@ async fn export_network(
         }
     };
     match query.format.as_deref() {
-        Some("geojson") => tagged_body(&headers, &snap, GEOJSON, || {
-            let collection =
-                export::geojson(&snap.network, ellipses).map_err(ApiError::internal)?;
-            serde_json::to_vec(&collection).map_err(ApiError::internal)
-        }),
+        Some("geojson") => {
+            tagged_body_built(&headers, snap, GEOJSON, move |s| {
+                let collection =
+                    export::geojson(&s.network, ellipses).map_err(ApiError::internal)?;
+                serde_json::to_vec(&collection).map_err(ApiError::internal)
+            })
+            .await
+        }
         Some("csv") => {
             if ellipses.is_some() {
                 return Err(bad_query(
@@ -77,11 +80,12 @@ async fn export_network(
                     json!({"format": "csv"}),
                 ));
             }
-            tagged_body(&headers, &snap, CSV, || {
-                export::stations_csv(&snap.network)
+            tagged_body_built(&headers, snap, CSV, |s| {
+                export::stations_csv(&s.network)
                     .map(String::into_bytes)
                     .map_err(ApiError::internal)
             })
+            .await
         }
         other => Err(bad_query(
             "bad_format",

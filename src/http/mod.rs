@@ -522,26 +522,46 @@ pub fn tagged<T: Serialize>(
     (StatusCode::OK, [(header::ETAG, value)], axum::Json(make())).into_response()
 }
 
-/// [`tagged`] for a body that is not JSON of a view: `make()` builds the
-/// bytes, sent as `content_type`; it runs only when the answer is not 304.
-pub fn tagged_body(
+/// [`tagged`] for a body built from every station or every traverse (at
+/// 100,000 parameters that takes hundreds of milliseconds), JSON of a view
+/// or not (`content_type`): the ETag is checked first, and only when the
+/// answer is not 304 does `make` build the bytes, on a blocking thread, on
+/// rayon's pool ([`crate::service::on_rayon_pool`]), so that it holds none
+/// of the runtime's threads, which every other request is served on.
+pub async fn tagged_body_built(
     headers: &HeaderMap,
-    state: &ServedNetwork,
+    state: Arc<ServedNetwork>,
     content_type: &'static str,
-    make: impl FnOnce() -> Result<Vec<u8>, ApiError>,
+    make: impl FnOnce(&ServedNetwork) -> Result<Vec<u8>, ApiError> + Send + 'static,
 ) -> Result<Response, ApiError> {
-    let tag = etag(state);
+    let tag = etag(&state);
     let value = HeaderValue::from_str(&tag).expect("ids are header-safe");
     if not_modified(headers, &tag) {
         return Ok((StatusCode::NOT_MODIFIED, [(header::ETAG, value)]).into_response());
     }
+    let body = tokio::task::spawn_blocking(move || crate::service::on_rayon_pool(|| make(&state)))
+        .await??;
     let kind = HeaderValue::from_static(content_type);
     Ok((
         StatusCode::OK,
         [(header::ETAG, value), (header::CONTENT_TYPE, kind)],
-        make()?,
+        body,
     )
         .into_response())
+}
+
+/// [`tagged`] for a view built from every station or every traverse, as
+/// [`tagged_body_built`] builds it (and its JSON, the same bytes
+/// `axum::Json` writes).
+pub async fn tagged_built<T: Serialize>(
+    headers: &HeaderMap,
+    state: Arc<ServedNetwork>,
+    make: impl FnOnce(&ServedNetwork) -> T + Send + 'static,
+) -> Result<Response, ApiError> {
+    tagged_body_built(headers, state, "application/json", |s| {
+        serde_json::to_vec(&make(s)).map_err(ApiError::internal)
+    })
+    .await
 }
 
 async fn route_not_found() -> ApiError {

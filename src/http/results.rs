@@ -1,7 +1,7 @@
 //! The results of the adjustment (stations, covariance, station reliability,
 //! quality, check points, history) and `POST .../solve`.
 
-use super::{ApiError, AppPath, AppState, tagged};
+use super::{ApiError, AppPath, AppState, tagged, tagged_built};
 use crate::analysis::views::{self, ViewError};
 use crate::service::journal::JournalEntry;
 use axum::extract::{Query, State};
@@ -32,7 +32,7 @@ async fn stations(
     headers: HeaderMap,
 ) -> Result<Response, ApiError> {
     let snap = state.snapshot(&network)?;
-    Ok(tagged(&headers, &snap, || views::stations(&snap.network)))
+    tagged_built(&headers, snap, |s| views::stations(&s.network)).await
 }
 
 #[tracing::instrument(skip(state, headers))]
@@ -118,9 +118,7 @@ async fn reliability(
     headers: HeaderMap,
 ) -> Result<Response, ApiError> {
     let snap = state.snapshot(&network)?;
-    Ok(tagged(&headers, &snap, || {
-        views::reliability(&snap.network)
-    }))
+    tagged_built(&headers, snap, |s| views::reliability(&s.network)).await
 }
 
 #[tracing::instrument(skip(state, headers))]
