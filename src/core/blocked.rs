@@ -86,7 +86,7 @@ use ties::Ties;
 
 pub(crate) use normal::BlockedNormal;
 
-use crate::core::dense::{Absorbed, DenseSolution, TraverseUpdate};
+use crate::core::dense::{Absorbed, DenseSolution, TraverseUpdate, par_for};
 use crate::core::error::{AdjustmentError, Result};
 use crate::core::factors::{root_weight, weight};
 use crate::core::observation::{ObservationRow, constraint_rows};
@@ -337,15 +337,6 @@ fn add_entry<T: Copy + std::ops::AddAssign>(v: &mut Vec<(usize, T)>, k: usize, v
     match v.iter_mut().find(|(i, _)| *i == k) {
         Some((_, e)) => *e += value,
         None => v.push((k, value)),
-    }
-}
-
-/// Parallelism for a kernel of about `flops` floating point operations.
-fn par_for(flops: f64) -> Par {
-    if flops > 2e7 {
-        faer::get_global_parallelism()
-    } else {
-        Par::Seq
     }
 }
 

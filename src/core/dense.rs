@@ -110,8 +110,10 @@ pub const MAX_RELINEARIZATIONS: usize = 5;
 /// Change of the linearization point (arcseconds or ppm) below which it is final.
 pub const RELINEARIZATION_TOLERANCE: f64 = 1e-7;
 
-/// Parallelism for a kernel of about `flops` floating point operations.
-fn par_for(flops: f64) -> Par {
+/// Parallelism for a kernel of about `flops` floating point operations:
+/// one thread below 2e7 (about half a millisecond here), where splitting
+/// costs more than it saves. The blocked form's kernels use it too.
+pub(crate) fn par_for(flops: f64) -> Par {
     if flops > 2e7 {
         faer::get_global_parallelism()
     } else {
