@@ -830,35 +830,77 @@ pub fn checkpoints(net: &Network) -> CheckPoints {
     }
 }
 
-/// The covariance block of named parameters, in model units.
-pub fn covariance(net: &Network, names: &[String]) -> Result<CovarianceBlock, ViewError> {
+/// Named parameters found in a solution: what [`covariance_of`] reads.
+#[derive(Debug, Clone)]
+pub struct NamedParameters {
+    /// The names, as asked (in order, repeats kept).
+    names: Vec<String>,
+    /// Each name's parameter index.
+    idx: Vec<usize>,
+    /// Internal units per model unit of each.
+    factors: Vec<f64>,
+    /// Model unit of each.
+    units: Vec<String>,
+}
+
+/// Finds the named parameters in `net`'s solution: cheap, so that a bad
+/// name is answered before anything is computed.
+pub fn named_parameters(net: &Network, names: &[String]) -> Result<NamedParameters, ViewError> {
     let s = net.solution();
-    let mut idx = Vec::with_capacity(names.len());
-    let mut factors = Vec::with_capacity(names.len());
-    let mut units = Vec::with_capacity(names.len());
+    let mut found = NamedParameters {
+        names: names.to_vec(),
+        idx: Vec::with_capacity(names.len()),
+        factors: Vec::with_capacity(names.len()),
+        units: Vec::with_capacity(names.len()),
+    };
     for name in names {
         let key = ParamKey::parse(name).ok_or_else(|| ViewError::BadName(name.clone()))?;
         let i = s
             .params()
             .index(&key)
             .ok_or_else(|| ViewError::UnknownParameter(name.clone()))?;
-        idx.push(i);
-        factors.push(key.internal_per_model_unit());
-        units.push(key.model_unit().to_string());
+        found.idx.push(i);
+        found.factors.push(key.internal_per_model_unit());
+        found.units.push(key.model_unit().to_string());
     }
-    let matrix = idx
+    Ok(found)
+}
+
+/// The covariance block of parameters found by [`named_parameters`], in
+/// model units, exactly symmetric. The cofactors come as one block over
+/// the distinct parameters ([`crate::core::solution::Solution::cofactor_block`]):
+/// entry by entry, 1,000 parameters of the 21,620-parameter survey took
+/// about 190 ms, every entry between inner stations a product over their
+/// junctions.
+pub fn covariance_of(net: &Network, p: &NamedParameters) -> CovarianceBlock {
+    let mut distinct = p.idx.clone();
+    distinct.sort_unstable();
+    distinct.dedup();
+    let q = net.solution().cofactor_block(&distinct);
+    let at: Vec<usize> = p
+        .idx
         .iter()
-        .zip(&factors)
-        .map(|(&i, fi)| {
-            idx.iter()
-                .zip(&factors)
-                .map(|(&j, fj)| s.cofactor(i, j) / (fi * fj))
+        .map(|i| distinct.binary_search(i).unwrap_or_default())
+        .collect();
+    let matrix = at
+        .iter()
+        .zip(&p.factors)
+        .map(|(&a, fa)| {
+            at.iter()
+                .zip(&p.factors)
+                .map(|(&b, fb)| q[(a.max(b), a.min(b))] / (fa * fb))
                 .collect()
         })
         .collect();
-    Ok(CovarianceBlock {
-        params: names.to_vec(),
-        units,
+    CovarianceBlock {
+        params: p.names.clone(),
+        units: p.units.clone(),
         matrix,
-    })
+    }
+}
+
+/// The covariance block of named parameters, in model units
+/// ([`named_parameters`], then [`covariance_of`]).
+pub fn covariance(net: &Network, names: &[String]) -> Result<CovarianceBlock, ViewError> {
+    named_parameters(net, names).map(|p| covariance_of(net, &p))
 }

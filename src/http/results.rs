@@ -92,7 +92,7 @@ async fn covariance(
             "at most 1000 parameters per request",
         ));
     }
-    let block = views::covariance(&snap.network, &names).map_err(|e| match e {
+    let found = views::named_parameters(&snap.network, &names).map_err(|e| match e {
         ViewError::BadName(n) => ApiError::new(
             StatusCode::BAD_REQUEST,
             "bad_parameter_name",
@@ -108,7 +108,10 @@ async fn covariance(
         )
         .with_details(json!({"param": n})),
     })?;
-    Ok(tagged(&headers, &snap, || block))
+    tagged_built(&headers, snap, move |s| {
+        views::covariance_of(&s.network, &found)
+    })
+    .await
 }
 
 #[tracing::instrument(skip(state, headers))]

@@ -144,6 +144,44 @@ fn assert_reads_consistent(net: &Network) {
             "a Q a': {f} against {direct}"
         );
     }
+    assert_covariance_view_consistent(net);
+}
+
+/// `GET .../covariance`'s view (one block over the distinct parameters)
+/// against the cofactors one by one: names out of order, one repeated,
+/// stations of groups and junctions and a traverse's system parameters;
+/// the same tolerance as the block above, and the matrix exactly
+/// symmetric.
+fn assert_covariance_view_consistent(net: &Network) {
+    use isnet::core::params::ParamKey;
+    let s = net.solution();
+    let mut names: Vec<String> = (0..s.parameter_count())
+        .rev()
+        .step_by(5)
+        .map(|i| s.params().key(i).name())
+        .collect();
+    names.push(names[1].clone());
+    let view = isnet::analysis::views::covariance(net, &names).unwrap();
+    for (a, na) in names.iter().enumerate() {
+        let ka = ParamKey::parse(na).unwrap();
+        let i = s.params().index(&ka).unwrap();
+        for (b, nb) in names.iter().enumerate() {
+            let kb = ParamKey::parse(nb).unwrap();
+            let j = s.params().index(&kb).unwrap();
+            let units = ka.internal_per_model_unit() * kb.internal_per_model_unit();
+            let (v, direct) = (view.matrix[a][b] * units, s.cofactor(i, j));
+            let scale = (s.cofactor(i, i) * s.cofactor(j, j)).sqrt();
+            assert!(
+                (v - direct).abs() <= 1e-10 * scale,
+                "covariance {na}, {nb}: {v} against {direct}"
+            );
+            assert_eq!(
+                view.matrix[a][b].to_bits(),
+                view.matrix[b][a].to_bits(),
+                "covariance {na}, {nb}: not symmetric"
+            );
+        }
+    }
 }
 
 /// Encodes and decodes a solution: every float comes back with its bits.
