@@ -6,7 +6,7 @@
 //! and the re-solve that re-linearizes a network.
 //!
 //! One driver runs the iteration for both forms of a solution (the loop,
-//! the convergence rule [`converged`], [`MAX_ITERATIONS`] and the
+//! the convergence rules [`converged`] and [`stalled`], [`MAX_ITERATIONS`] and the
 //! [`BatchReport`]); each form gives its solve of the normal equations
 //! (`factors::NormalEquations`): the dense one a Cholesky of the
 //! whole normal matrix ([`crate::core::dense`]), the blocked one the groups
@@ -50,6 +50,42 @@ pub const ROUNDING_FLOOR: f64 = 1e-7;
 /// ```
 pub fn converged(step: f64, previous: f64) -> bool {
     step < CONVERGENCE || (step < ROUNDING_FLOOR && step > 0.25 * previous)
+}
+
+/// Iterations over which [`stalled`] judges a stall.
+pub const STALL_WINDOW: usize = 8;
+
+/// Whether the corrections `steps` (in order of the iterations) have
+/// stopped shrinking at a rounding floor above [`ROUNDING_FLOOR`]: the
+/// smallest of the last [`STALL_WINDOW`] is below ten times that floor and
+/// no smaller than a quarter of the smallest of the [`STALL_WINDOW`]
+/// before. Gauss-Newton contracts by 1e-2 to 1e-5 per step on this model,
+/// so eight steps that do not gain a factor of four are rounding. The
+/// floor is that high in a network dragged far by a blunder (a constraint
+/// 20 degrees from its station, found by the blunder property test): the
+/// corrections wandered between 4e-8 and 2e-6 arcseconds for 50
+/// iterations, where [`converged`] can only stop by chance (a step below
+/// 1e-7 right after one less than four times larger). A stall leaves the
+/// estimate within the floor of the solution (1e-6" is 0.03 mm).
+///
+/// ```
+/// use isnet::core::batch::stalled;
+/// let wandering = [1.6e-6, 1.3e-6, 1.3e-6, 1.8e-6, 1.4e-7, 1e-6, 7.6e-7, 1.1e-6,
+///                  7.7e-7, 9.6e-7, 4.7e-7, 9.6e-7, 4.1e-7, 1.4e-6, 6.8e-7, 6e-7];
+/// assert!(stalled(&wandering));
+/// assert!(!stalled(&wandering[..15])); // two windows are needed
+/// let contracting: Vec<f64> = (0..16).map(|k| 1e-6 * 0.5f64.powi(k)).collect();
+/// assert!(!stalled(&contracting));
+/// ```
+pub fn stalled(steps: &[f64]) -> bool {
+    let n = steps.len();
+    if n < 2 * STALL_WINDOW {
+        return false;
+    }
+    let smallest = |s: &[f64]| s.iter().copied().fold(f64::INFINITY, f64::min);
+    let last = smallest(&steps[n - STALL_WINDOW..]);
+    let before = smallest(&steps[n - 2 * STALL_WINDOW..n - STALL_WINDOW]);
+    last < 10.0 * ROUNDING_FLOOR && last >= 0.25 * before
 }
 
 /// Iterations after which the adjustment gives up.
@@ -148,6 +184,7 @@ fn gauss_newton<N: NormalEquations>(
     normal: N,
 ) -> Result<(N::Solution, BatchReport)> {
     let mut last_step = f64::INFINITY;
+    let mut steps = Vec::with_capacity(MAX_ITERATIONS);
     for iteration in 1..=MAX_ITERATIONS {
         let previous_step = last_step;
         let value = |i: usize| params.x0(i) + x[i];
@@ -161,7 +198,8 @@ fn gauss_newton<N: NormalEquations>(
             *xi -= d;
             last_step = last_step.max(d.abs());
         }
-        if converged(last_step, previous_step) {
+        steps.push(last_step);
+        if converged(last_step, previous_step) || stalled(&steps) {
             let vtpv = vtpv_at(model, items, &params, &x)?;
             let estimate = Estimate {
                 params,
