@@ -514,12 +514,22 @@ pub fn tagged<T: Serialize>(
     state: &ServedNetwork,
     make: impl FnOnce() -> T,
 ) -> Response {
+    match tag_unless_held(headers, state) {
+        Ok(value) => (StatusCode::OK, [(header::ETAG, value)], axum::Json(make())).into_response(),
+        Err(not_modified) => not_modified,
+    }
+}
+
+/// The `ETag` of `state`, or the `304` answer when `If-None-Match` already
+/// names it: the check [`tagged`] and [`tagged_body_built`] make first.
+fn tag_unless_held(headers: &HeaderMap, state: &ServedNetwork) -> Result<HeaderValue, Response> {
     let tag = etag(state);
     let value = HeaderValue::from_str(&tag).expect("ids are header-safe");
     if not_modified(headers, &tag) {
-        return (StatusCode::NOT_MODIFIED, [(header::ETAG, value)]).into_response();
+        Err((StatusCode::NOT_MODIFIED, [(header::ETAG, value)]).into_response())
+    } else {
+        Ok(value)
     }
-    (StatusCode::OK, [(header::ETAG, value)], axum::Json(make())).into_response()
 }
 
 /// [`tagged`] for a body built from every station or every traverse (at
@@ -534,11 +544,10 @@ pub async fn tagged_body_built(
     content_type: &'static str,
     make: impl FnOnce(&ServedNetwork) -> Result<Vec<u8>, ApiError> + Send + 'static,
 ) -> Result<Response, ApiError> {
-    let tag = etag(&state);
-    let value = HeaderValue::from_str(&tag).expect("ids are header-safe");
-    if not_modified(headers, &tag) {
-        return Ok((StatusCode::NOT_MODIFIED, [(header::ETAG, value)]).into_response());
-    }
+    let value = match tag_unless_held(headers, &state) {
+        Ok(value) => value,
+        Err(not_modified) => return Ok(not_modified),
+    };
     let body = tokio::task::spawn_blocking(move || crate::service::on_rayon_pool(|| make(&state)))
         .await??;
     let kind = HeaderValue::from_static(content_type);
