@@ -869,9 +869,9 @@ pub fn named_parameters(net: &Network, names: &[String]) -> Result<NamedParamete
 /// The covariance block of parameters found by [`named_parameters`], in
 /// model units, exactly symmetric. The cofactors come as one block over
 /// the distinct parameters ([`crate::core::solution::Solution::cofactor_block`]):
-/// entry by entry, 1,000 parameters of the 21,620-parameter survey took
-/// about 190 ms, every entry between inner stations a product over their
-/// junctions.
+/// entry by entry, `GET .../covariance` of 518 station coordinates of the
+/// 21,620-parameter survey took 190 to 235 ms (every entry between inner
+/// stations a product over their junctions), as one block 91 to 100.
 pub fn covariance_of(net: &Network, p: &NamedParameters) -> CovarianceBlock {
     let mut distinct = p.idx.clone();
     distinct.sort_unstable();
@@ -880,7 +880,7 @@ pub fn covariance_of(net: &Network, p: &NamedParameters) -> CovarianceBlock {
     let at: Vec<usize> = p
         .idx
         .iter()
-        .map(|i| distinct.binary_search(i).unwrap_or_default())
+        .map(|&i| distinct.partition_point(|&d| d < i))
         .collect();
     let matrix = at
         .iter()
