@@ -1066,7 +1066,7 @@ impl DenseSolution {
                 tail.transpose(),
                 BlockStructure::Rectangular,
                 -1.0,
-                Par::Seq,
+                par_for(((u - b) * (u - b) * w_t.ncols()) as f64),
             );
         }
     }

@@ -19,7 +19,8 @@ pub mod snapshot;
 pub mod store;
 
 /// Runs `op` on a thread of rayon's global pool and waits for it: how the
-/// service runs a write, a replay and a plan.
+/// service runs a write, a replay, a plan and the views built from every
+/// station or traverse (`http::tagged_built`).
 ///
 /// Their parallel parts (faer's kernels, the relinearization's items, the
 /// quality summary's traverses) fork with rayon. Forked from a thread
