@@ -56,6 +56,16 @@
 //! and forms its rank-r product on the rest alone
 //! (`DenseSolution::add_traverse_dropping`).
 //!
+//! A reverse run (no new station; with the diagonal model every station
+//! it visits is a junction or a group of one) takes a third path, with
+//! no promotion at all (child module `marginal`): each visited station
+//! is eliminated from its two rows through its conditional, the rows that
+//! are left touch the junctions alone, and those that touch the same
+//! junctions are compressed together, so that `Q_JJ` takes a rank-118
+//! update at u = 21,620 where the promoted path took one of rank 308 on
+//! the junction set grown by 306 parameters. The stations are then
+//! settled as the promoted path settles them.
+//!
 //! With correlated rows a traverse that visits only a few stations of an
 //! old group (a crossing route visits one station of each route it
 //! crosses) would merge the groups into one ever larger group. Instead the
@@ -78,6 +88,7 @@
 
 mod codec;
 mod groups;
+mod marginal;
 mod normal;
 mod ties;
 
@@ -1653,6 +1664,32 @@ impl Blocks {
         })
     }
 
+    /// Absorbs a traverse that visits the groups `whole` whole by the
+    /// cheapest path that applies: through the visited stations'
+    /// conditionals ([`marginal`], where `marginal` allows it), through the
+    /// part of the junction set it reaches ([`Blocks::absorb_local`]), or
+    /// with the groups promoted ([`Blocks::absorb_promoted`]).
+    fn absorb(
+        &mut self,
+        model: &ModelConfig,
+        traverse: &Traverse,
+        whole: &[usize],
+        params: &ParameterSet,
+        x: &[f64],
+        marginal: bool,
+    ) -> Result<Joined> {
+        let plan = marginal
+            .then(|| self.marginal_plan(model, traverse, whole, params))
+            .flatten();
+        if let Some(plan) = plan {
+            return self.absorb_marginal(model, traverse, &plan, params, x);
+        }
+        match self.local_plan(traverse, whole, params) {
+            Some(plan) => self.absorb_local(model, traverse, plan, params, x),
+            None => self.absorb_promoted(model, traverse, whole, params, x),
+        }
+    }
+
     /// The regression `B = Q_cc^-1 Q_cJ` of the junctions on `cols`
     /// (`llt`, the factor of `Q_cc`), its columns at `cols` exact unit
     /// vectors.
@@ -1937,6 +1974,18 @@ impl BlockedSolution {
         model: &ModelConfig,
         traverse: &Traverse,
     ) -> Result<TraverseUpdate> {
+        self.add_traverse_by(model, traverse, true)
+    }
+
+    /// [`BlockedSolution::add_traverse`], through the visited stations'
+    /// conditionals ([`marginal`]) only where `marginal` allows it: the
+    /// tests hold that path against the promoted one.
+    fn add_traverse_by(
+        &mut self,
+        model: &ModelConfig,
+        traverse: &Traverse,
+        marginal: bool,
+    ) -> Result<TraverseUpdate> {
         if self.params.traverse(&traverse.id).is_some() {
             return Err(AdjustmentError::DuplicateTraverse(traverse.id.clone()));
         }
@@ -1988,10 +2037,7 @@ impl BlockedSolution {
         }
         let h0 = b.junctions.params.len();
         let before = b.junctions.x.clone();
-        let absorbed = match b.local_plan(traverse, &whole, params) {
-            Some(plan) => b.absorb_local(model, traverse, plan, params, x),
-            None => b.absorb_promoted(model, traverse, &whole, params, x),
-        };
+        let absorbed = b.absorb(model, traverse, &whole, params, x, marginal);
         let Joined {
             update,
             rows,
@@ -2228,5 +2274,85 @@ mod tests {
         }
         b.restore(undo);
         assert!(fingerprint(&b) == fingerprint(before));
+    }
+
+    /// A reverse run's update through its stations' conditionals
+    /// ([`marginal`]) against the promoted one, on the diagonal model:
+    /// two crossing routes, then each reversed (the first from an inner
+    /// origin, N7, which is promoted; the second through the crossing N3,
+    /// whose conditional names both routes), then a third pass of the
+    /// first. The two are the same arithmetic in another order, so every
+    /// cofactor, estimate and v'Pv agrees to rounding: 1e-10 of the scale
+    /// (cofactors: of sqrt(Q_ii Q_jj), estimates: of the sigma), where
+    /// the differences seen are 1e-14 to 1e-13.
+    #[test]
+    fn a_reverse_run_through_the_conditionals_is_the_promoted_update() {
+        let model = ModelConfig::default();
+        let [north, east] = crossing_route_stations();
+        let reversed = |s: &[(String, f64, f64)]| s.iter().rev().cloned().collect::<Vec<_>>();
+        let forward = [traverse("R1", 10, &north), traverse("R2", 11, &east)];
+        let mut base = BlockedSolution::default();
+        for t in &forward {
+            base.add_traverse(&model, t).expect("an accepted traverse");
+        }
+        let runs = [
+            traverse("R3", 12, &reversed(&north)),
+            traverse("R4", 13, &reversed(&east)),
+            traverse("R5", 14, &north),
+        ];
+        let (mut marginal, mut promoted) = (base.clone(), base);
+        for run in &runs {
+            let plan = {
+                let b = &marginal.blocks;
+                let whole: Vec<usize> = run
+                    .points
+                    .iter()
+                    .filter_map(|p| match b.place[marginal.params.station(&p.station)?] {
+                        Place::Inner { group, .. } => Some(group),
+                        Place::Junction(_) => None,
+                    })
+                    .collect();
+                b.marginal_plan(&model, run, &whole, &marginal.params)
+            };
+            assert!(plan.is_some(), "{} goes through the conditionals", run.id);
+            let by_marginal = marginal.add_traverse_by(&model, run, true).unwrap();
+            let by_promotion = promoted.add_traverse_by(&model, run, false).unwrap();
+            assert_eq!(by_marginal.observations, by_promotion.observations);
+            assert_eq!(by_marginal.innovation.dof, by_promotion.innovation.dof);
+            assert_eq!(by_marginal.local.converged, by_promotion.local.converged);
+            let (a, b) = (by_marginal.innovation.vtpv, by_promotion.innovation.vtpv);
+            assert!(
+                (a - b).abs() <= 1e-10 * b,
+                "{}: v'Pv {a} against {b}",
+                run.id
+            );
+            assert!((marginal.vtpv - promoted.vtpv).abs() <= 1e-10 * promoted.vtpv);
+            assert_eq!((marginal.n1, marginal.n2), (promoted.n1, promoted.n2));
+            assert_eq!(marginal.blocks.place, promoted.blocks.place);
+            let u = promoted.params.len();
+            assert_eq!(marginal.params.len(), u);
+            for i in 0..u {
+                let sigma = promoted.blocks.cofactor(i, i).sqrt();
+                let (xm, xp) = (marginal.x[i], promoted.x[i]);
+                assert!(
+                    (xm - xp).abs() <= 1e-10 * sigma,
+                    "{}: x[{i}] {xm} against {xp}",
+                    run.id
+                );
+                for j in 0..=i {
+                    let (qm, qp) = (
+                        marginal.blocks.cofactor(i, j),
+                        promoted.blocks.cofactor(i, j),
+                    );
+                    let scale =
+                        (promoted.blocks.cofactor(i, i) * promoted.blocks.cofactor(j, j)).sqrt();
+                    assert!(
+                        (qm - qp).abs() <= 1e-10 * scale,
+                        "{}: Q[{i}, {j}] {qm} against {qp}",
+                        run.id
+                    );
+                }
+            }
+        }
     }
 }

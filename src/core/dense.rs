@@ -110,6 +110,49 @@ pub const MAX_RELINEARIZATIONS: usize = 5;
 /// Change of the linearization point (arcseconds or ppm) below which it is final.
 pub const RELINEARIZATION_TOLERANCE: f64 = 1e-7;
 
+/// The rows of an arriving traverse as [`DenseSolution::linearize`]
+/// iterates them: the dense form builds them over its own parameters
+/// ([`AtEstimate`]); the blocked form's reverse-run update builds them over
+/// the junctions with the visited stations eliminated through their
+/// conditionals, and moves those stations itself.
+pub(crate) trait Linearization {
+    /// The rows with the old parameters at the current estimate moved by
+    /// `offset` (absent: not moved) and the new ones (from `first_new` on)
+    /// at their X0, the misclosures referred back to the current estimate
+    /// of the old ones.
+    fn rows(
+        &mut self,
+        solution: &DenseSolution,
+        first_new: usize,
+        offset: &HashMap<usize, f64>,
+    ) -> Result<Vec<ObservationRow>>;
+
+    /// Moves what else the rows depend on to the local solution whose
+    /// corrections of the old parameters `touched` are `d_t`, and returns
+    /// the largest move (nothing else, by default).
+    fn follow(&mut self, _touched: &[usize], _d_t: &[f64]) -> f64 {
+        0.0
+    }
+}
+
+/// A traverse's rows over the dense solution's own parameters
+/// ([`DenseSolution::rows_at`]).
+struct AtEstimate<'a> {
+    model: &'a ModelConfig,
+    traverse: &'a Traverse,
+}
+
+impl Linearization for AtEstimate<'_> {
+    fn rows(
+        &mut self,
+        solution: &DenseSolution,
+        first_new: usize,
+        offset: &HashMap<usize, f64>,
+    ) -> Result<Vec<ObservationRow>> {
+        solution.rows_at(self.model, self.traverse, first_new, offset)
+    }
+}
+
 /// Parallelism for a kernel of about `flops` floating point operations:
 /// one thread below 2e7 (about half a millisecond here), where splitting
 /// costs more than it saves. The blocked form's kernels use it too.
@@ -579,79 +622,14 @@ impl DenseSolution {
         }
         let u_old = self.params.len();
         let (first_new, new_stations) = self.push_parameters(model, traverse);
-        // Step 2: linearize at the current estimate (new stations at X0), then
-        // move the linearization point of the rows to the traverse's own local
-        // solution (Gauss-Newton on this traverse with the old parameters'
-        // marginal cofactors as their prior) and linearize again there. The
-        // misclosures stay referred to the current estimate of the old
-        // parameters, so the update below is the same gain-form update; only
-        // the second-order error of a single linearization goes away.
-        let mut offset: HashMap<usize, f64> = HashMap::new();
-        let mut rows = match self.rows_at(model, traverse, first_new, &offset) {
+        let mut at_estimate = AtEstimate { model, traverse };
+        let (rows, local) = match self.linearize(&mut at_estimate, first_new, &traverse.id) {
             Ok(r) => r,
             Err(e) => {
                 self.truncate(u_old);
                 return Err(e);
             }
         };
-        let mut local = LocalLinearization::default();
-        let mut previous_change = f64::INFINITY;
-        for _ in 0..MAX_RELINEARIZATIONS {
-            let block = match self.eliminate(&rows, first_new, &traverse.id) {
-                Ok(b) => b,
-                Err(e) => {
-                    self.truncate(u_old);
-                    return Err(e);
-                }
-            };
-            let (d_t, d_n) = match self.local_corrections(&block, &traverse.id) {
-                Ok(d) => d,
-                Err(e) => {
-                    self.truncate(u_old);
-                    return Err(e);
-                }
-            };
-            let mut change: f64 = 0.0;
-            for (&i, &d) in block.touched.iter().zip(&d_t) {
-                let previous = offset.insert(i, d).unwrap_or(0.0);
-                change = change.max((d - previous).abs());
-            }
-            for (k, &d) in d_n.iter().enumerate() {
-                let i = first_new + k;
-                self.params.set_x0(i, self.params.x0(i) + d);
-                change = change.max(d.abs());
-            }
-            rows = match self.rows_at(model, traverse, first_new, &offset) {
-                Ok(r) => r,
-                Err(e) => {
-                    self.truncate(u_old);
-                    return Err(e);
-                }
-            };
-            local.iterations += 1;
-            // Convergence is linear once the point is close (the changes seen
-            // go 165, 0.82, 1.9e-4, 1e-6, 4.7e-10), so the next change is
-            // predicted as this one times the last ratio: stop when that is
-            // below the tolerance, instead of taking one more step to see it.
-            let predicted = if previous_change.is_finite() {
-                change * (change / previous_change).min(1.0)
-            } else {
-                f64::INFINITY
-            };
-            previous_change = change;
-            if change < RELINEARIZATION_TOLERANCE || predicted < RELINEARIZATION_TOLERANCE {
-                local.converged = true;
-                break;
-            }
-        }
-        if !local.converged {
-            tracing::warn!(
-                traverse = %traverse.id,
-                iterations = local.iterations,
-                last_change = previous_change,
-                "the traverse's local re-linearization stopped at its iteration limit"
-            );
-        }
         match self.absorb(&rows, first_new, &traverse.id, dropped) {
             Ok(innovation) => {
                 self.n1 += rows.len();
@@ -671,6 +649,69 @@ impl DenseSolution {
                 Err(e)
             }
         }
+    }
+
+    /// Step 2 of DESIGN.md section 5 for the rows `lin` builds: linearized
+    /// at the current estimate (new parameters at X0), then at the
+    /// traverse's own local solution (Gauss-Newton on this traverse with
+    /// the old parameters' marginal cofactors as their prior), again and
+    /// again until the predicted next change of the linearization point is
+    /// below [`RELINEARIZATION_TOLERANCE`] or [`MAX_RELINEARIZATIONS`] were
+    /// taken. The misclosures stay referred to the current estimate of the
+    /// old parameters, so the update after it is the same gain-form update;
+    /// only the second-order error of a single linearization goes away.
+    /// Returns the rows at the final point. The new parameters' X0 move to
+    /// their local solution; on error the caller drops them.
+    pub(crate) fn linearize(
+        &mut self,
+        lin: &mut impl Linearization,
+        first_new: usize,
+        context: &str,
+    ) -> Result<(Vec<ObservationRow>, LocalLinearization)> {
+        let mut offset: HashMap<usize, f64> = HashMap::new();
+        let mut rows = lin.rows(self, first_new, &offset)?;
+        let mut local = LocalLinearization::default();
+        let mut previous_change = f64::INFINITY;
+        let mut cofactors = None;
+        for _ in 0..MAX_RELINEARIZATIONS {
+            let block = self.eliminate(&rows, first_new, context)?;
+            let (d_t, d_n) = self.local_corrections(&block, &mut cofactors, context)?;
+            let mut change = lin.follow(&block.touched, &d_t);
+            for (&i, &d) in block.touched.iter().zip(&d_t) {
+                let previous = offset.insert(i, d).unwrap_or(0.0);
+                change = change.max((d - previous).abs());
+            }
+            for (k, &d) in d_n.iter().enumerate() {
+                let i = first_new + k;
+                self.params.set_x0(i, self.params.x0(i) + d);
+                change = change.max(d.abs());
+            }
+            rows = lin.rows(self, first_new, &offset)?;
+            local.iterations += 1;
+            // Convergence is linear once the point is close (the changes seen
+            // go 165, 0.82, 1.9e-4, 1e-6, 4.7e-10), so the next change is
+            // predicted as this one times the last ratio: stop when that is
+            // below the tolerance, instead of taking one more step to see it.
+            let predicted = if previous_change.is_finite() {
+                change * (change / previous_change).min(1.0)
+            } else {
+                f64::INFINITY
+            };
+            previous_change = change;
+            if change < RELINEARIZATION_TOLERANCE || predicted < RELINEARIZATION_TOLERANCE {
+                local.converged = true;
+                break;
+            }
+        }
+        if !local.converged {
+            tracing::warn!(
+                traverse = %context,
+                iterations = local.iterations,
+                last_change = previous_change,
+                "the traverse's local re-linearization stopped at its iteration limit"
+            );
+        }
+        Ok((rows, local))
     }
 
     /// Adds a constraint (a priori observation of a control point). A station
@@ -745,7 +786,12 @@ impl DenseSolution {
 
     /// Steps 3 of DESIGN.md section 5: whitening and the exact elimination of
     /// the new parameters. Reads the solution only.
-    fn eliminate(&self, rows: &[ObservationRow], first_new: usize, context: &str) -> Result<Block> {
+    pub(crate) fn eliminate(
+        &self,
+        rows: &[ObservationRow],
+        first_new: usize,
+        context: &str,
+    ) -> Result<Block> {
         let u_old = first_new;
         let p = self.params.len() - u_old;
         let m = rows.len();
@@ -834,14 +880,28 @@ impl DenseSolution {
     /// The corrections of the touched old parameters and of the new ones that
     /// a block implies, from the marginal cofactors of the touched parameters
     /// alone (no update of Q). Used to iterate the linearization point.
-    fn local_corrections(&self, block: &Block, context: &str) -> Result<(Vec<f64>, Vec<f64>)> {
+    fn local_corrections(
+        &self,
+        block: &Block,
+        cache: &mut Option<(Vec<usize>, Mat<f64>)>,
+        context: &str,
+    ) -> Result<(Vec<f64>, Vec<f64>)> {
         let t = block.touched.len();
         let r = block.bottom.nrows();
         let mut d_t = Mat::<f64>::zeros(t, 1);
         if r > 0 && t > 0 {
             let c = block.bottom.subcols(0, t);
             let l_b = block.bottom.subcols(t, 1);
-            let q_tt = self.cofactor_block(&block.touched);
+            // Q does not change between the linearization points of one
+            // traverse, nor (but for a coefficient that falls to zero)
+            // the parameters the rows touch: the block is read once.
+            if cache
+                .as_ref()
+                .is_none_or(|(touched, _)| *touched != block.touched)
+            {
+                *cache = Some((block.touched.clone(), self.cofactor_block(&block.touched)));
+            }
+            let q_tt = &cache.as_ref().expect("just read").1;
             // G' = Q_TT C' (t x r) and the innovation cofactor I + C G'.
             let (gt, m) = match SparseRows::of(c) {
                 Some(sc) => {
@@ -850,7 +910,7 @@ impl DenseSolution {
                     (gt, m)
                 }
                 None => {
-                    let g = c * &q_tt; // r x t
+                    let g = c * q_tt; // r x t
                     let m = innovation_cofactor(g.as_ref(), c);
                     (g.transpose().to_owned(), m)
                 }
@@ -884,7 +944,7 @@ impl DenseSolution {
     /// Steps 4 to 6 of DESIGN.md section 5 on an eliminated block; `Q`
     /// stays stale at the old parameters `dropped` when the block has no
     /// new parameters ([`DenseSolution::add_traverse_dropping`]).
-    fn commit(
+    pub(crate) fn commit(
         &mut self,
         block: Block,
         context: &str,
@@ -1003,18 +1063,24 @@ impl DenseSolution {
     /// the old parameters with their prior, and its new stations are named
     /// with provisional values from their first observation. Returns the
     /// index of the first new parameter and the new stations.
-    fn push_parameters(
-        &mut self,
-        model: &ModelConfig,
-        traverse: &Traverse,
-    ) -> (usize, Vec<String>) {
+    /// The system parameters of traverse `id` join the old parameters with
+    /// their prior (the first half of [`DenseSolution::push_parameters`]).
+    pub(crate) fn push_system_parameters(&mut self, model: &ModelConfig, id: &str) {
         let u_old = self.params.len();
-        let sys = self.params.push_traverse(&traverse.id);
+        let sys = self.params.push_traverse(id);
         self.grow(u_old + 5);
         for p in SystemParameter::ALL {
             let i = sys + p.offset();
             self.q[(i, i)] = system_prior_sigma(model, p).powi(2);
         }
+    }
+
+    fn push_parameters(
+        &mut self,
+        model: &ModelConfig,
+        traverse: &Traverse,
+    ) -> (usize, Vec<String>) {
+        self.push_system_parameters(model, &traverse.id);
         let first_new = self.params.len();
         let mut new_stations = Vec::new();
         for p in &traverse.points {
@@ -1201,9 +1267,9 @@ fn normal_equations(rows: &[ObservationRow], u: usize) -> Result<(Mat<f64>, Mat<
 }
 
 /// A block of whitened rows after the elimination of its new parameters.
-struct Block {
+pub(crate) struct Block {
     /// Old parameters the rows touch, ascending.
-    touched: Vec<usize>,
+    pub(crate) touched: Vec<usize>,
     /// `R_n` and the top rows `[B | l_t]`, when there are new parameters.
     new: Option<NewBlock>,
     /// The bottom rows `[C | l_b]`, unit weight.
@@ -1380,7 +1446,7 @@ fn new_corrections(r_n: &Mat<f64>, top: &Mat<f64>, d_t: &[f64]) -> Vec<f64> {
 /// of 21, two threads against one: 4.1 against 0.36 ms at 170 x 165, 14.3
 /// against 3.5 at 660 x 325, 26.1 against 24.4 at 1300 x 645). At
 /// u = 5,810 the parallel factorization had been about half of the update.
-fn householder_qr(mut a: Mat<f64>) -> (Mat<f64>, Mat<f64>) {
+pub(crate) fn householder_qr(mut a: Mat<f64>) -> (Mat<f64>, Mat<f64>) {
     use faer::linalg::qr::no_pivoting::factor;
     let (m, p) = a.shape();
     let block_size = factor::recommended_block_size::<f64>(m, p);
