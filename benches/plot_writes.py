@@ -11,8 +11,10 @@ Each bar is one POST of a traverse, in the order posted: the engine
 (update, relinearization and any batch refresh; "traverse adjusted and
 summarized" engine_ms), the quality summary (summary_ms) and the rest of the
 server's handling ("traverse ingested" ms less both). Writes whose
-cofactors were refreshed by a batch re-solve are marked. Standard library
-only, so that it runs wherever the benchmark does.
+cofactors were refreshed by a batch re-solve are marked. The benchmark
+appends to the log, so only the last server's writes (from the last
+"listening" line on) are drawn. Standard library only, so that it runs
+wherever the benchmark does.
 """
 
 import re
@@ -30,7 +32,10 @@ def writes(path):
     current = None
     with open(path, encoding="utf-8") as f:
         for line in f:
-            if "cofactors refreshed by a batch re-solve" in line:
+            if "isnet::http::server: listening" in line:
+                # A new server: the log was appended to; start again.
+                out, refreshed, current = [], False, None
+            elif "cofactors refreshed by a batch re-solve" in line:
                 refreshed = True
             elif "traverse adjusted and summarized" in line:
                 v = fields(line)

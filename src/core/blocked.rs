@@ -2283,8 +2283,9 @@ mod tests {
     /// whose conditional names both routes), then a third pass of the
     /// first. The two are the same arithmetic in another order, so every
     /// cofactor, estimate and v'Pv agrees to rounding: 1e-10 of the scale
-    /// (cofactors: of sqrt(Q_ii Q_jj), estimates: of the sigma), where
-    /// the differences seen are 1e-14 to 1e-13.
+    /// (cofactors: of sqrt(Q_ii Q_jj), estimates: of the sigma, v'Pv: of
+    /// itself), where the largest differences seen are 1.05e-13, 6e-16
+    /// and 5e-15.
     #[test]
     fn a_reverse_run_through_the_conditionals_is_the_promoted_update() {
         let model = ModelConfig::default();
