@@ -97,7 +97,7 @@ use ties::Ties;
 
 pub(crate) use normal::BlockedNormal;
 
-use crate::core::dense::{Absorbed, DenseSolution, TraverseUpdate, par_for};
+use crate::core::dense::{Absorbed, DenseSolution, Dropped, TraverseUpdate, par_for};
 use crate::core::error::{AdjustmentError, Result};
 use crate::core::factors::{root_weight, weight};
 use crate::core::observation::{ObservationRow, constraint_rows};
@@ -1818,9 +1818,16 @@ impl Blocks {
             Some(j) if j >= h0 => 0..0,
             _ => h0..h1,
         };
+        // The traverse's new stations are demoted with the promoted ones,
+        // unless one of them is its origin (which stays a junction): then
+        // their cofactors are formed.
+        let dropped = Dropped {
+            old: dropped,
+            new_stations: origin.is_some(),
+        };
         let r = self
             .junctions
-            .add_traverse_dropping(model, traverse, dropped);
+            .add_traverse_dropping(model, traverse, &dropped);
         match r {
             Ok((update, rows)) => Ok(Joined {
                 update,

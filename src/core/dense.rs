@@ -110,6 +110,17 @@ pub const MAX_RELINEARIZATIONS: usize = 5;
 /// Change of the linearization point (arcseconds or ppm) below which it is final.
 pub const RELINEARIZATION_TOLERANCE: f64 = 1e-7;
 
+/// What the caller of [`DenseSolution::add_traverse_dropping`] drops right
+/// after the update, reading only the estimates there.
+#[derive(Debug, Clone, Default)]
+pub(crate) struct Dropped {
+    /// Old parameters: their rows and columns of `Q` are left stale.
+    pub(crate) old: std::ops::Range<usize>,
+    /// Every new station too: only their estimates are appended, and `Q`
+    /// has fewer rows than the parameters until the caller drops them.
+    pub(crate) new_stations: bool,
+}
+
 /// The rows of an arriving traverse as [`DenseSolution::linearize`]
 /// iterates them: the dense form builds them over its own parameters
 /// ([`AtEstimate`]); the blocked form's reverse-run update builds them over
@@ -598,24 +609,25 @@ impl DenseSolution {
         model: &ModelConfig,
         traverse: &Traverse,
     ) -> Result<(TraverseUpdate, Vec<ObservationRow>)> {
-        self.add_traverse_dropping(model, traverse, 0..0)
+        self.add_traverse_dropping(model, traverse, &Dropped::default())
     }
 
     /// [`DenseSolution::add_traverse_dense`] for a caller that drops the
-    /// parameters `dropped` (old ones) right after it, reading only their
-    /// estimates: when the traverse brings no new station, `Q`'s rows and
-    /// columns there are left as they were, stale, and the rank-r update
-    /// is formed on the rest alone. The blocked engine promotes a reverse
-    /// run's stations into its junction set and demotes them again at once:
-    /// at u = 100,364 they are 668 of the 3,436 parameters, and skipping
-    /// them leaves 65 % of the update's largest product. (A traverse with
-    /// new stations needs the updated rows of the stations it visits for
-    /// the new ones' cofactors, so there the whole update is formed.)
+    /// parameters `dropped` right after it, reading only their estimates:
+    /// `Q`'s rows and columns at the old ones are left as they were, stale,
+    /// and the rank-r update is formed on the rest alone. The blocked
+    /// engine promotes a traverse's stations into its junction set and
+    /// demotes them again at once, with its new stations: at u = 100,364 a
+    /// reverse run's are 668 of the 3,436 parameters, and skipping them
+    /// leaves 65 % of the update's largest product. When the new stations
+    /// are dropped too, only their estimates are appended (the new ones'
+    /// cofactors would need the dropped ones' updated rows, where the top
+    /// rows touch them); otherwise the old ones are updated whole.
     pub(crate) fn add_traverse_dropping(
         &mut self,
         model: &ModelConfig,
         traverse: &Traverse,
-        dropped: std::ops::Range<usize>,
+        dropped: &Dropped,
     ) -> Result<(TraverseUpdate, Vec<ObservationRow>)> {
         if self.params.traverse(&traverse.id).is_some() {
             return Err(AdjustmentError::DuplicateTraverse(traverse.id.clone()));
@@ -722,7 +734,12 @@ impl DenseSolution {
         match self.params.station(&control.station) {
             Some(i) => {
                 let rows = constraint_rows(control, i, |k| self.value(k));
-                let absorbed = self.absorb(&rows, self.params.len(), &control.station, 0..0)?;
+                let absorbed = self.absorb(
+                    &rows,
+                    self.params.len(),
+                    &control.station,
+                    &Dropped::default(),
+                )?;
                 self.n2 += 2;
                 Ok(absorbed)
             }
@@ -741,15 +758,14 @@ impl DenseSolution {
 
     /// Absorbs observation rows into the solution. Parameters with index
     /// `>= first_new` are new: they are in `params` but not yet in `x` or `q`.
-    /// Updates x, Q (stale at the old parameters `dropped` when there is no
-    /// new one, [`DenseSolution::add_traverse_dropping`]) and v'Pv; the
-    /// caller keeps n1 and n2.
+    /// Updates x, Q (but where the caller drops parameters, [`Dropped`])
+    /// and v'Pv; the caller keeps n1 and n2.
     pub(crate) fn absorb(
         &mut self,
         rows: &[ObservationRow],
         first_new: usize,
         context: &str,
-        dropped: std::ops::Range<usize>,
+        dropped: &Dropped,
     ) -> Result<Absorbed> {
         let block = self.eliminate(rows, first_new, context)?;
         self.commit(block, context, dropped)
@@ -941,14 +957,16 @@ impl DenseSolution {
         Ok((d_t.col(0).iter().copied().collect(), d_n))
     }
 
-    /// Steps 4 to 6 of DESIGN.md section 5 on an eliminated block; `Q`
-    /// stays stale at the old parameters `dropped` when the block has no
-    /// new parameters ([`DenseSolution::add_traverse_dropping`]).
+    /// Steps 4 to 6 of DESIGN.md section 5 on an eliminated block, but
+    /// where the caller drops parameters ([`Dropped`]): `Q` stays stale at
+    /// the old ones when the block has no new parameters or those are
+    /// dropped too, and of dropped new ones only the estimates are
+    /// appended.
     pub(crate) fn commit(
         &mut self,
         block: Block,
         context: &str,
-        dropped: std::ops::Range<usize>,
+        dropped: &Dropped,
     ) -> Result<Absorbed> {
         let Block {
             touched,
@@ -956,12 +974,22 @@ impl DenseSolution {
             bottom,
         } = block;
         let r = bottom.nrows();
-        let dropped = if new.is_some() { 0..0 } else { dropped };
+        let stale = if new.is_none() || dropped.new_stations {
+            dropped.old.clone()
+        } else {
+            0..0
+        };
         // Step 4: gain-form update of the old parameters with the bottom block.
-        let (increment, d_o) = self.update_old(&touched, &bottom, context, dropped)?;
+        let (increment, d_o) = self.update_old(&touched, &bottom, context, stale)?;
         // Step 5: append the new parameters from the top block.
         if let Some(new) = new {
-            self.append_new(&touched, &d_o, &new);
+            if dropped.new_stations {
+                let d_t: Vec<f64> = touched.iter().map(|&i| d_o[i]).collect();
+                let d_n = new_corrections(&new.r_n, &new.top, &d_t);
+                self.x.extend_from_slice(&d_n);
+            } else {
+                self.append_new(&touched, &d_o, &new);
+            }
         }
         self.vtpv += increment;
         Ok(Absorbed {
@@ -1602,6 +1630,51 @@ mod tests {
     /// rows and columns of `Q` as they were, and everything else as the
     /// whole update makes it: the same estimate (the corrections are formed
     /// from every row either way), the same cofactors to rounding.
+    /// A crossing route whose new stations are dropped right after
+    /// ([`Dropped::new_stations`]): the same estimates, bit for bit, and
+    /// the same `Q` over the old parameters and the new system parameters,
+    /// which is all it has.
+    #[test]
+    fn an_update_that_drops_its_new_stations_appends_their_estimates_only() {
+        use crate::core::survey::test_traverses::{crossing_route_stations, traverse};
+        let model = ModelConfig::default();
+        let [north, east] = crossing_route_stations();
+        let mut before = DenseSolution::default();
+        before
+            .add_traverse_dense(&model, &traverse("R1", 14, &north))
+            .expect("an accepted traverse");
+        let east = traverse("R2", 16, &east);
+        let mut whole = before.clone();
+        whole
+            .add_traverse_dense(&model, &east)
+            .expect("the whole update");
+        let mut part = before.clone();
+        let drop = Dropped {
+            old: 0..0,
+            new_stations: true,
+        };
+        part.add_traverse_dropping(&model, &east, &drop)
+            .expect("the update without the new stations' cofactors");
+        let u = whole.x.len();
+        let kept = before.x.len() + 5;
+        assert_eq!((part.x.len(), part.params.len()), (u, u));
+        assert_eq!(part.q.nrows(), kept, "six new stations without rows of Q");
+        assert_eq!(u, kept + 12);
+        for i in 0..u {
+            assert_eq!(part.x[i].to_bits(), whole.x[i].to_bits(), "x[{i}]");
+        }
+        for j in 0..kept {
+            for i in j..kept {
+                assert_eq!(
+                    part.q[(i, j)].to_bits(),
+                    whole.q[(i, j)].to_bits(),
+                    "({i}, {j})"
+                );
+            }
+        }
+        assert_eq!(part.vtpv.to_bits(), whole.vtpv.to_bits());
+    }
+
     #[test]
     fn an_update_that_drops_stations_leaves_the_rest_as_the_whole_one() {
         use crate::core::survey::test_traverses::{crossing_route_stations, traverse};
@@ -1626,7 +1699,11 @@ mod tests {
             .add_traverse_dense(&model, &reverse)
             .expect("the whole update");
         let mut part = before.clone();
-        part.add_traverse_dropping(&model, &reverse, dropped.clone())
+        let drop = Dropped {
+            old: dropped.clone(),
+            new_stations: false,
+        };
+        part.add_traverse_dropping(&model, &reverse, &drop)
             .expect("the update without N0 to N6");
         let u = whole.x.len();
         assert_eq!(part.x.len(), u);

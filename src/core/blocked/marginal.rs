@@ -44,7 +44,9 @@
 //! rows.
 
 use super::{Blocks, Group, Joined, Place, SharedColumns, ties_stations};
-use crate::core::dense::{Absorbed, DenseSolution, Linearization, TraverseUpdate, householder_qr};
+use crate::core::dense::{
+    Absorbed, DenseSolution, Dropped, Linearization, TraverseUpdate, householder_qr,
+};
 use crate::core::error::{AdjustmentError, Result};
 use crate::core::factors::root_weight;
 use crate::core::model::ModelConfig;
@@ -442,7 +444,7 @@ impl Blocks {
         let (rows, local) = jn.linearize(&mut lin, first_new, &traverse.id)?;
         let block = jn.eliminate(&rows, first_new, &traverse.id)?;
         let before = jn.x.clone();
-        let absorbed = jn.commit(block, &traverse.id, 0..0)?;
+        let absorbed = jn.commit(block, &traverse.id, &Dropped::default())?;
         // The stations' estimates given the updated junctions, appended
         // (with no cofactors: `settle` demotes them before anything reads
         // `Q` there).
