@@ -1087,10 +1087,6 @@ impl DenseSolution {
         Ok((increment, d_o))
     }
 
-    /// Step 1 of DESIGN.md section 5: the traverse's system parameters join
-    /// the old parameters with their prior, and its new stations are named
-    /// with provisional values from their first observation. Returns the
-    /// index of the first new parameter and the new stations.
     /// The system parameters of traverse `id` join the old parameters with
     /// their prior (the first half of [`DenseSolution::push_parameters`]).
     pub(crate) fn push_system_parameters(&mut self, model: &ModelConfig, id: &str) {
@@ -1103,6 +1099,10 @@ impl DenseSolution {
         }
     }
 
+    /// Step 1 of DESIGN.md section 5: the traverse's system parameters join
+    /// the old parameters with their prior, and its new stations are named
+    /// with provisional values from their first observation. Returns the
+    /// index of the first new parameter and the new stations.
     fn push_parameters(
         &mut self,
         model: &ModelConfig,
