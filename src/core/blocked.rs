@@ -1813,16 +1813,15 @@ impl Blocks {
         // junction already.
         let h1 = self.junctions.params.len();
         let origin = self.junctions.params.station(&traverse.points[0].station);
-        let dropped = match origin {
-            Some(j) if j == h0 => h0 + 2..h1,
-            Some(j) if j >= h0 => 0..0,
-            _ => h0..h1,
-        };
         // The traverse's new stations are demoted with the promoted ones,
         // unless one of them is its origin (which stays a junction): then
         // their cofactors are formed.
         let dropped = Dropped {
-            old: dropped,
+            old: match origin {
+                Some(j) if j == h0 => h0 + 2..h1,
+                Some(j) if j >= h0 => 0..0,
+                _ => h0..h1,
+            },
             new_stations: origin.is_some(),
         };
         let r = self

@@ -802,12 +802,7 @@ impl DenseSolution {
 
     /// Steps 3 of DESIGN.md section 5: whitening and the exact elimination of
     /// the new parameters. Reads the solution only.
-    pub(crate) fn eliminate(
-        &self,
-        rows: &[ObservationRow],
-        first_new: usize,
-        context: &str,
-    ) -> Result<Block> {
+    fn eliminate(&self, rows: &[ObservationRow], first_new: usize, context: &str) -> Result<Block> {
         let u_old = first_new;
         let p = self.params.len() - u_old;
         let m = rows.len();
@@ -962,12 +957,7 @@ impl DenseSolution {
     /// the old ones when the block has no new parameters or those are
     /// dropped too, and of dropped new ones only the estimates are
     /// appended.
-    pub(crate) fn commit(
-        &mut self,
-        block: Block,
-        context: &str,
-        dropped: &Dropped,
-    ) -> Result<Absorbed> {
+    fn commit(&mut self, block: Block, context: &str, dropped: &Dropped) -> Result<Absorbed> {
         let Block {
             touched,
             new,
@@ -1295,9 +1285,9 @@ fn normal_equations(rows: &[ObservationRow], u: usize) -> Result<(Mat<f64>, Mat<
 }
 
 /// A block of whitened rows after the elimination of its new parameters.
-pub(crate) struct Block {
+struct Block {
     /// Old parameters the rows touch, ascending.
-    pub(crate) touched: Vec<usize>,
+    touched: Vec<usize>,
     /// `R_n` and the top rows `[B | l_t]`, when there are new parameters.
     new: Option<NewBlock>,
     /// The bottom rows `[C | l_b]`, unit weight.

@@ -442,9 +442,8 @@ impl Blocks {
         jn.push_system_parameters(model, &traverse.id);
         let first_new = jn.params.len();
         let (rows, local) = jn.linearize(&mut lin, first_new, &traverse.id)?;
-        let block = jn.eliminate(&rows, first_new, &traverse.id)?;
         let before = jn.x.clone();
-        let absorbed = jn.commit(block, &traverse.id, &Dropped::default())?;
+        let absorbed = jn.absorb(&rows, first_new, &traverse.id, &Dropped::default())?;
         // The stations' estimates given the updated junctions, appended
         // (with no cofactors: `settle` demotes them before anything reads
         // `Q` there).
