@@ -298,32 +298,55 @@ impl GroupProducts<'_> {
                 h[kc] -= s;
             }
         }
-        let qh = blocks.junctions.cofactor_product(&h);
+        let qh = blocks.junctions.cofactor_product_in_parts(&h);
         let mut y = vec![0.0; g.len()];
         for (&i, &v) in blocks.global_of.iter().zip(&qh) {
             y[i] = v;
         }
-        for group in self.flat.iter() {
-            let k = group.globals.len();
-            gi.clear();
-            gi.extend(group.globals.iter().map(|&i| g[i]));
-            for (a, &i) in group.globals.iter().enumerate() {
-                let mut own = group.cof[a] * gi[0];
-                for (b, gb) in gi.iter().enumerate().skip(1) {
-                    own += group.cof[b * k + a] * gb;
+        // Each group's entries depend on its own `g_g` and on `Q_JJ h`
+        // alone: the groups in ranges on the pool, the same bits as one
+        // loop.
+        let flat = &*self.flat;
+        let ranges: Vec<(usize, usize)> = (0..flat.len())
+            .step_by(GROUPS_AT_ONCE)
+            .map(|a| (a, (a + GROUPS_AT_ONCE).min(flat.len())))
+            .collect();
+        let parts: Vec<Vec<(usize, f64)>> = ranges
+            .par_iter()
+            .map(|&(from, to)| {
+                let mut out = Vec::with_capacity(2 * (to - from));
+                let mut gi: Vec<f64> = Vec::new();
+                for group in (from..to).map(|i| flat.group(i)) {
+                    let k = group.globals.len();
+                    gi.clear();
+                    gi.extend(group.globals.iter().map(|&i| g[i]));
+                    for (a, &i) in group.globals.iter().enumerate() {
+                        let mut own = group.cof[a] * gi[0];
+                        for (b, gb) in gi.iter().enumerate().skip(1) {
+                            own += group.cof[b * k + a] * gb;
+                        }
+                        let carried: f64 = group
+                            .cols
+                            .iter()
+                            .enumerate()
+                            .map(|(ci, &kc)| group.gain[ci * k + a] * qh[kc])
+                            .sum();
+                        out.push((i, own - carried));
+                    }
                 }
-                let carried: f64 = group
-                    .cols
-                    .iter()
-                    .enumerate()
-                    .map(|(ci, &kc)| group.gain[ci * k + a] * qh[kc])
-                    .sum();
-                y[i] = own - carried;
-            }
+                out
+            })
+            .collect();
+        for (i, v) in parts.into_iter().flatten() {
+            y[i] = v;
         }
         y
     }
 }
+
+/// Groups one task of [`GroupProducts::apply`]'s second pass takes: a
+/// few hundred groups' arithmetic outweighs a hand-over to another thread.
+const GROUPS_AT_ONCE: usize = 512;
 
 /// Dot product in four independent sums, which the compiler can vectorize.
 fn dot(a: &[f64], b: &[f64]) -> f64 {

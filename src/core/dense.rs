@@ -105,6 +105,41 @@ pub struct LocalLinearization {
     pub converged: bool,
 }
 
+/// Ranges of columns [`DenseSolution::cofactor_product_in_parts`] splits
+/// its work into: a few per thread of this machine's two, a constant so
+/// that the sums do not depend on the thread count.
+const PRODUCT_PARTS: usize = 4;
+
+/// One lower-triangle column's part of `Q g`: adds `col[k] g[0]` to `y[k]`
+/// for `k >= 1` (the entries below the diagonal, as the rows above them)
+/// and returns `col . g` (the column's own entry of the product), the dot
+/// product in four sums.
+fn column_product(col: &[f64], g: &[f64], y: &mut [f64]) -> f64 {
+    let g0 = g[0];
+    let mut acc = [col[0] * g0, 0.0, 0.0, 0.0];
+    let (col, g, y) = (&col[1..], &g[1..col.len()], &mut y[1..col.len()]);
+    let mut cc = col.chunks_exact(4);
+    let mut gc = g.chunks_exact(4);
+    let mut yc = y.chunks_exact_mut(4);
+    for ((c, gg), yy) in (&mut cc).zip(&mut gc).zip(&mut yc) {
+        for t in 0..4 {
+            acc[t] += c[t] * gg[t];
+            yy[t] += c[t] * g0;
+        }
+    }
+    let mut tail = 0.0;
+    for ((c, gg), yy) in cc
+        .remainder()
+        .iter()
+        .zip(gc.remainder())
+        .zip(yc.into_remainder())
+    {
+        tail += c * gg;
+        *yy += c * g0;
+    }
+    (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
+}
+
 /// Most re-linearizations of an arriving traverse.
 pub const MAX_RELINEARIZATIONS: usize = 5;
 /// Change of the linearization point (arcseconds or ppm) below which it is final.
@@ -550,6 +585,49 @@ impl DenseSolution {
                 s += q * g[j + k];
             }
             y[j] += s;
+        }
+        y
+    }
+
+    /// `Q g` like [`DenseSolution::cofactor_product`], in other sums: the
+    /// columns in [`PRODUCT_PARTS`] ranges of about equal work (the lower
+    /// triangle's column `j` holds `n - j` entries), each range on a thread
+    /// of its own into a vector of its own, the vectors summed in range
+    /// order; and each column's dot product in four sums, which the
+    /// compiler can vectorize. The one loop's dot product is a chain of
+    /// dependent additions: at 630 junctions it took 0.3 to 0.6 ms of a
+    /// relinearization step of about 1.5. A fixed number of ranges, so that
+    /// the bits do not depend on the machine. For the blocked form only:
+    /// the dense form's products stay in the one loop's order, which its
+    /// stored answers were recorded with.
+    pub(crate) fn cofactor_product_in_parts(&self, g: &[f64]) -> Vec<f64> {
+        use rayon::prelude::*;
+        let n = self.q.nrows();
+        // Column j starts the range holding the work from j on: the entries
+        // of columns j.. are (n - j)(n - j + 1) / 2, a share (1 - j/n)^2.
+        let starts: Vec<usize> = (0..=PRODUCT_PARTS)
+            .map(|p| {
+                let left = 1.0 - p as f64 / PRODUCT_PARTS as f64;
+                (n as f64 * (1.0 - left.sqrt())).round() as usize
+            })
+            .collect();
+        let parts: Vec<Vec<f64>> = starts
+            .par_windows(2)
+            .map(|w| {
+                let mut y = vec![0.0; n];
+                for j in w[0]..w[1] {
+                    let col = &self.q.col_as_slice(j)[j..];
+                    y[j] += column_product(col, &g[j..], &mut y[j..]);
+                }
+                y
+            })
+            .collect();
+        let mut parts = parts.into_iter();
+        let mut y = parts.next().unwrap_or_else(|| vec![0.0; n]);
+        for part in parts {
+            for (a, b) in y.iter_mut().zip(&part) {
+                *a += b;
+            }
         }
         y
     }
@@ -1542,6 +1620,29 @@ mod tests {
     fn value(i: usize, j: usize) -> f64 {
         let h = (i as u64 * 2_654_435_761 + j as u64 * 40_503 + 12_345) % 1_000_003;
         h as f64 / 500_001.5 - 1.0
+    }
+
+    /// The product in parts is the one loop's product in other sums: equal
+    /// to rounding. Each entry sums n products of order one, so 1e-13 of
+    /// the largest |entry| of `Q` times `n` bounds a few hundred roundings;
+    /// an upper triangle of NaN shows that only the lower one is read. The
+    /// sizes cover every remainder of the four sums, ranges that are empty
+    /// (n below the number of parts) and none at all.
+    #[test]
+    fn the_product_in_parts_is_the_one_loops_product() {
+        for n in [0, 1, 2, 3, 5, 8, 13, 64, 131] {
+            let d = solution(n, n, |i, j| if i >= j { value(i, j) } else { f64::NAN });
+            let g: Vec<f64> = (0..n).map(|i| value(i, n)).collect();
+            let want = d.cofactor_product(&g);
+            let got = d.cofactor_product_in_parts(&g);
+            assert_eq!(got.len(), n);
+            for (a, b) in got.iter().zip(&want) {
+                assert!(
+                    (a - b).abs() <= 1e-13 * n as f64,
+                    "n = {n}: {a} against {b}"
+                );
+            }
+        }
     }
 
     /// The sparse products equal the dense ones they replace, to rounding
