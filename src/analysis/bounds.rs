@@ -109,14 +109,18 @@ pub const SLACK: f64 = 1e-6;
 pub const ROUNDING: f64 = 1e4 * f64::EPSILON;
 
 /// How many bounded traverses are tested at once (in parallel) before the
-/// next bound is compared with the largest |w| found: enough for a few
-/// threads, few enough to waste little; a constant, so that what is tested
-/// does not depend on the machine.
-const TRAVERSES_AT_ONCE: usize = 4;
+/// next bound is compared with the largest |w| found: one per thread of
+/// this machine's two, since every test past the one that shows the next
+/// bound below the maximum is wasted. With four the last ten writes of the
+/// 5k survey tested 5 to 14 traverses (0.2 ms each), with two 5 to 12. A
+/// constant, so that what is tested does not depend on the machine.
+const TRAVERSES_AT_ONCE: usize = 2;
 
 /// How many bounded stations' cofactors are computed at once, likewise (a
-/// station's block is a small part of a traverse's tests).
-const STATIONS_AT_ONCE: usize = 128;
+/// station's block is a small part of a traverse's tests): after a reverse
+/// run of the 5k survey two chunks of 32 settle the largest sigma, where
+/// one chunk of 128 had been computed.
+const STATIONS_AT_ONCE: usize = 32;
 
 /// What earlier revisions of one cofactor epoch bound (module docs).
 #[derive(Clone, Default)]
