@@ -272,7 +272,11 @@ impl Group {
 /// ([`groups::FlatGroups`]): each group's own arrays are scattered over the
 /// heap, and a pass over them waits on memory. The sums are formed in the
 /// order one loop over the groups in key order forms them, so the bits do
-/// not depend on the process's map order.
+/// not depend on the process's map order. `Q_JJ h` is formed in parts
+/// ([`DenseSolution::cofactor_product_in_parts`]) and the groups' second
+/// pass, where each group's entries are its own, runs on the pool in
+/// ranges of [`GROUPS_AT_ONCE`]: the median of 300 products at 21,620
+/// parameters went from 3.06 to 1.39 ms, at 5,810 from 0.56 to 0.39.
 pub(crate) struct GroupProducts<'a> {
     /// The junction solution and the junctions' global indices.
     blocks: &'a Blocks,

@@ -61,7 +61,9 @@
 //! 15 to 23) and now takes 20 to 30 (the equations and their sum 7 to 14,
 //! the product 9 to 12, the step's size 3 to 8). Copying every group for
 //! each relinearization took 15 to 26 ms more, until the flat copy was
-//! kept (session 13).
+//! kept (session 13). The blocked product is formed in parts since session
+//! 16 ([`crate::core::blocked`]'s `GroupProducts`): 6.5 ms at 100,364
+//! parameters, 0.39 against 0.56 ms at 5,810.
 
 use crate::core::correlation::{correlated_weights, uncorrelated_weight, uncorrelated_weights};
 use crate::core::error::Result;
