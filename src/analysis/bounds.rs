@@ -12,7 +12,13 @@
 //! bounds it now, up to the change of the row's own coefficients since,
 //! which is bounded too (below). The traverses are tested in the order of
 //! their bounds, largest first, until the next bound is below the largest
-//! |w| found: the rest cannot hold it. The answer is that of
+//! |w| found: the rest cannot hold it. Under the diagonal model each row's
+//! bound is its own, so of a traverse tested once some |w| is found only
+//! the rows whose bound is not below it are tested, and the others keep
+//! their entries of the bound: a reverse run raises the bounds of the
+//! traverses it crosses through the few rows near the new crossings, whose
+//! `q_vv` grew (at 21,620 parameters the summary's last-10 median went from
+//! 14.7 and 17.9 ms to 6.9 and 6.3, alternating builds). The answer is that of
 //! [`views::quality`](crate::analysis::views::quality) bit for bit: the
 //! same rows are tested the same way, and those skipped are strictly below
 //! the maximum; the bounds decide only how much is tested. A new epoch (a
@@ -286,6 +292,78 @@ impl TraverseBound {
         }
     }
 
+    /// Under the diagonal model, each row's own bound on |w| (without the
+    /// slack), given each row's `moved`; `None` when the rows are not those
+    /// bounded. A row's bound is its own: rows whose bound is below the
+    /// largest |w| found need no test ([`Bounds::quality`]).
+    fn diagonal_row_bounds(&self, rows: &[ObservationRow], moved: &[f64]) -> Option<Vec<f64>> {
+        let Tests::Diagonal(root_s) = &self.tests else {
+            return None;
+        };
+        (root_s.len() == rows.len()).then(|| {
+            rows.iter()
+                .zip(root_s)
+                .zip(moved)
+                .map(|((row, &root), &d)| {
+                    let root = root + d;
+                    let var = row.sigma * row.sigma;
+                    row.misclosure.abs() * (var + root * root).sqrt() / var
+                })
+                .collect()
+        })
+    }
+
+    /// Each row's bound on |w| with the slack (diagonal model; `None` when
+    /// the rows are not those bounded): what [`TraverseBound::bound`] takes
+    /// the largest of, a not-a-number bound unbounded.
+    fn row_bounds(&self, rows: &[ObservationRow]) -> Option<Vec<f64>> {
+        let moved = self.moved(rows)?;
+        let bounds = self.diagonal_row_bounds(rows, &moved)?;
+        Some(
+            bounds
+                .into_iter()
+                .map(|b| nan_is_unbounded(0.0, b) * (1.0 + SLACK))
+                .collect(),
+        )
+    }
+
+    /// This bound with the rows `which` (ascending) replaced by those of
+    /// `fresh`, made from them alone when they were tested again: each
+    /// row's entries bound that row by themselves (module docs), whichever
+    /// revision of the epoch they were taken at. `rows` are the
+    /// traverse's rows now, with which this bound is aligned (its
+    /// [`TraverseBound::row_bounds`] were `Some`).
+    fn renewed(&self, fresh: &TraverseBound, which: &[usize], rows: &[ObservationRow]) -> Self {
+        let (Tests::Diagonal(old_root), Tests::Diagonal(new_root)) = (&self.tests, &fresh.tests)
+        else {
+            unreachable!("row bounds are of the diagonal model")
+        };
+        let mut coefficients = Vec::with_capacity(self.coefficients.len());
+        let mut reach = Vec::with_capacity(self.reach.len());
+        let mut root_s = Vec::with_capacity(rows.len());
+        let (mut at_old, mut at_new, mut j) = (0, 0, 0);
+        for (n, row) in rows.iter().enumerate() {
+            let len = row.coefficients.len();
+            if which.get(j) == Some(&n) {
+                coefficients.extend_from_slice(&fresh.coefficients[at_new..at_new + len]);
+                reach.extend_from_slice(&fresh.reach[at_new..at_new + len]);
+                root_s.push(new_root[j]);
+                at_new += len;
+                j += 1;
+            } else {
+                coefficients.extend_from_slice(&self.coefficients[at_old..at_old + len]);
+                reach.extend_from_slice(&self.reach[at_old..at_old + len]);
+                root_s.push(old_root[n]);
+            }
+            at_old += len;
+        }
+        Self {
+            coefficients,
+            reach,
+            tests: Tests::Diagonal(root_s),
+        }
+    }
+
     /// Per row of `rows`, the bound on the `Q_o`-norm of its change since it
     /// was tested, `sum_j |d_j| sqrt(Q_o,jj)`; `None` when the rows are not
     /// those bounded.
@@ -321,16 +399,9 @@ impl TraverseBound {
             return f64::INFINITY;
         };
         let largest = match (&self.tests, weight) {
-            (Tests::Diagonal(root_s), None) if root_s.len() == rows.len() => rows
-                .iter()
-                .zip(root_s)
-                .zip(&moved)
-                .map(|((row, &root), &d)| {
-                    let root = root + d;
-                    let var = row.sigma * row.sigma;
-                    row.misclosure.abs() * (var + root * root).sqrt() / var
-                })
-                .fold(0.0, nan_is_unbounded),
+            (Tests::Diagonal(_), None) => self
+                .diagonal_row_bounds(rows, &moved)
+                .map_or(f64::INFINITY, |b| b.into_iter().fold(0.0, nan_is_unbounded)),
             (Tests::Correlated(blocks), Some(weight)) => (0..2)
                 .map(|c| {
                     let (pqvvp, lambda) = &blocks[c];
@@ -414,36 +485,51 @@ impl Bounds {
     pub fn quality(&mut self, net: &Network) -> Quality {
         self.align(net);
         let traverses: Vec<&Traverse> = net.traverses().collect();
-        let bounded: Vec<(Vec<ObservationRow>, f64)> = traverses
+        let bounded: Vec<Bounded> = traverses
             .par_iter()
             .map(|t| {
                 let rows = current_rows(net, t);
-                let bound = self.traverses.get(&t.id).map_or(f64::INFINITY, |b| {
-                    if net.model().correlation.is_off() {
-                        b.bound(&rows, None)
-                    } else {
-                        // The weights, kept with the traverse since it was
-                        // absorbed.
+                let old = self.traverses.get(&t.id);
+                let (bound, rows_bound) = match old {
+                    None => (f64::INFINITY, None),
+                    Some(b) if net.model().correlation.is_off() => match b.row_bounds(&rows) {
+                        Some(r) => (r.iter().copied().fold(0.0, nan_is_unbounded), Some(r)),
+                        None => (f64::INFINITY, None),
+                    },
+                    // The weights, kept with the traverse since it was
+                    // absorbed.
+                    Some(b) => (
                         component_factors(net.model(), t)
-                            .map_or(f64::INFINITY, |f| b.bound(&rows, Some(&f.weight)))
-                    }
-                });
-                (rows, bound)
+                            .map_or(f64::INFINITY, |f| b.bound(&rows, Some(&f.weight))),
+                        None,
+                    ),
+                };
+                Bounded {
+                    rows,
+                    bound,
+                    rows_bound,
+                    old: old.cloned(),
+                }
             })
             .collect();
         let mut order: Vec<usize> = (0..traverses.len()).collect();
-        order.sort_by(|&a, &b| bounded[b].1.total_cmp(&bounded[a].1).then(a.cmp(&b)));
+        order.sort_by(|&a, &b| {
+            bounded[b]
+                .bound
+                .total_cmp(&bounded[a].bound)
+                .then(a.cmp(&b))
+        });
         let mut largest: Vec<Option<(f64, TestedRow)>> = vec![None; traverses.len()];
         let mut found: Option<f64> = None;
         // The unbounded first, all at once; then a few at a time until the
         // next bound is below the largest |w| found.
-        let unbounded = order.partition_point(|&k| bounded[k].1 == f64::INFINITY);
+        let unbounded = order.partition_point(|&k| bounded[k].bound == f64::INFINITY);
         let chunk = TRAVERSES_AT_ONCE;
         let mut next = 0;
         while next < order.len() {
             if next >= unbounded
                 && let Some(m) = found
-                && bounded[order[next]].1 < m
+                && bounded[order[next]].bound < m
             {
                 break;
             }
@@ -455,7 +541,7 @@ impl Bounds {
             let tested: Vec<Tested> = order[next..end]
                 .par_iter()
                 .map(|&k| {
-                    let (rows, bound) = tested_with_bound(net, traverses[k], &bounded[k].0);
+                    let (rows, bound) = tested_with_bound(net, traverses[k], &bounded[k], found);
                     (k, largest_in(&rows), bound)
                 })
                 .collect();
@@ -548,16 +634,39 @@ impl Bounds {
     }
 }
 
-/// The tests of `t`'s rows `rows` (at the current estimate), as
+/// One traverse's rows at the current estimate and what its bound of an
+/// earlier revision says of them.
+struct Bounded {
+    /// The rows at the current estimate.
+    rows: Vec<ObservationRow>,
+    /// The bound on the largest |w| of its rows (infinite: none).
+    bound: f64,
+    /// Under the diagonal model, each row's bound, when the traverse has
+    /// one: only the rows that could hold the largest |w| are tested.
+    rows_bound: Option<Vec<f64>>,
+    /// The bound those came from, whose entries the rows not tested keep.
+    old: Option<Arc<TraverseBound>>,
+}
+
+/// The tests of `t`'s rows (at the current estimate), as
 /// [`views::quality`](crate::analysis::views::quality) makes them, with
-/// their bound for later revisions where there is one.
+/// their bound for later revisions where there is one. Under the diagonal
+/// model, when the rows have bounds of their own and some |w| was found
+/// already (`found`), only the rows whose bound is not below it are
+/// tested: the others cannot hold the largest |w| (nor tie it), and keep
+/// their entries of the old bound. After a reverse run of the 20k survey
+/// the traverses it crosses had bounds of 4 to 37 against their largest
+/// |w| of 2.4 to 3.9, from a few rows near the new crossings whose `q_vv`
+/// grew.
 fn tested_with_bound(
     net: &Network,
     t: &Traverse,
-    rows: &[ObservationRow],
+    bounded: &Bounded,
+    found: Option<f64>,
 ) -> (Vec<TestedRow>, Option<TraverseBound>) {
     let s = net.solution();
     let model = net.model();
+    let rows = &bounded.rows;
     if !model.correlation.is_off() {
         let blocks = s.tested_cofactor_blocks(model, t, rows, true).ok();
         let (tested, tests) = correlated_tests(model, t, rows, blocks.as_ref().map(|b| &b.blocks));
@@ -570,16 +679,35 @@ fn tested_with_bound(
             };
         return (tested, bound);
     }
-    let forms = s.tested_forms(model, t, rows);
-    let tested = rows
+    let partly = match (&bounded.rows_bound, &bounded.old, found) {
+        (Some(row_bounds), Some(old), Some(m)) => {
+            // Not below: were either not a number, the row is tested.
+            let which: Vec<usize> = (0..rows.len())
+                .filter(|&n| row_bounds[n].partial_cmp(&m) != Some(std::cmp::Ordering::Less))
+                .collect();
+            Some((which, old))
+        }
+        _ => None,
+    };
+    let which: Vec<usize> = match &partly {
+        Some((which, _)) => which.clone(),
+        None => (0..rows.len()).collect(),
+    };
+    let subset: Vec<ObservationRow> = which.iter().map(|&n| rows[n].clone()).collect();
+    let forms = s.tested_forms_of(model, t, rows, &which);
+    let tested = subset
         .iter()
         .zip(&forms)
         .map(|(row, f)| TestedRow::new(row, f.tested))
         .collect();
-    let touched = touched_parameters(rows);
+    let touched = touched_parameters(&subset);
     let diag: Vec<f64> = touched.iter().map(|&i| s.cofactor(i, i)).collect();
-    let bound = TraverseBound::diagonal(rows, &forms, |i| {
+    let fresh = TraverseBound::diagonal(&subset, &forms, |i| {
         touched.binary_search(&i).map_or(f64::INFINITY, |k| diag[k])
     });
+    let bound = match partly {
+        Some((which, old)) => old.renewed(&fresh, &which, rows),
+        None => fresh,
+    };
     (tested, Some(bound))
 }

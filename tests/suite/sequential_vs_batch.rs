@@ -251,7 +251,7 @@ fn bounded_quality_summaries_equal_the_full_ones_and_test_few_traverses() {
                     "{what}: a new epoch tests all"
                 );
                 // Again at the same revision: the bounds are now of it, so it
-                // tests those with uncontrolled rows and a group of four.
+                // tests those with uncontrolled rows and a group of two.
                 common::assert_bounded_summary_is_full(&net, &mut bounds, &what);
                 assert!(
                     bounds.last_tested().0 <= net.traverse_count() / 3,
@@ -270,11 +270,13 @@ fn bounded_quality_summaries_equal_the_full_ones_and_test_few_traverses() {
             println!(
                 "{label}: the later summaries tested {traverses:.3} of the traverses, {stations:.3} of the stations"
             );
-            // Measured 0.25 and 0.24 with the diagonal model (the new
+            // Measured 0.19 on both engines with the diagonal model (the new
             // traverse, those with uncontrolled rows, and those whose bounds
-            // are from before crossings controlled them), 0.36 and 0.37 with
-            // the correlated one on its smaller survey (where a group of four
-            // is a larger part); without bounds both would be 1.
+            // are from before crossings controlled them; of these only the
+            // rows that could hold the largest |w| are tested), 0.29 with
+            // the correlated one on its smaller survey (where a group of two
+            // is a larger part; 0.25 and 0.37 with groups of four and whole
+            // traverses); without bounds both would be 1.
             assert!(
                 traverses < 0.5,
                 "{label}: tested {traverses:.3} of the traverses"

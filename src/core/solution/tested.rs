@@ -87,8 +87,26 @@ impl Solution {
         traverse: &Traverse,
         rows: &[ObservationRow],
     ) -> Vec<TestedForm> {
-        let current: Vec<&[(usize, f64)]> =
-            rows.iter().map(|r| r.coefficients.as_slice()).collect();
+        let all: Vec<usize> = (0..rows.len()).collect();
+        self.tested_forms_of(model, traverse, rows, &all)
+    }
+
+    /// [`Solution::tested_forms`] of the rows `which` (ascending indices
+    /// into `rows`, all the traverse's rows) alone, in that order: the
+    /// same bits as those rows' entries of the whole, since each row's
+    /// forms are its own (the blocked form's gathered blocks hold the same
+    /// entries of `Q` whichever rows share them).
+    pub fn tested_forms_of(
+        &self,
+        model: &ModelConfig,
+        traverse: &Traverse,
+        rows: &[ObservationRow],
+        which: &[usize],
+    ) -> Vec<TestedForm> {
+        let current: Vec<&[(usize, f64)]> = which
+            .iter()
+            .map(|&n| rows[n].coefficients.as_slice())
+            .collect();
         let Some(old) = self.rows_as_linearized(model, traverse, rows) else {
             return self
                 .quadratic_forms(&current)
@@ -99,6 +117,8 @@ impl Solution {
                 })
                 .collect();
         };
+        let rows: Vec<&ObservationRow> = which.iter().map(|&n| &rows[n]).collect();
+        let old: Vec<&ObservationRow> = which.iter().map(|&n| &old[n]).collect();
         let change: Vec<Vec<(usize, f64)>> = rows
             .iter()
             .zip(&old)
