@@ -332,11 +332,17 @@ impl TraverseBound {
     /// row's entries bound that row by themselves (module docs), whichever
     /// revision of the epoch they were taken at. `rows` are the
     /// traverse's rows now, with which this bound is aligned (its
-    /// [`TraverseBound::row_bounds`] were `Some`).
-    fn renewed(&self, fresh: &TraverseBound, which: &[usize], rows: &[ObservationRow]) -> Self {
+    /// [`TraverseBound::row_bounds`] were `Some`). `None` unless both are
+    /// of the diagonal model, as row bounds always are.
+    fn renewed(
+        &self,
+        fresh: &TraverseBound,
+        which: &[usize],
+        rows: &[ObservationRow],
+    ) -> Option<Self> {
         let (Tests::Diagonal(old_root), Tests::Diagonal(new_root)) = (&self.tests, &fresh.tests)
         else {
-            unreachable!("row bounds are of the diagonal model")
+            return None;
         };
         let mut coefficients = Vec::with_capacity(self.coefficients.len());
         let mut reach = Vec::with_capacity(self.reach.len());
@@ -357,11 +363,11 @@ impl TraverseBound {
             }
             at_old += len;
         }
-        Self {
+        Some(Self {
             coefficients,
             reach,
             tests: Tests::Diagonal(root_s),
-        }
+        })
     }
 
     /// Per row of `rows`, the bound on the `Q_o`-norm of its change since it
@@ -705,8 +711,11 @@ fn tested_with_bound(
     let fresh = TraverseBound::diagonal(&subset, &forms, |i| {
         touched.binary_search(&i).map_or(f64::INFINITY, |k| diag[k])
     });
-    let bound = match partly {
-        Some((which, old)) => old.renewed(&fresh, &which, rows),
+    // (Were the old bound not renewable, the fresh one alone, of fewer rows
+    // than the traverse's, would bound nothing: the next summary tests it
+    // whole.)
+    let bound = match partly.and_then(|(which, old)| old.renewed(&fresh, &which, rows)) {
+        Some(renewed) => renewed,
         None => fresh,
     };
     (tested, Some(bound))

@@ -275,8 +275,8 @@ fn bounded_quality_summaries_equal_the_full_ones_and_test_few_traverses() {
             // are from before crossings controlled them; of these only the
             // rows that could hold the largest |w| are tested), 0.29 with
             // the correlated one on its smaller survey (where a group of two
-            // is a larger part; 0.25 and 0.37 with groups of four and whole
-            // traverses); without bounds both would be 1.
+            // is a larger part). With groups of four and whole traverses
+            // they were 0.25 and 0.37. Without bounds both would be 1.
             assert!(
                 traverses < 0.5,
                 "{label}: tested {traverses:.3} of the traverses"
