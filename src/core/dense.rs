@@ -595,8 +595,10 @@ impl DenseSolution {
     /// of its own into a vector of its own, the vectors summed in range
     /// order; and each column's dot product in four sums, which the
     /// compiler can vectorize. The one loop's dot product is a chain of
-    /// dependent additions: at 630 junctions it took 0.3 to 0.6 ms of a
-    /// relinearization step of about 1.5. A fixed number of ranges, so that
+    /// dependent additions: at 5,810 parameters (630 junctions) the
+    /// blocked product with it took 0.56 ms (median of 300) of a
+    /// relinearization step of about 1.5, 0.39 in parts. A fixed number of
+    /// ranges, so that
     /// the bits do not depend on the machine. For the blocked form only:
     /// the dense form's products stay in the one loop's order, which its
     /// stored answers were recorded with.
@@ -1717,10 +1719,6 @@ mod tests {
         assert!(eliminate_in_parts(&dense, &ao, 1.0).is_none());
     }
 
-    /// A reverse run whose visited stations the caller drops leaves their
-    /// rows and columns of `Q` as they were, and everything else as the
-    /// whole update makes it: the same estimate (the corrections are formed
-    /// from every row either way), the same cofactors to rounding.
     /// A crossing route whose new stations are dropped right after
     /// ([`Dropped::new_stations`]): the same estimates, bit for bit, and
     /// the same `Q` over the old parameters and the new system parameters,
@@ -1766,6 +1764,10 @@ mod tests {
         assert_eq!(part.vtpv.to_bits(), whole.vtpv.to_bits());
     }
 
+    /// A reverse run whose visited stations the caller drops leaves their
+    /// rows and columns of `Q` as they were, and everything else as the
+    /// whole update makes it: the same estimate (the corrections are formed
+    /// from every row either way), the same cofactors to rounding.
     #[test]
     fn an_update_that_drops_stations_leaves_the_rest_as_the_whole_one() {
         use crate::core::survey::test_traverses::{crossing_route_stations, traverse};
