@@ -101,6 +101,7 @@ use crate::core::survey::Traverse;
 use crate::network::Network;
 use faer::Mat;
 use rayon::prelude::*;
+use std::borrow::Borrow;
 use std::collections::HashMap;
 use std::sync::Arc;
 
@@ -193,14 +194,14 @@ impl TraverseBound {
     /// The rows' coefficients and reaches, given per row the widening of
     /// `Q_o` over `Q` (`Q_o <= widening Q` over the row's parameters;
     /// infinite or `None`: unbounded) and the cofactor diagonal `diag`.
-    fn coefficients_and_reach(
-        rows: &[ObservationRow],
+    fn coefficients_and_reach<R: Borrow<ObservationRow>>(
+        rows: &[R],
         widening: impl Fn(usize) -> Option<f64>,
         diag: &impl Fn(usize) -> f64,
     ) -> (Vec<(usize, f64)>, Vec<f64>) {
         let mut coefficients = Vec::with_capacity(7 * rows.len());
         let mut reach = Vec::with_capacity(7 * rows.len());
-        for (n, row) in rows.iter().enumerate() {
+        for (n, row) in rows.iter().map(Borrow::borrow).enumerate() {
             let widening = widening(n).filter(|w| w.is_finite() && *w > 0.0);
             for &(i, a) in &row.coefficients {
                 coefficients.push((i, a));
@@ -213,13 +214,14 @@ impl TraverseBound {
     /// The diagonal model's bound from the rows `rows` were tested with,
     /// their forms `forms` and the cofactor diagonal `diag` of every
     /// parameter they touch.
-    fn diagonal(
-        rows: &[ObservationRow],
+    fn diagonal<R: Borrow<ObservationRow>>(
+        rows: &[R],
         forms: &[TestedForm],
         diag: impl Fn(usize) -> f64,
     ) -> Self {
         let root_s = rows
             .iter()
+            .map(Borrow::borrow)
             .zip(forms)
             .map(|(row, form)| {
                 let var = row.sigma * row.sigma;
@@ -239,7 +241,8 @@ impl TraverseBound {
         let (coefficients, reach) = Self::coefficients_and_reach(
             rows,
             |n| {
-                let var = rows[n].sigma * rows[n].sigma;
+                let sigma = rows[n].borrow().sigma;
+                let var = sigma * sigma;
                 forms[n].as_entered.map(|q0| var / (var - q0.max(0.0)))
             },
             &diag,
@@ -685,28 +688,25 @@ fn tested_with_bound(
             };
         return (tested, bound);
     }
-    let partly = match (&bounded.rows_bound, &bounded.old, found) {
-        (Some(row_bounds), Some(old), Some(m)) => {
+    // The rows to test, with the bound the others keep their entries of.
+    let (which, old): (Vec<usize>, _) = match (&bounded.rows_bound, &bounded.old, found) {
+        (Some(row_bounds), Some(old), Some(m)) => (
             // Not below: were either not a number, the row is tested.
-            let which: Vec<usize> = (0..rows.len())
+            (0..rows.len())
                 .filter(|&n| row_bounds[n].partial_cmp(&m) != Some(std::cmp::Ordering::Less))
-                .collect();
-            Some((which, old))
-        }
-        _ => None,
+                .collect(),
+            Some(old),
+        ),
+        _ => ((0..rows.len()).collect(), None),
     };
-    let which: Vec<usize> = match &partly {
-        Some((which, _)) => which.clone(),
-        None => (0..rows.len()).collect(),
-    };
-    let subset: Vec<ObservationRow> = which.iter().map(|&n| rows[n].clone()).collect();
+    let subset: Vec<&ObservationRow> = which.iter().map(|&n| &rows[n]).collect();
     let forms = s.tested_forms_of(model, t, rows, &which);
     let tested = subset
         .iter()
         .zip(&forms)
-        .map(|(row, f)| TestedRow::new(row, f.tested))
+        .map(|(&row, f)| TestedRow::new(row, f.tested))
         .collect();
-    let touched = touched_parameters(&subset);
+    let touched = touched_parameters(subset.iter().copied());
     let diag: Vec<f64> = touched.iter().map(|&i| s.cofactor(i, i)).collect();
     let fresh = TraverseBound::diagonal(&subset, &forms, |i| {
         touched.binary_search(&i).map_or(f64::INFINITY, |k| diag[k])
@@ -714,7 +714,7 @@ fn tested_with_bound(
     // (Were the old bound not renewable, the fresh one alone, of fewer rows
     // than the traverse's, would bound nothing: the next summary tests it
     // whole.)
-    let bound = match partly.and_then(|(which, old)| old.renewed(&fresh, &which, rows)) {
+    let bound = match old.and_then(|old| old.renewed(&fresh, &which, rows)) {
         Some(renewed) => renewed,
         None => fresh,
     };
