@@ -68,7 +68,7 @@ use faer::linalg::solvers::{DenseSolveCore, Llt, Solve};
 use faer::linalg::triangular_solve::{
     solve_lower_triangular_in_place, solve_upper_triangular_in_place,
 };
-use faer::{Accum, Mat, Par, Side};
+use faer::{Accum, Mat, MatRef, Par, Side};
 use std::collections::HashMap;
 
 /// What one absorbed block of observations did to the solution.
@@ -1094,29 +1094,29 @@ impl DenseSolution {
                 // G' = Q C' (u_old x r): the columns of Q at the touched
                 // parameters times C', sparse where C is; then the
                 // innovation cofactor I + C Q_TT C' from its rows `touched`.
-                let q_t = self.gather_columns(touched); // u_old x t
-                let (mut gt, m) = match SparseRows::of(c) {
-                    Some(sc) => {
-                        let gt = sc.times_transpose(u_old, |k| q_t.col_as_slice(k));
-                        let m = sc.innovation(&gt, |k| touched[k]);
-                        (gt, m)
+                let (mut gt, m) = self.with_gathered_columns(touched, |q_t| {
+                    match SparseRows::of(c) {
+                        Some(sc) => {
+                            let gt = sc.times_transpose(u_old, |k| column(q_t, k));
+                            let m = sc.innovation(&gt, |k| touched[k]);
+                            (gt, m)
+                        }
+                        None => {
+                            let mut gt = Mat::<f64>::zeros(u_old, r);
+                            matmul(
+                                gt.as_mut(),
+                                Accum::Replace,
+                                q_t,
+                                c.transpose(),
+                                1.0,
+                                par_for(flops),
+                            );
+                            let g_t = Mat::from_fn(r, t, |i, k| gt[(touched[k], i)]); // C Q_TT
+                            let m = innovation_cofactor(g_t.as_ref(), c);
+                            (gt, m)
+                        }
                     }
-                    None => {
-                        let mut gt = Mat::<f64>::zeros(u_old, r);
-                        matmul(
-                            gt.as_mut(),
-                            Accum::Replace,
-                            q_t.as_ref(),
-                            c.transpose(),
-                            1.0,
-                            par_for(flops),
-                        );
-                        let g_t = Mat::from_fn(r, t, |i, k| gt[(touched[k], i)]); // C Q_TT
-                        let m = innovation_cofactor(g_t.as_ref(), c);
-                        (gt, m)
-                    }
-                };
-                drop(q_t);
+                });
                 let l =
                     innovation_factor(m).ok_or_else(|| AdjustmentError::NotPositiveDefinite {
                         context: format!("innovation matrix of `{context}`"),
@@ -1254,20 +1254,23 @@ impl DenseSolution {
             .collect();
         let b = Mat::from_fn(p, nonzero.len(), |a, c| top[(a, nonzero[c])]);
         let rows: Vec<usize> = nonzero.iter().map(|&k| touched[k]).collect();
-        let q_t = self.gather_columns(&rows); // updated Q_oo columns, u_old x |B's columns|
-        // Q_no = -R^-1 B Q_oo(T, :)
-        let mut q_no = Mat::<f64>::zeros(p, u_old);
-        matmul(
-            q_no.as_mut(),
-            Accum::Replace,
-            b.as_ref(),
-            q_t.transpose(),
-            -1.0,
-            par_for((2 * p * rows.len() * u_old) as f64),
-        );
+        // The updated Q_oo's columns at B's (u_old x |B's columns|):
+        // Q_no = -R^-1 B Q_oo(T, :), and Q_TT.
+        let (mut q_no, q_tt) = self.with_gathered_columns(&rows, |q_t| {
+            let mut q_no = Mat::<f64>::zeros(p, u_old);
+            matmul(
+                q_no.as_mut(),
+                Accum::Replace,
+                b.as_ref(),
+                q_t.transpose(),
+                -1.0,
+                par_for((2 * p * rows.len() * u_old) as f64),
+            );
+            let q_tt = Mat::from_fn(rows.len(), rows.len(), |a, k| q_t[(rows[a], k)]);
+            (q_no, q_tt)
+        });
         solve_r(r_n, parts, q_no.as_mut());
         // Q_nn = R^-1 (I + B Q_TT B') R^-T
-        let q_tt = Mat::from_fn(rows.len(), rows.len(), |a, k| q_t[(rows[a], k)]);
         let bq = &b * &q_tt;
         let mut s = Mat::<f64>::identity(p, p);
         matmul(
@@ -1296,18 +1299,57 @@ impl DenseSolution {
     /// Columns `idx` of the full symmetric Q (u x idx.len()), gathered from
     /// its lower triangle: each from its own column below the diagonal and
     /// its row above it.
+    #[cfg(test)]
     fn gather_columns(&self, idx: &[usize]) -> Mat<f64> {
-        let u = self.q.nrows();
-        let mut out = Mat::<f64>::zeros(u, idx.len());
+        self.with_gathered_columns(idx, |q| q.to_owned())
+    }
+
+    /// `f` of [`DenseSolution::gather_columns`]'s matrix, gathered into a
+    /// buffer the thread keeps for its next call when it is at most
+    /// [`GATHERED_KEPT_BYTES`]: a fresh block above glibc's mmap threshold
+    /// (1 MiB, [`crate::heap`]) is mapped and faulted in page by page: a
+    /// reverse run at u = 5,810 (314 of 630 junction columns, 1.6 MB)
+    /// gathered in 1.0 to 1.3 ms in the server that way, in 0.3 to 0.6 ms
+    /// from the kept buffer (the same copies). The buffer is taken out while
+    /// `f` runs, so a call that `f` makes on the same thread (rayon may
+    /// run another task there) gets a fresh one.
+    fn with_gathered_columns<R>(&self, idx: &[usize], f: impl FnOnce(MatRef<'_, f64>) -> R) -> R {
+        let (u, t) = (self.q.nrows(), idx.len());
+        let mut buf = GATHERED.with(|b| std::mem::take(&mut *b.borrow_mut()));
+        buf.clear();
+        buf.resize(u * t, 0.0);
         for (k, &j) in idx.iter().enumerate() {
-            let col = out.col_as_slice_mut(k);
+            let col = &mut buf[k * u..(k + 1) * u];
             for (c, o) in col[..j].iter_mut().enumerate() {
                 *o = self.q[(j, c)];
             }
             col[j..].copy_from_slice(&self.q.col_as_slice(j)[j..u]);
         }
+        let out = f(MatRef::from_column_major_slice(&buf, u, t));
+        if 8 * buf.capacity() <= GATHERED_KEPT_BYTES {
+            GATHERED.with(|b| *b.borrow_mut() = buf);
+        }
         out
     }
+}
+
+/// Largest gathered block ([`DenseSolution::with_gathered_columns`]) a
+/// thread keeps for its next call: 16 MiB, two rayon threads' worth well
+/// inside the 1 GiB a 100,000-parameter server may take. Larger ones are
+/// allocated each time; their products cost far more than the mapping.
+const GATHERED_KEPT_BYTES: usize = 16 << 20;
+
+thread_local! {
+    /// The buffer of [`DenseSolution::with_gathered_columns`].
+    static GATHERED: std::cell::RefCell<Vec<f64>> = const { std::cell::RefCell::new(Vec::new()) };
+}
+
+/// Column k of a column-major matrix view as a slice.
+fn column(m: MatRef<'_, f64>, k: usize) -> &[f64] {
+    m.col(k)
+        .try_as_col_major()
+        .expect("a gathered column is contiguous")
+        .as_slice()
 }
 
 /// The dense form's side of the batch adjustment ([`crate::core::batch`]): the
@@ -1643,6 +1685,37 @@ mod tests {
                     (a - b).abs() <= 1e-13 * n as f64,
                     "n = {n}: {a} against {b}"
                 );
+            }
+        }
+    }
+
+    /// The gathered columns are exact copies of the symmetric Q's columns,
+    /// whatever the order of the indices, also from a buffer an earlier
+    /// gather of another shape left (the upper triangle holds NaN: only the
+    /// lower one is read).
+    #[test]
+    fn gathered_columns_are_the_full_matrix_columns() {
+        for u in [1, 7, 70, 300] {
+            let d = solution(u, u, |i, j| if i >= j { value(i, j) } else { f64::NAN });
+            let full = |i: usize, j: usize| value(i.max(j), i.min(j));
+            let sets: [Vec<usize>; 4] = [
+                (0..u).collect(),
+                (0..u).rev().step_by(3).collect(),
+                vec![u - 1, 0, u / 2],
+                Vec::new(),
+            ];
+            for idx in sets {
+                let got = d.gather_columns(&idx);
+                assert_eq!(got.shape(), (u, idx.len()));
+                for (k, &j) in idx.iter().enumerate() {
+                    for i in 0..u {
+                        assert_eq!(
+                            got[(i, k)].to_bits(),
+                            full(i, j).to_bits(),
+                            "u {u} ({i}, {j})"
+                        );
+                    }
+                }
             }
         }
     }
