@@ -1144,19 +1144,22 @@ impl Blocks {
         regrouping.add_promoted(&mut acc, d.promoted);
         regrouping.add_rows(&mut acc, d.rows)?;
         let conditionals = regrouping.conditionals(params, acc)?;
-        let flat = self.groups.flat();
-        self.move_estimates(x, &flat, &regrouping.demoted, d);
+        let replaced: HashSet<usize> = d.promoted.iter().map(|(_, g)| g.key()).collect();
+        let flat = self.groups.flat_but(&replaced);
+        self.move_estimates(x, &flat, &replaced, &regrouping.demoted, d);
         self.replace(params, x, d, &regrouping.kept_at, conditionals);
         Ok(())
     }
 
     /// The estimates after an update: the demoted coordinates from the
-    /// joint update, the untouched groups along their gains (the junctions
-    /// follow in [`Blocks::replace`]).
+    /// joint update, the untouched groups (every group of `flat` but the
+    /// `replaced` ones) along their gains (the junctions follow in
+    /// [`Blocks::replace`]).
     fn move_estimates(
         &self,
         x: &mut [f64],
         flat: &FlatGroups,
+        replaced: &HashSet<usize>,
         demoted: &HashMap<usize, (usize, usize)>,
         d: &Demotion<'_>,
     ) {
@@ -1165,7 +1168,6 @@ impl Blocks {
             x[lat + c] = jn.x[j];
         }
         let change: Vec<f64> = (0..d.h0).map(|k| jn.x[k] - d.before[k]).collect();
-        let replaced: HashSet<usize> = d.promoted.iter().map(|(_, g)| g.key()).collect();
         // Every group of the network, from the flat copy (`groups`): both
         // threads take a share. Each entry's sum is formed as one loop
         // forms it, whatever the thread count.

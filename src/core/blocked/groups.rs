@@ -20,7 +20,7 @@
 //! over the groups in key order forms it.
 
 use super::Group;
-use std::collections::HashMap;
+use std::collections::{HashMap, HashSet};
 use std::sync::Arc;
 
 /// The map type: group by key (the global latitude index of its first
@@ -89,6 +89,19 @@ impl Groups {
                 self.changed.clear();
                 fresh
             }
+        }
+    }
+
+    /// A flat copy to read every group but those of `skipped` from: the
+    /// one last made when every group changed since is one of `skipped`
+    /// (it then holds every other group as it is now), else
+    /// [`Groups::flat`]. An update changes only the groups it promotes,
+    /// and its settling reads every other one: so the flat copy is made
+    /// once per write (for the relinearization after it), not twice.
+    pub(super) fn flat_but(&mut self, skipped: &HashSet<usize>) -> Arc<FlatGroups> {
+        match &self.flat {
+            Some(f) if self.changed.iter().all(|k| skipped.contains(k)) => Arc::clone(f),
+            _ => self.flat(),
         }
     }
 
