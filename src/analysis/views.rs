@@ -322,10 +322,20 @@ fn station_view(net: &Network, id: &str, traverses: Vec<String>) -> Option<Stati
 }
 
 /// One adjusted station.
+///
+/// The traverses that visit it are found by the station's parameter index
+/// in each traverse's indices ([`Solution::visits`]), not by comparing its
+/// name with every point's: at 100,364 parameters (396 traverses, 100,000
+/// points) the names took 2 to 25 ms a read while traverses were posted,
+/// the whole of the read's time.
+///
+/// [`Solution::visits`]: crate::core::solution::Solution::visits
 pub fn station(net: &Network, id: &str) -> Option<StationView> {
+    let s = net.solution();
+    let lat = s.params().station(id)?;
     let traverses = net
         .traverses()
-        .filter(|t| t.points.iter().any(|p| p.station == id))
+        .filter(|t| s.visits(t, id, lat))
         .map(|t| t.id.clone())
         .collect();
     station_view(net, id, traverses)

@@ -412,6 +412,17 @@ impl Solution {
             .fold(0.0, f64::max)
     }
 
+    /// Whether `traverse`, which this solution holds, visits the station
+    /// `station`, whose latitude index is `lat`: from the traverse's
+    /// parameter indices where its linearization entry has them, by the
+    /// points' station names where it has none.
+    pub fn visits(&self, traverse: &Traverse, station: &str, lat: usize) -> bool {
+        match self.linearized.indices(traverse, self.params()) {
+            Some(indices) => indices.stations.contains(&lat),
+            None => traverse.points.iter().any(|p| p.station == station),
+        }
+    }
+
     /// The observation rows of `traverse`, which this solution holds, at
     /// `value` ([`crate::core::observation::traverse_rows`]), with its
     /// parameter indices from its linearization entry instead of a lookup

@@ -127,3 +127,32 @@ fn covariance_blocks_are_in_model_units() {
         Err(views::ViewError::BadName(_))
     ));
 }
+
+/// A station's view lists the traverses that visit it, in network order,
+/// as the points' station names say: the view finds them by parameter
+/// index, so this holds that against the names, after sequential updates,
+/// after a rebuild (a delete) and after a batch re-solve.
+#[test]
+fn a_station_lists_the_traverses_whose_points_name_it() {
+    let ds = Dataset::from_json(DATA).unwrap();
+    let mut net = ds.to_network(|_, _| {}).unwrap();
+    let check = |net: &Network, what: &str| {
+        let stations = net.solution().params().stations().to_vec();
+        assert!(stations.len() > 100, "{what}: a real network");
+        for id in &stations {
+            let by_name: Vec<String> = net
+                .traverses()
+                .filter(|t| t.points.iter().any(|p| p.station == **id))
+                .map(|t| t.id.clone())
+                .collect();
+            let view = views::station(net, id).unwrap();
+            assert_eq!(view.traverses, by_name, "{what}: station {id}");
+        }
+        assert!(views::station(net, "no-such-station").is_none());
+    };
+    check(&net, "sequential");
+    net.delete_traverse(&ds.traverses[3].id).unwrap();
+    check(&net, "after a delete");
+    net.solve().unwrap();
+    check(&net, "after a re-solve");
+}
