@@ -1317,13 +1317,10 @@ impl DenseSolution {
         let (u, t) = (self.q.nrows(), idx.len());
         let mut buf = GATHERED.with(|b| std::mem::take(&mut *b.borrow_mut()));
         buf.clear();
-        buf.resize(u * t, 0.0);
-        for (k, &j) in idx.iter().enumerate() {
-            let col = &mut buf[k * u..(k + 1) * u];
-            for (c, o) in col[..j].iter_mut().enumerate() {
-                *o = self.q[(j, c)];
-            }
-            col[j..].copy_from_slice(&self.q.col_as_slice(j)[j..u]);
+        buf.reserve(u * t);
+        for &j in idx {
+            buf.extend((0..j).map(|c| self.q[(j, c)]));
+            buf.extend_from_slice(&self.q.col_as_slice(j)[j..u]);
         }
         let out = f(MatRef::from_column_major_slice(&buf, u, t));
         if 8 * buf.capacity() <= GATHERED_KEPT_BYTES {
