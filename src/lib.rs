@@ -40,9 +40,10 @@
 //!   shutdown.
 //! - [`cmd`]: the `isnet` command line, one file per subcommand, and the
 //!   field client of `isnet post`.
-//! - [`telemetry`] (logging and request tracing) and [`heap`] (glibc heap
-//!   tuning, so that freed cofactor matrices go back to the system)
-//!   support every layer and import none.
+//! - [`telemetry`] (logging and request tracing), [`heap`] (glibc heap
+//!   tuning, so that freed cofactor matrices go back to the system) and
+//!   [`cpu`] (the check that this CPU runs what the build targets) support
+//!   every layer and import none.
 //!
 //! The path of a posted traverse through them: `http::traverses` (extract),
 //! `http` (queue, writer lock, a copy of the published state),
@@ -55,6 +56,7 @@
 pub mod analysis;
 pub mod cmd;
 pub mod core;
+pub mod cpu;
 pub mod heap;
 pub mod http;
 pub mod network;

@@ -3,6 +3,15 @@
 use clap::Parser;
 
 fn main() -> std::process::ExitCode {
+    let missing = isnet::cpu::missing_features();
+    if !missing.is_empty() {
+        eprintln!(
+            "isnet: this build needs x86-64-v3, and this CPU lacks {}; rebuild with \
+             RUSTFLAGS=\"-C target-cpu=x86-64\" (about 20 % slower writes)",
+            missing.join(", ")
+        );
+        return std::process::ExitCode::FAILURE;
+    }
     // SAFETY: the first thing the process does, before any thread exists.
     unsafe { isnet::heap::release_large_blocks() };
     isnet::cmd::run(isnet::cmd::Cli::parse())

@@ -19,6 +19,7 @@ const LAYERS: &[&str] = &[
 
 /// Modules of the crate root that are not layer folders, and their layer.
 const LOOSE: &[(&str, &str)] = &[
+    ("cpu", "support"),
     ("heap", "support"),
     ("telemetry", "support"),
     ("network", "network"),
