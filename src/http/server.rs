@@ -60,27 +60,45 @@ pub async fn serve_until(
     }
 }
 
-/// Resolves on ctrl-c or SIGTERM.
-pub async fn shutdown_signal() {
-    let ctrl_c = async {
-        let _ = tokio::signal::ctrl_c().await;
-    };
+/// Installs the handlers for ctrl-c (SIGINT) and SIGTERM at once and
+/// returns the future that resolves on either.
+///
+/// At once, not when the future is first polled: `run` calls this before
+/// it prints the URL, so a supervisor that sends SIGTERM as soon as the
+/// server has said where it listens gets a graceful drain. A handler
+/// installed on the first poll left a window after the URL in which
+/// SIGTERM still had its default action and killed the process (seen once
+/// in 20 runs of `cli::serve_prints_its_url_and_stops_cleanly_on_sigterm`,
+/// exit by signal 15). Must be called inside the runtime.
+pub fn shutdown_signal() -> impl std::future::Future<Output = ()> + Send + 'static {
     #[cfg(unix)]
-    let terminate = async {
-        match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
-            Ok(mut s) => {
-                s.recv().await;
+    {
+        use tokio::signal::unix::{SignalKind, signal};
+        // A handler that cannot be installed leaves that signal's default
+        // action, as before; the other still drains.
+        let interrupt = signal(SignalKind::interrupt()).ok();
+        let terminate = signal(SignalKind::terminate()).ok();
+        async move {
+            let on = |s: Option<tokio::signal::unix::Signal>| async move {
+                match s {
+                    Some(mut s) => {
+                        s.recv().await;
+                    }
+                    None => std::future::pending::<()>().await,
+                }
+            };
+            tokio::select! {
+                () = on(interrupt) => {},
+                () = on(terminate) => {},
             }
-            Err(_) => std::future::pending::<()>().await,
+            tracing::info!("shutdown signal received; draining");
         }
-    };
-    #[cfg(not(unix))]
-    let terminate = std::future::pending::<()>();
-    tokio::select! {
-        () = ctrl_c => {},
-        () = terminate => {},
     }
-    tracing::info!("shutdown signal received; draining");
+    #[cfg(not(unix))]
+    async {
+        let _ = tokio::signal::ctrl_c().await;
+        tracing::info!("shutdown signal received; draining");
+    }
 }
 
 /// The whole `isnet serve`: returns an error message for the exit status.
@@ -109,9 +127,12 @@ pub fn run(
             .await
             .map_err(|e| format!("cannot listen on {listen}: {e}"))?;
         let addr = listener.local_addr().map_err(|e| e.to_string())?;
+        // Before the URL: from the moment a client can know where the
+        // server is, SIGTERM drains it.
+        let shutdown = shutdown_signal();
         println!("isnet listening on http://{addr}");
         tracing::info!(%addr, "listening");
-        serve_until(listener, state, shutdown_signal())
+        serve_until(listener, state, shutdown)
             .await
             .map_err(|e| e.to_string())
     })

@@ -169,7 +169,12 @@ fn serve_prints_its_url_and_stops_cleanly_on_sigterm() {
         .status()
         .unwrap();
     assert!(status.success());
-    // The drain timeout is 10 s; with nothing in flight it stops at once.
+    assert_stops_cleanly(&mut child);
+}
+
+/// Waits for a server sent SIGTERM to exit with success: the drain timeout
+/// is 10 s, and with nothing in flight it stops at once.
+fn assert_stops_cleanly(child: &mut common::Server) {
     let start = std::time::Instant::now();
     loop {
         if let Some(exit) = child.try_wait().unwrap() {
@@ -178,6 +183,26 @@ fn serve_prints_its_url_and_stops_cleanly_on_sigterm() {
         }
         assert!(start.elapsed().as_secs() < 15, "server did not stop");
         std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+}
+
+/// SIGTERM the moment the URL is printed drains too: the handler is
+/// installed before the URL (it used to be installed when the server's
+/// future first ran, and one run in 20 of the test above was killed by
+/// the signal's default action). Five servers, each signalled as soon as
+/// its URL line is read.
+#[test]
+fn sigterm_right_after_the_url_still_stops_cleanly() {
+    for _ in 0..5 {
+        let dir = tempfile::tempdir().unwrap();
+        let (mut child, _url) = common::start_binary(dir.path());
+        let status = Command::new("kill")
+            .arg("-TERM")
+            .arg(child.id().to_string())
+            .status()
+            .unwrap();
+        assert!(status.success());
+        assert_stops_cleanly(&mut child);
     }
 }
 
