@@ -7,12 +7,12 @@ fn main() -> std::process::ExitCode {
     if !missing.is_empty() {
         eprintln!(
             "isnet: this build needs x86-64-v3, and this CPU lacks {}; rebuild with \
-             RUSTFLAGS=\"-C target-cpu=x86-64\" (about 20 % slower writes)",
+             RUSTFLAGS=\"-C target-cpu=x86-64\" (the same results, slower writes)",
             missing.join(", ")
         );
         return std::process::ExitCode::FAILURE;
     }
-    // SAFETY: the first thing the process does, before any thread exists.
+    // SAFETY: before any thread exists (the CPU check starts none).
     unsafe { isnet::heap::release_large_blocks() };
     isnet::cmd::run(isnet::cmd::Cli::parse())
 }

@@ -67,9 +67,9 @@ pub async fn serve_until(
 /// it prints the URL, so a supervisor that sends SIGTERM as soon as the
 /// server has said where it listens gets a graceful drain. A handler
 /// installed on the first poll left a window after the URL in which
-/// SIGTERM still had its default action and killed the process (seen once
-/// in 20 runs of `cli::serve_prints_its_url_and_stops_cleanly_on_sigterm`,
-/// exit by signal 15). Must be called inside the runtime.
+/// SIGTERM still had its default action and killed the process (2 of 9
+/// fresh-clone runs of `cli::serve_prints_its_url_and_stops_cleanly_on_sigterm`
+/// ended by signal 15). Must be called inside the runtime.
 pub fn shutdown_signal() -> impl std::future::Future<Output = ()> + Send + 'static {
     #[cfg(unix)]
     {
