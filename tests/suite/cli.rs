@@ -163,13 +163,18 @@ fn serve_prints_its_url_and_stops_cleanly_on_sigterm() {
     let mut resp = agent.get(&format!("{url}/v1/networks")).call().unwrap();
     assert_eq!(resp.status().as_u16(), 200);
     assert_eq!(resp.body_mut().read_to_string().unwrap(), "[]");
+    sigterm(&child);
+    assert_stops_cleanly(&mut child);
+}
+
+/// Sends SIGTERM to a started server, with `kill` as a supervisor would.
+fn sigterm(child: &common::Server) {
     let status = Command::new("kill")
         .arg("-TERM")
         .arg(child.id().to_string())
         .status()
         .unwrap();
     assert!(status.success());
-    assert_stops_cleanly(&mut child);
 }
 
 /// Waits for a server sent SIGTERM to exit with success: the drain timeout
@@ -196,12 +201,7 @@ fn sigterm_right_after_the_url_still_stops_cleanly() {
     for _ in 0..5 {
         let dir = tempfile::tempdir().unwrap();
         let (mut child, _url) = common::start_binary(dir.path());
-        let status = Command::new("kill")
-            .arg("-TERM")
-            .arg(child.id().to_string())
-            .status()
-            .unwrap();
-        assert!(status.success());
+        sigterm(&child);
         assert_stops_cleanly(&mut child);
     }
 }
