@@ -28,36 +28,30 @@ pub fn missing_features() -> Vec<&'static str> {
         #[allow(unused_unsafe)]
         // SAFETY: CPUID exists on every x86-64 CPU; leaves 7 and
         // 0x8000_0001 are read only where leaves 0 and 0x8000_0000 say
-        // they exist.
+        // they exist, and XGETBV only where leaf 1 reports OSXSAVE (then
+        // XCR0 is readable).
         let registers = unsafe {
-            let leaf7 = if __cpuid(0).eax >= 7 {
-                __cpuid_count(7, 0).ebx
-            } else {
-                0
-            };
-            let extended = if __cpuid(0x8000_0000).eax >= 0x8000_0001 {
-                __cpuid(0x8000_0001).ecx
-            } else {
-                0
-            };
+            let leaf1_ecx = __cpuid(1).ecx;
             Registers {
-                leaf1_ecx: __cpuid(1).ecx,
-                leaf7_ebx: leaf7,
-                extended_ecx: extended,
-                xcr0: 0,
+                leaf1_ecx,
+                leaf7_ebx: if __cpuid(0).eax >= 7 {
+                    __cpuid_count(7, 0).ebx
+                } else {
+                    0
+                },
+                extended_ecx: if __cpuid(0x8000_0000).eax >= 0x8000_0001 {
+                    __cpuid(0x8000_0001).ecx
+                } else {
+                    0
+                },
+                xcr0: if leaf1_ecx & (1 << 27) != 0 {
+                    std::arch::x86_64::_xgetbv(0)
+                } else {
+                    0
+                },
             }
         };
-        let xcr0 = if registers.leaf1_ecx & (1 << 27) != 0 {
-            #[allow(unused_unsafe)]
-            // SAFETY: CPUID reported OSXSAVE, so XGETBV exists and XCR0
-            // is readable.
-            unsafe {
-                std::arch::x86_64::_xgetbv(0)
-            }
-        } else {
-            0
-        };
-        missing_from(&Registers { xcr0, ..registers })
+        missing_from(&registers)
     }
     #[cfg(not(all(target_arch = "x86_64", target_feature = "avx2")))]
     {

@@ -34,8 +34,8 @@ pub const TRIM_THRESHOLD: usize = 64 << 20;
 /// Call it before the process starts any thread: glibc's `mallopt` changes
 /// the allocator's parameters and must not race another thread's
 /// allocation. `main` calls it right after the CPU check (which starts no
-/// thread), before tokio's and rayon's threads exist. A failure (0) leaves glibc's defaults, which are still
-/// correct.
+/// thread), before tokio's and rayon's threads exist. A failure (0) leaves
+/// glibc's defaults, which are still correct.
 pub unsafe fn release_large_blocks() {
     #[cfg(all(target_os = "linux", target_env = "gnu"))]
     // SAFETY: mallopt takes plain integers; the caller guarantees that no

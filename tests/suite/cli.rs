@@ -193,9 +193,10 @@ fn assert_stops_cleanly(child: &mut common::Server) {
 
 /// SIGTERM the moment the URL is printed drains too: the handler is
 /// installed before the URL (it used to be installed when the server's
-/// future first ran, and one run in 20 of the test above was killed by
-/// the signal's default action). Five servers, each signalled as soon as
-/// its URL line is read.
+/// future first ran, and 2 of 9 fresh-clone runs of the test above were
+/// killed by the signal's default action; this one failed 3 of 4 runs on
+/// that code). Five servers, each signalled as soon as its URL line is
+/// read.
 #[test]
 fn sigterm_right_after_the_url_still_stops_cleanly() {
     for _ in 0..5 {
